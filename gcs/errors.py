@@ -1,0 +1,62 @@
+"""Typed errors shared across gcs.
+
+Every error a user can cause or fix carries the information needed to fix it; the CLI turns each into one
+message and an exit code (see :mod:`gcs.cli.main`). Programming errors stay ordinary exceptions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+class GcsError(Exception):
+    """Base of every error gcs raises on purpose."""
+
+    exit_code: int = 1
+
+
+@dataclass(frozen=True)
+class Location:
+    """Where in a mission file a problem sits; ``line`` and ``column`` are 1-based."""
+
+    file: str
+    line: int
+    column: int
+    field: str
+
+    def __str__(self) -> str:
+        where = f"{self.file}:{self.line}:{self.column}"
+        return f"{where}: {self.field}" if self.field else where
+
+
+@dataclass(frozen=True)
+class MissionIssue:
+    """One problem found while reading a mission: where it is and what was expected."""
+
+    location: Location
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.location}: {self.message}"
+
+
+class MissionError(GcsError):
+    """The mission file is invalid; ``issues`` lists every problem found, each located."""
+
+    exit_code = 2
+
+    def __init__(self, issues: list[MissionIssue]) -> None:
+        if not issues:
+            raise ValueError("MissionError needs at least one issue")
+        self.issues = tuple(issues)
+        super().__init__("\n".join(str(i) for i in self.issues))
+
+
+class PlanningError(GcsError):
+    """A valid mission that cannot be planned as asked (the reason says why)."""
+
+    exit_code = 3
+
+
+class InfeasibleTrajectory(PlanningError):
+    """A trajectory was computed but breaks a limit or constraint the mission requires."""

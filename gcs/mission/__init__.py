@@ -1,0 +1,16 @@
+"""Mission files: parse and validate YAML into frozen, SI-unit dataclasses."""
+
+from gcs.mission.loader import load_mission, parse_mission
+from gcs.mission.model import METHODS, Home, Limits, Method, Mission, PlannerConfig, Waypoint
+
+__all__ = [
+    "METHODS",
+    "Home",
+    "Limits",
+    "Method",
+    "Mission",
+    "PlannerConfig",
+    "Waypoint",
+    "load_mission",
+    "parse_mission",
+]

@@ -1,0 +1,502 @@
+"""Read a mission YAML file into a :class:`~gcs.mission.model.Mission`, with located errors.
+
+The file is composed into a YAML node tree (which keeps line and column of every value) and walked
+against the schema by hand, so every problem names file, line, column and field path
+(``waypoints[3].t``) and says what was expected. All problems found are reported together.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from gcs.errors import Location, MissionError, MissionIssue
+from gcs.mission.model import (
+    METHODS,
+    Frame,
+    Home,
+    Limits,
+    Method,
+    Mission,
+    PlannerConfig,
+    Waypoint,
+)
+
+_INT_TAG = "tag:yaml.org,2002:int"
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+_BOOL_TAG = "tag:yaml.org,2002:bool"
+_STR_TAG = "tag:yaml.org,2002:str"
+_NULL_TAG = "tag:yaml.org,2002:null"
+
+# Magnitudes beyond these are typos, not missions: a local frame spans kilometres, a flight hours.
+MAX_COORD_M = 1.0e6
+MAX_TIME_S = 1.0e6
+MAX_SPEED_MPS = 100.0
+MAX_ACCEL_MPS2 = 100.0
+MAX_YAW_DEG = 1.0e5
+MAX_WAYPOINTS = 100_000
+
+_TOP_KEYS = ("name", "frame", "home", "planner", "waypoints")
+_HOME_KEYS = ("lat", "lon", "alt")
+_PLANNER_KEYS = ("method", "yaw_method", "speed", "limits", "min_segment_time")
+_LIMIT_KEYS = ("velocity", "acceleration", "yaw_rate")
+_WAYPOINT_KEYS = ("x", "y", "z", "yaw_deg", "t", "stop")
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read and validate the mission file at ``path``.
+
+    Raises :class:`~gcs.errors.MissionError` listing every problem found, each located.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MissionError([_issue_at(str(path), 0, 0, "", "file not found")]) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionError([_issue_at(str(path), 0, 0, "", f"cannot read file: {exc}")]) from None
+    return parse_mission(text, source=str(path))
+
+
+def parse_mission(text: str, *, source: str = "<string>") -> Mission:
+    """Validate mission YAML ``text``; ``source`` names it in messages."""
+    try:
+        root = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark else 0
+        col = mark.column + 1 if mark else 0
+        what = exc.problem or exc.context or "invalid YAML"
+        raise MissionError(
+            [_issue_at(source, line, col, "", f"YAML syntax error: {what}")]
+        ) from None
+    except yaml.YAMLError as exc:
+        raise MissionError([_issue_at(source, 0, 0, "", f"YAML error: {exc}")]) from None
+    reader = _Reader(source)
+    mission = reader.mission(root)
+    if reader.issues or mission is None:
+        raise MissionError(reader.issues or [_issue_at(source, 1, 1, "", "empty mission")])
+    return mission
+
+
+def _issue_at(file: str, line: int, column: int, field: str, message: str) -> MissionIssue:
+    return MissionIssue(Location(file, line, column, field), message)
+
+
+def _join(path: str, key: str) -> str:
+    return f"{path}.{key}" if path else key
+
+
+class _Reader:
+    """Walks the node tree, collecting issues; each method returns ``None`` where it found one."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+        self.issues: list[MissionIssue] = []
+
+    # -- reporting -------------------------------------------------------------------------------
+    def fail(self, node: yaml.Node | None, field: str, message: str) -> None:
+        if node is None:
+            self.issues.append(_issue_at(self.source, 1, 1, field, message))
+            return
+        mark = node.start_mark
+        self.issues.append(_issue_at(self.source, mark.line + 1, mark.column + 1, field, message))
+
+    # -- generic shapes --------------------------------------------------------------------------
+    def mapping(
+        self,
+        node: yaml.Node,
+        path: str,
+        allowed: tuple[str, ...],
+        required: tuple[str, ...] = (),
+    ) -> dict[str, yaml.Node] | None:
+        if not isinstance(node, yaml.MappingNode):
+            self.fail(
+                node, path, f"expected a mapping with keys {', '.join(allowed)}, got {_kind(node)}"
+            )
+            return None
+        out: dict[str, yaml.Node] = {}
+        for key_node, value_node in node.value:
+            if not isinstance(key_node, yaml.ScalarNode) or key_node.tag != _STR_TAG:
+                self.fail(key_node, path, f"keys must be plain names, got {_kind(key_node)}")
+                continue
+            key = str(key_node.value)
+            if key in out:
+                self.fail(key_node, _join(path, key), "duplicate key")
+                continue
+            if key not in allowed:
+                hint = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
+                suggestion = f"; did you mean '{hint[0]}'?" if hint else ""
+                self.fail(
+                    key_node,
+                    _join(path, key),
+                    f"unknown key '{key}'{suggestion} (allowed: {', '.join(allowed)})",
+                )
+                continue
+            out[key] = value_node
+        for key in required:
+            if key not in out:
+                self.fail(node, _join(path, key), f"missing required key '{key}'")
+        return out
+
+    def number(
+        self,
+        node: yaml.Node,
+        path: str,
+        *,
+        lo: float | None = None,
+        hi: float | None = None,
+        lo_open: bool = False,
+        what: str = "a number",
+    ) -> float | None:
+        if not isinstance(node, yaml.ScalarNode) or node.tag not in (_INT_TAG, _FLOAT_TAG):
+            self.fail(node, path, f"expected {what}, got {_kind(node)}")
+            return None
+        value = float(_construct(node))
+        if not math.isfinite(value):
+            self.fail(node, path, f"expected a finite number, got {node.value}")
+            return None
+        if lo is not None and (value < lo or (lo_open and value == lo)):
+            bound = f"> {lo:g}" if lo_open else f">= {lo:g}"
+            self.fail(node, path, f"expected a value {bound}, got {value:g}")
+            return None
+        if hi is not None and value > hi:
+            self.fail(node, path, f"expected a value <= {hi:g}, got {value:g}")
+            return None
+        return value
+
+    def boolean(self, node: yaml.Node, path: str) -> bool | None:
+        if not isinstance(node, yaml.ScalarNode) or node.tag != _BOOL_TAG:
+            self.fail(node, path, f"expected true or false, got {_kind(node)}")
+            return None
+        return bool(_construct(node))
+
+    def string(self, node: yaml.Node, path: str) -> str | None:
+        if not isinstance(node, yaml.ScalarNode) or node.tag != _STR_TAG:
+            self.fail(node, path, f"expected a string, got {_kind(node)}")
+            return None
+        return str(node.value)
+
+    def choice(self, node: yaml.Node, path: str, choices: tuple[str, ...]) -> str | None:
+        value = self.string(node, path)
+        if value is None:
+            return None
+        if value not in choices:
+            hint = difflib.get_close_matches(value, choices, n=1, cutoff=0.6)
+            suggestion = f"; did you mean '{hint[0]}'?" if hint else ""
+            self.fail(
+                node, path, f"expected one of {', '.join(choices)}, got '{value}'{suggestion}"
+            )
+            return None
+        return value
+
+    def optional(
+        self,
+        fields: dict[str, yaml.Node],
+        key: str,
+        path: str,
+        read: Callable[[yaml.Node, str], Any],
+        default: Any,
+    ) -> Any:
+        node = fields.get(key)
+        if node is None:
+            return default
+        return read(node, _join(path, key))
+
+    # -- the mission -----------------------------------------------------------------------------
+    def mission(self, root: yaml.Node | None) -> Mission | None:
+        if root is None:
+            self.fail(None, "", "the file is empty; expected a mission mapping with 'waypoints'")
+            return None
+        top = self.mapping(root, "", _TOP_KEYS, required=("waypoints",))
+        if top is None:
+            return None
+        name = self.optional(top, "name", "", self.string, None)
+        frame = self.optional(
+            top, "frame", "", lambda n, p: self.choice(n, p, ("enu", "ned")), "enu"
+        )
+        home = self.home(top["home"]) if "home" in top else None
+        planner = self.planner(top["planner"]) if "planner" in top else PlannerConfig()
+        waypoints = self.waypoints(top["waypoints"]) if "waypoints" in top else None
+        if self.issues or waypoints is None or planner is None or frame is None:
+            return None
+        if "home" in top and home is None:
+            return None
+        if name is None:
+            name = (
+                Path(self.source).stem
+                if self.source and not self.source.startswith("<")
+                else "mission"
+            )
+        frame_value: Frame = "ned" if frame == "ned" else "enu"
+        return Mission(
+            name=name,
+            waypoints=waypoints,
+            frame=frame_value,
+            home=home,
+            planner=planner,
+            source=self.source,
+        )
+
+    def home(self, node: yaml.Node) -> Home | None:
+        fields = self.mapping(node, "home", _HOME_KEYS, required=_HOME_KEYS)
+        if fields is None:
+            return None
+        lat = self.optional(
+            fields, "lat", "home", lambda n, p: self.number(n, p, lo=-90, hi=90), None
+        )
+        lon = self.optional(
+            fields, "lon", "home", lambda n, p: self.number(n, p, lo=-180, hi=180), None
+        )
+        alt = self.optional(
+            fields, "alt", "home", lambda n, p: self.number(n, p, lo=-500, hi=9000), None
+        )
+        if lat is None or lon is None or alt is None:
+            return None
+        return Home(lat_deg=lat, lon_deg=lon, alt_m=alt)
+
+    def planner(self, node: yaml.Node) -> PlannerConfig | None:
+        fields = self.mapping(node, "planner", _PLANNER_KEYS)
+        if fields is None:
+            return None
+        defaults = PlannerConfig()
+
+        def method(n: yaml.Node, p: str) -> str | None:
+            return self.choice(n, p, METHODS)
+
+        values = {
+            "method": self.optional(fields, "method", "planner", method, defaults.method),
+            "yaw_method": self.optional(
+                fields, "yaw_method", "planner", method, defaults.yaw_method
+            ),
+            "speed": self.optional(
+                fields,
+                "speed",
+                "planner",
+                lambda n, p: self.number(n, p, lo=0, lo_open=True, hi=MAX_SPEED_MPS),
+                defaults.speed_mps,
+            ),
+            "min_segment_time": self.optional(
+                fields,
+                "min_segment_time",
+                "planner",
+                lambda n, p: self.number(n, p, lo=0.01, hi=3600),
+                defaults.min_segment_time_s,
+            ),
+            "limits": self.limits(fields["limits"]) if "limits" in fields else defaults.limits,
+        }
+        if any(v is None for v in values.values()):
+            return None
+        chosen_method: Method = values["method"]
+        chosen_yaw: Method = values["yaw_method"]
+        if chosen_yaw == "global_poly":
+            self.fail(
+                fields["yaw_method"],
+                "planner.yaw_method",
+                "global_poly is a demonstration of Runge's phenomenon, not a yaw method; "
+                f"expected one of {', '.join(m for m in METHODS if m != 'global_poly')}",
+            )
+            return None
+        return PlannerConfig(
+            method=chosen_method,
+            yaw_method=chosen_yaw,
+            speed_mps=values["speed"],
+            limits=values["limits"],
+            min_segment_time_s=values["min_segment_time"],
+        )
+
+    def limits(self, node: yaml.Node) -> Limits | None:
+        fields = self.mapping(node, "planner.limits", _LIMIT_KEYS)
+        if fields is None:
+            return None
+        path = "planner.limits"
+        velocity = self.optional(
+            fields,
+            "velocity",
+            path,
+            lambda n, p: self.number(n, p, lo=0, lo_open=True, hi=MAX_SPEED_MPS),
+            None,
+        )
+        accel = self.optional(
+            fields,
+            "acceleration",
+            path,
+            lambda n, p: self.number(n, p, lo=0, lo_open=True, hi=MAX_ACCEL_MPS2),
+            None,
+        )
+        yaw_rate = self.optional(
+            fields,
+            "yaw_rate",
+            path,
+            lambda n, p: self.number(n, p, lo=0, lo_open=True, hi=3600, what="a rate in deg/s"),
+            None,
+        )
+        bad = [
+            k
+            for k, v in (("velocity", velocity), ("acceleration", accel), ("yaw_rate", yaw_rate))
+            if k in fields and v is None
+        ]
+        if bad:
+            return None
+        return Limits(
+            velocity_mps=velocity,
+            acceleration_mps2=accel,
+            yaw_rate_radps=math.radians(yaw_rate) if yaw_rate is not None else None,
+        )
+
+    def waypoints(self, node: yaml.Node) -> tuple[Waypoint, ...] | None:
+        if not isinstance(node, yaml.SequenceNode):
+            self.fail(node, "waypoints", f"expected a list of waypoints, got {_kind(node)}")
+            return None
+        items = node.value
+        if len(items) < 2:
+            self.fail(node, "waypoints", f"expected at least 2 waypoints, got {len(items)}")
+            return None
+        if len(items) > MAX_WAYPOINTS:
+            self.fail(
+                node, "waypoints", f"expected at most {MAX_WAYPOINTS} waypoints, got {len(items)}"
+            )
+            return None
+        out: list[Waypoint] = []
+        nodes: list[yaml.Node] = []
+        ok = True
+        yaw_deg_prev = 0.0
+        for i, item in enumerate(items):
+            path = f"waypoints[{i}]"
+            fields = self.mapping(item, path, _WAYPOINT_KEYS, required=("x", "y", "z"))
+            if fields is None:
+                ok = False
+                continue
+
+            def coord(n: yaml.Node, p: str) -> float | None:
+                return self.number(
+                    n, p, lo=-MAX_COORD_M, hi=MAX_COORD_M, what="a coordinate in metres"
+                )
+
+            x = self.optional(fields, "x", path, coord, None)
+            y = self.optional(fields, "y", path, coord, None)
+            z = self.optional(fields, "z", path, coord, None)
+            yaw_deg = self.optional(
+                fields,
+                "yaw_deg",
+                path,
+                lambda n, p: self.number(
+                    n, p, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG, what="an angle in degrees"
+                ),
+                yaw_deg_prev,
+            )
+            t = self.optional(
+                fields,
+                "t",
+                path,
+                lambda n, p: self.number(n, p, lo=0, hi=MAX_TIME_S, what="a time in s"),
+                None,
+            )
+            stop = self.optional(fields, "stop", path, self.boolean, False)
+            if x is None or y is None or z is None or yaw_deg is None or stop is None:
+                ok = False
+                continue
+            if "t" in fields and t is None:
+                ok = False
+                continue
+            yaw_deg_prev = yaw_deg
+            out.append(
+                Waypoint(
+                    x_m=x,
+                    y_m=y,
+                    z_m=z,
+                    yaw_rad=math.radians(yaw_deg),
+                    t_s=t,
+                    stop=stop,
+                    line=item.start_mark.line + 1,
+                )
+            )
+            nodes.append(item)
+        if not ok:
+            return None
+        if not self.timing(out, nodes):
+            return None
+        return tuple(out)
+
+    def timing(self, wps: list[Waypoint], nodes: list[yaml.Node]) -> bool:
+        """Either every waypoint has ``t`` (0 first, strictly increasing) or none does."""
+        timed = [w.t_s is not None for w in wps]
+        if any(timed) and not all(timed):
+            first_missing = timed.index(False)
+            first_timed = timed.index(True)
+            culprit = first_missing if timed[0] else first_timed
+            self.fail(
+                nodes[culprit],
+                f"waypoints[{culprit}].t",
+                "either every waypoint has 't' or none does "
+                f"(waypoints[{first_timed}] has one, waypoints[{first_missing}] has none)",
+            )
+            return False
+        if all(timed):
+            t0 = wps[0].t_s
+            if t0 != 0.0:
+                self.fail(
+                    nodes[0], "waypoints[0].t", f"expected the first waypoint at t: 0, got {t0:g}"
+                )
+                return False
+            for i in range(1, len(wps)):
+                prev, cur = wps[i - 1].t_s, wps[i].t_s
+                assert prev is not None and cur is not None
+                if cur <= prev:
+                    self.fail(
+                        _field_node(nodes[i], "t"),
+                        f"waypoints[{i}].t",
+                        f"times must increase strictly: expected > {prev:g} "
+                        f"(waypoints[{i - 1}].t), got {cur:g}",
+                    )
+                    return False
+            return True
+        for i in range(1, len(wps)):
+            a, b = wps[i - 1], wps[i]
+            if a.pos_m == b.pos_m and a.yaw_rad == b.yaw_rad:
+                self.fail(
+                    nodes[i],
+                    f"waypoints[{i}]",
+                    f"same position and yaw as waypoints[{i - 1}] and no times given, so the segment "
+                    "between them has no length and no duration; remove one or give times ('t')",
+                )
+                return False
+        return True
+
+
+def _field_node(mapping: yaml.Node, key: str) -> yaml.Node:
+    if isinstance(mapping, yaml.MappingNode):
+        for k, v in mapping.value:
+            if isinstance(k, yaml.ScalarNode) and k.value == key:
+                return v
+    return mapping
+
+
+def _construct(node: yaml.ScalarNode) -> Any:
+    """The Python value of a resolved scalar (int, float, bool, null or str)."""
+    return yaml.SafeLoader("").construct_object(node)
+
+
+def _kind(node: yaml.Node | None) -> str:
+    if node is None:
+        return "nothing"
+    if isinstance(node, yaml.MappingNode):
+        return "a mapping"
+    if isinstance(node, yaml.SequenceNode):
+        return "a list"
+    names = {
+        _INT_TAG: "an integer",
+        _FLOAT_TAG: "a number",
+        _BOOL_TAG: "a boolean",
+        _NULL_TAG: "nothing (null)",
+        _STR_TAG: "a string",
+    }
+    what = names.get(node.tag, f"a value tagged {node.tag}")
+    if node.tag in (_STR_TAG, _INT_TAG, _FLOAT_TAG, _BOOL_TAG):
+        return f"{what} '{node.value}'"
+    return what

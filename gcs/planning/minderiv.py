@@ -1,0 +1,191 @@
+"""Exact minimum-derivative splines (minimum acceleration, jerk, snap) in time linear in the segments.
+
+Problem (paper, section 4.2, eq. 49): for each axis, minimise ``∫ (p^(r))^2 dt`` over piecewise
+polynomials through every waypoint at its time, at rest at both ends (eq. 45: derivatives 1..r-1 zero), with
+derivatives 1..r-1 also zero at ``stop`` waypoints.
+
+Method. The optimum is a spline of degree 2r-1 (Euler–Lagrange: ``p^(2r) = 0`` on each segment). A segment of
+degree 2r-1 is fixed by its position and derivatives 1..r-1 at both ends (Hermite data), so the unknowns are
+the derivatives 1..r-1 at the interior knots. With ``e_i`` the Hermite data of segment ``i`` in its normalised
+time ``s``, its cost is ``T_i^(1-2r) e_i^T H e_i`` with one constant matrix ``H`` (exact rationals). Summing over
+segments gives a symmetric positive-definite block-tridiagonal system in the knot derivatives — the cubic
+spline's tridiagonal slope system, generalised. It is assembled vectorised straight into LAPACK band storage,
+symmetrically (Jacobi) scaled so segment times from milliseconds to minutes mix safely, and solved by a banded
+Cholesky factorisation: O(n r^3) work and O(n r^2) memory, one factorisation for all axes that share times.
+
+The stationarity conditions of this system are continuity of derivatives r..2r-2 at interior knots, so the
+result is C^(2r-2) — a superset of the paper's eq. 46 constraints, hence also the optimum of the paper's
+formulation. ``tests/unit/test_minderiv.py`` checks it against an independent solve of the paper's square
+coefficient system in 50-digit arithmetic and against OSQP.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+from functools import cache
+from math import factorial
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+
+from gcs.errors import PlanningError
+from gcs.planning.polynomial import FloatArray
+
+ORDER_NAMES = {2: "acceleration", 3: "jerk", 4: "snap"}
+
+
+def _hermite_matrix(r: int) -> list[list[Fraction]]:
+    """Rows map monomial coefficients of degree 2r-1 to q^(k)(0), k<r, then q^(k)(1), k<r."""
+    n = 2 * r
+    a = [[Fraction(0)] * n for _ in range(n)]
+    for k in range(r):
+        a[k][k] = Fraction(factorial(k))
+        for j in range(k, n):
+            a[r + k][j] = Fraction(factorial(j), factorial(j - k))
+    return a
+
+
+def _inverse(m: list[list[Fraction]]) -> list[list[Fraction]]:
+    """Exact Gauss–Jordan inverse of a small rational matrix."""
+    n = len(m)
+    aug = [row[:] + [Fraction(int(i == j)) for j in range(n)] for i, row in enumerate(m)]
+    for col in range(n):
+        pivot = next(r for r in range(col, n) if aug[r][col] != 0)
+        aug[col], aug[pivot] = aug[pivot], aug[col]
+        p = aug[col][col]
+        aug[col] = [v / p for v in aug[col]]
+        for r in range(n):
+            if r != col and aug[r][col] != 0:
+                f = aug[r][col]
+                aug[r] = [vr - f * vc for vr, vc in zip(aug[r], aug[col], strict=True)]
+    return [row[n:] for row in aug]
+
+
+@cache
+def hermite_constants(r: int) -> tuple[FloatArray, FloatArray]:
+    """(A_inv, H) for order ``r``: coefficients from Hermite data, and the cost matrix in Hermite data.
+
+    A_inv : (2r, 2r), ``c = A_inv @ e``. H : (2r, 2r), ``∫_0^1 (q^(r))^2 ds = e^T H e``. Both computed in
+    exact rational arithmetic and rounded once.
+    """
+    n = 2 * r
+    a_inv = _inverse(_hermite_matrix(r))
+    w = [Fraction(factorial(j), factorial(j - r)) if j >= r else Fraction(0) for j in range(n)]
+    q = [
+        [w[j] * w[l] / (j + l - 2 * r + 1) if j >= r and l >= r else Fraction(0) for l in range(n)]
+        for j in range(n)
+    ]
+    # H = A_inv^T Q A_inv
+    qa = [[sum(q[i][k] * a_inv[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
+    h = [[sum(a_inv[k][i] * qa[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
+    a_inv_f = np.array([[float(v) for v in row] for row in a_inv])
+    h_f = np.array([[float(v) for v in row] for row in h])
+    a_inv_f.setflags(write=False)
+    h_f.setflags(write=False)
+    return a_inv_f, h_f
+
+
+def min_derivative_coefficients(
+    durations: FloatArray,
+    values: FloatArray,
+    order: int,
+    stops: NDArray[np.bool_] | None = None,
+) -> FloatArray:
+    """Coefficients of the exact minimum-``order`` spline through ``values``.
+
+    durations : (n,) s, segment times, all > 0.
+    values : (n+1, D) waypoint values of D axes that share the times (m or rad).
+    order : r — 2 minimum acceleration (cubic), 3 jerk (quintic), 4 snap (septic).
+    stops : (n+1,) bool, knots where derivatives 1..r-1 are zero; the two ends always are.
+
+    Returns (D, n, 2r) monomial coefficients per axis and segment in normalised time.
+    """
+    if order < 1:
+        raise ValueError("order must be >= 1")
+    durations = np.asarray(durations, dtype=float)
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 1:
+        values = values[:, None]
+    n = durations.size
+    if values.shape[0] != n + 1:
+        raise ValueError(f"{values.shape[0]} values for {n} segments")
+    if n < 1 or not np.all(np.isfinite(durations)) or np.any(durations <= 0):
+        raise PlanningError("every segment needs a positive, finite duration")
+    r = order
+    a_inv, h = hermite_constants(r)
+    dims = values.shape[1]
+
+    fixed = np.zeros((n + 1, r), dtype=bool)
+    fixed[:, 0] = True
+    fixed[0, :] = fixed[-1, :] = True
+    if stops is not None:
+        fixed[np.asarray(stops, dtype=bool), :] = True
+    knot = np.zeros((n + 1, r, dims))
+    knot[:, 0, :] = values
+
+    if r > 1 and not fixed.all():
+        knot = _solve_free_derivatives(durations, knot, fixed, h)
+
+    # Hermite data in normalised time: T^k * p^(k) at both ends of every segment.
+    tk = durations[:, None] ** np.arange(r)[None, :]  # (n, r)
+    e = np.concatenate(
+        [knot[:-1] * tk[:, :, None], knot[1:] * tk[:, :, None]], axis=1
+    )  # (n, 2r, D)
+    coeffs = np.einsum("ab,nbd->dna", a_inv, e)
+    return np.ascontiguousarray(coeffs)
+
+
+def _solve_free_derivatives(
+    durations: FloatArray, knot: FloatArray, fixed: NDArray[np.bool_], h: FloatArray
+) -> FloatArray:
+    """Fill the free knot derivatives of ``knot`` (n+1, r, D) by the banded SPD solve (see module doc)."""
+    n = durations.size
+    r = knot.shape[1]
+    m = 2 * r
+    size = (n + 1) * r
+    # Local Hessian of segment i in physical knot variables (p, p', ..., p^(r-1) at both ends):
+    # G_i[a, b] = T^(1-2r) T^(k_a) T^(k_b) H[a, b], k_a = a mod r.
+    k = np.tile(np.arange(r), 2)
+    log_t = np.log(durations)
+    g = h[None, :, :] * np.exp(
+        log_t[:, None, None] * (1 - 2 * r + k[None, :, None] + k[None, None, :])
+    )
+
+    # Contribution of the fixed values: rhs = -G x_fixed, summed over the two knots of each segment.
+    x_fixed = np.where(fixed[:, :, None], knot, 0.0).reshape(n + 1, r, -1)
+    local = np.concatenate([x_fixed[:-1], x_fixed[1:]], axis=1)  # (n, 2r, D)
+    y = np.einsum("nab,nbd->nad", g, local)
+    rhs = np.zeros_like(x_fixed)
+    rhs[:-1] -= y[:, :r]
+    rhs[1:] -= y[:, r:]
+    rhs = rhs.reshape(size, -1)
+
+    # Lower band storage: ab[u, c] = K[c + u, c]; segment i occupies rows/cols i*r .. i*r + 2r - 1.
+    ab = np.zeros((m, size))
+    for a in range(m):
+        for b in range(a + 1):
+            ab[a - b, b : b + r * n : r] += g[:, a, b]
+    free = ~fixed.reshape(-1)
+    cols = np.arange(size)
+    for u in range(m):
+        rows = cols + u
+        valid = rows < size
+        keep = np.zeros(size, dtype=bool)
+        keep[valid] = free[cols[valid]] & free[rows[valid]]
+        ab[u, ~keep] = 0.0
+    ab[0, ~free] = 1.0
+    rhs[~free] = 0.0
+
+    diag = ab[0]
+    if not np.all(np.isfinite(ab)) or np.any(diag <= 0):
+        raise PlanningError("segment times out of range for an accurate solve")
+    s = 1.0 / np.sqrt(diag)
+    for u in range(m):
+        ab[u, : size - u] *= s[: size - u] * s[u:]
+    try:
+        z = scipy.linalg.solveh_banded(ab, rhs * s[:, None], lower=True, check_finite=False)
+    except np.linalg.LinAlgError as exc:
+        raise PlanningError(f"minimum-derivative system is singular: {exc}") from None
+    sol = (z * s[:, None]).reshape(n + 1, r, -1)
+    return np.where(fixed[:, :, None], knot, sol)

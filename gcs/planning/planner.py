@@ -1,0 +1,142 @@
+"""Mission → Trajectory: pick the method, allocate times, plan position and yaw."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcs.errors import PlanningError
+from gcs.mission import Mission
+from gcs.planning import interpolation
+from gcs.planning.minderiv import min_derivative_coefficients
+from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
+from gcs.planning.timing import allocate_times, unwrap_shortest
+from gcs.planning.trajectory import Trajectory
+
+# The derivative each method minimises (or, for the interpolation family, the one its order controls);
+# it is also the derivative whose squared integral is reported as the cost.
+COST_ORDER = {
+    "linear": 1,
+    "lspb": 2,
+    "cubic": 2,
+    "quintic": 3,
+    "septic": 4,
+    "global_poly": 4,
+    "min_accel": 2,
+    "min_jerk": 3,
+    "min_snap": 4,
+}
+_REST_ORDER = {"cubic": 2, "quintic": 3, "septic": 4}
+_OPTIMAL_ORDER = {"min_accel": 2, "min_jerk": 3, "min_snap": 4}
+
+
+@dataclass(frozen=True)
+class Waypoints:
+    """Waypoint arrays ready to plan. times (n+1,) s; pos (n+1, 3) m; yaw (n+1,) rad, unwrapped; stops."""
+
+    times: FloatArray
+    pos: FloatArray
+    yaw: FloatArray
+    stops: np.ndarray
+
+
+def mission_waypoints(mission: Mission) -> Waypoints:
+    """Waypoint arrays of ``mission``, with times allocated when the mission gives none."""
+    wps = mission.waypoints
+    pos = np.array([w.pos_m for w in wps], dtype=float)
+    yaw = unwrap_shortest(np.array([w.yaw_rad for w in wps], dtype=float))
+    stops = np.array([w.stop for w in wps], dtype=bool)
+    if mission.timed:
+        times = np.array([w.t_s for w in wps], dtype=float)
+    else:
+        cfg = mission.planner
+        durations = allocate_times(
+            pos,
+            yaw,
+            speed_mps=cfg.speed_mps,
+            velocity_limit_mps=cfg.limits.velocity_mps,
+            accel_limit_mps2=cfg.limits.acceleration_mps2,
+            yaw_rate_limit_radps=cfg.limits.yaw_rate_radps,
+            min_segment_time_s=cfg.min_segment_time_s,
+        )
+        times = np.concatenate([[0.0], np.cumsum(durations)])
+    return Waypoints(times=times, pos=pos, yaw=yaw, stops=stops)
+
+
+def plan_axes(
+    method: str,
+    times: FloatArray,
+    values: FloatArray,
+    stops: np.ndarray,
+    accel_limit_mps2: float | None = None,
+) -> list[PiecewisePolynomial]:
+    """Plan the columns of ``values`` (n+1, D) through ``times`` with ``method``; one polynomial per column."""
+    if method in _OPTIMAL_ORDER:
+        coeffs = min_derivative_coefficients(np.diff(times), values, _OPTIMAL_ORDER[method], stops)
+        return [PiecewisePolynomial(times, coeffs[d]) for d in range(coeffs.shape[0])]
+    if method in _REST_ORDER:
+        return interpolation.rest_to_rest(times, values, _REST_ORDER[method])
+    if method == "linear":
+        return interpolation.linear(times, values)
+    if method == "lspb":
+        return interpolation.lspb(times, values, accel_limit_mps2)
+    if method == "global_poly":
+        return interpolation.global_polynomial(times, values)
+    raise PlanningError(f"unknown planning method '{method}'")
+
+
+def plan_waypoints(
+    wp: Waypoints,
+    *,
+    method: str,
+    yaw_method: str,
+    frame: str = "enu",
+    accel_limit_mps2: float | None = None,
+    metadata: dict[str, object] | None = None,
+) -> Trajectory:
+    """Plan position with ``method`` and yaw with ``yaw_method`` through the waypoint arrays ``wp``."""
+    if wp.times.size < 2:
+        raise PlanningError("a trajectory needs at least two waypoints")
+    if not np.all(np.isfinite(wp.times)) or np.any(np.diff(wp.times) <= 0):
+        raise PlanningError("waypoint times must be finite and strictly increasing")
+    x, y, z = plan_axes(method, wp.times, wp.pos, wp.stops, accel_limit_mps2)
+    (yaw,) = plan_axes(yaw_method, wp.times, wp.yaw[:, None], wp.stops)
+    traj = Trajectory(
+        x=x,
+        y=y,
+        z=z,
+        yaw=yaw,
+        waypoint_times=wp.times,
+        frame=frame,
+        method=method,
+        yaw_method=yaw_method,
+        metadata=dict(metadata or {}),
+    )
+    return traj
+
+
+def plan_mission(mission: Mission, *, method: str | None = None) -> Trajectory:
+    """Plan ``mission`` (optionally overriding its position method)."""
+    wp = mission_waypoints(mission)
+    chosen = method or mission.planner.method
+    return plan_waypoints(
+        wp,
+        method=chosen,
+        yaw_method=mission.planner.yaw_method,
+        frame=mission.frame,
+        accel_limit_mps2=mission.planner.limits.acceleration_mps2,
+        metadata={"mission": mission.name, "source": mission.source},
+    )
+
+
+def trajectory_cost(traj: Trajectory) -> dict[str, float]:
+    """Integral of the squared minimised derivative per axis (x, y, z in its method's order, yaw in its own)."""
+    k_pos = COST_ORDER.get(traj.method, 4)
+    k_yaw = COST_ORDER.get(traj.yaw_method, 2)
+    return {
+        "x": traj.x.integral_of_squared(k_pos),
+        "y": traj.y.integral_of_squared(k_pos),
+        "z": traj.z.integral_of_squared(k_pos),
+        "yaw": traj.yaw.integral_of_squared(k_yaw),
+    }
