@@ -72,9 +72,7 @@ def parse_mission(text: str, *, source: str = "<string>") -> Mission:
         line = mark.line + 1 if mark else 0
         col = mark.column + 1 if mark else 0
         what = exc.problem or exc.context or "invalid YAML"
-        raise MissionError(
-            [_issue_at(source, line, col, "", f"YAML syntax error: {what}")]
-        ) from None
+        raise MissionError([_issue_at(source, line, col, "", f"YAML syntax error: {what}")]) from None
     except yaml.YAMLError as exc:
         raise MissionError([_issue_at(source, 0, 0, "", f"YAML error: {exc}")]) from None
     reader = _Reader(source)
@@ -116,9 +114,7 @@ class _Reader:
         required: tuple[str, ...] = (),
     ) -> dict[str, yaml.Node] | None:
         if not isinstance(node, yaml.MappingNode):
-            self.fail(
-                node, path, f"expected a mapping with keys {', '.join(allowed)}, got {_kind(node)}"
-            )
+            self.fail(node, path, f"expected a mapping with keys {', '.join(allowed)}, got {_kind(node)}")
             return None
         out: dict[str, yaml.Node] = {}
         for key_node, value_node in node.value:
@@ -189,9 +185,7 @@ class _Reader:
         if value not in choices:
             hint = difflib.get_close_matches(value, choices, n=1, cutoff=0.6)
             suggestion = f"; did you mean '{hint[0]}'?" if hint else ""
-            self.fail(
-                node, path, f"expected one of {', '.join(choices)}, got '{value}'{suggestion}"
-            )
+            self.fail(node, path, f"expected one of {', '.join(choices)}, got '{value}'{suggestion}")
             return None
         return value
 
@@ -217,9 +211,7 @@ class _Reader:
         if top is None:
             return None
         name = self.optional(top, "name", "", self.string, None)
-        frame = self.optional(
-            top, "frame", "", lambda n, p: self.choice(n, p, ("enu", "ned")), "enu"
-        )
+        frame = self.optional(top, "frame", "", lambda n, p: self.choice(n, p, ("enu", "ned")), "enu")
         home = self.home(top["home"]) if "home" in top else None
         planner = self.planner(top["planner"]) if "planner" in top else PlannerConfig()
         waypoints = self.waypoints(top["waypoints"]) if "waypoints" in top else None
@@ -228,11 +220,7 @@ class _Reader:
         if "home" in top and home is None:
             return None
         if name is None:
-            name = (
-                Path(self.source).stem
-                if self.source and not self.source.startswith("<")
-                else "mission"
-            )
+            name = Path(self.source).stem if self.source and not self.source.startswith("<") else "mission"
         frame_value: Frame = "ned" if frame == "ned" else "enu"
         return Mission(
             name=name,
@@ -247,15 +235,9 @@ class _Reader:
         fields = self.mapping(node, "home", _HOME_KEYS, required=_HOME_KEYS)
         if fields is None:
             return None
-        lat = self.optional(
-            fields, "lat", "home", lambda n, p: self.number(n, p, lo=-90, hi=90), None
-        )
-        lon = self.optional(
-            fields, "lon", "home", lambda n, p: self.number(n, p, lo=-180, hi=180), None
-        )
-        alt = self.optional(
-            fields, "alt", "home", lambda n, p: self.number(n, p, lo=-500, hi=9000), None
-        )
+        lat = self.optional(fields, "lat", "home", lambda n, p: self.number(n, p, lo=-90, hi=90), None)
+        lon = self.optional(fields, "lon", "home", lambda n, p: self.number(n, p, lo=-180, hi=180), None)
+        alt = self.optional(fields, "alt", "home", lambda n, p: self.number(n, p, lo=-500, hi=9000), None)
         if lat is None or lon is None or alt is None:
             return None
         return Home(lat_deg=lat, lon_deg=lon, alt_m=alt)
@@ -271,9 +253,7 @@ class _Reader:
 
         values = {
             "method": self.optional(fields, "method", "planner", method, defaults.method),
-            "yaw_method": self.optional(
-                fields, "yaw_method", "planner", method, defaults.yaw_method
-            ),
+            "yaw_method": self.optional(fields, "yaw_method", "planner", method, defaults.yaw_method),
             "speed": self.optional(
                 fields,
                 "speed",
@@ -358,9 +338,7 @@ class _Reader:
             self.fail(node, "waypoints", f"expected at least 2 waypoints, got {len(items)}")
             return None
         if len(items) > MAX_WAYPOINTS:
-            self.fail(
-                node, "waypoints", f"expected at most {MAX_WAYPOINTS} waypoints, got {len(items)}"
-            )
+            self.fail(node, "waypoints", f"expected at most {MAX_WAYPOINTS} waypoints, got {len(items)}")
             return None
         out: list[Waypoint] = []
         nodes: list[yaml.Node] = []
@@ -374,9 +352,7 @@ class _Reader:
                 continue
 
             def coord(n: yaml.Node, p: str) -> float | None:
-                return self.number(
-                    n, p, lo=-MAX_COORD_M, hi=MAX_COORD_M, what="a coordinate in metres"
-                )
+                return self.number(n, p, lo=-MAX_COORD_M, hi=MAX_COORD_M, what="a coordinate in metres")
 
             x = self.optional(fields, "x", path, coord, None)
             y = self.optional(fields, "y", path, coord, None)
@@ -385,9 +361,7 @@ class _Reader:
                 fields,
                 "yaw_deg",
                 path,
-                lambda n, p: self.number(
-                    n, p, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG, what="an angle in degrees"
-                ),
+                lambda n, p: self.number(n, p, lo=-MAX_YAW_DEG, hi=MAX_YAW_DEG, what="an angle in degrees"),
                 yaw_deg_prev,
             )
             t = self.optional(
@@ -440,13 +414,12 @@ class _Reader:
         if all(timed):
             t0 = wps[0].t_s
             if t0 != 0.0:
-                self.fail(
-                    nodes[0], "waypoints[0].t", f"expected the first waypoint at t: 0, got {t0:g}"
-                )
+                self.fail(nodes[0], "waypoints[0].t", f"expected the first waypoint at t: 0, got {t0:g}")
                 return False
             for i in range(1, len(wps)):
                 prev, cur = wps[i - 1].t_s, wps[i].t_s
-                assert prev is not None and cur is not None
+                assert prev is not None
+                assert cur is not None
                 if cur <= prev:
                     self.fail(
                         _field_node(nodes[i], "t"),

@@ -4,14 +4,15 @@ Problem (paper, section 4.2, eq. 49): for each axis, minimise ``∫ (p^(r))^2 dt
 polynomials through every waypoint at its time, at rest at both ends (eq. 45: derivatives 1..r-1 zero), with
 derivatives 1..r-1 also zero at ``stop`` waypoints.
 
-Method. The optimum is a spline of degree 2r-1 (Euler–Lagrange: ``p^(2r) = 0`` on each segment). A segment of
-degree 2r-1 is fixed by its position and derivatives 1..r-1 at both ends (Hermite data), so the unknowns are
-the derivatives 1..r-1 at the interior knots. With ``e_i`` the Hermite data of segment ``i`` in its normalised
-time ``s``, its cost is ``T_i^(1-2r) e_i^T H e_i`` with one constant matrix ``H`` (exact rationals). Summing over
-segments gives a symmetric positive-definite block-tridiagonal system in the knot derivatives — the cubic
-spline's tridiagonal slope system, generalised. It is assembled vectorised straight into LAPACK band storage,
-symmetrically (Jacobi) scaled so segment times from milliseconds to minutes mix safely, and solved by a banded
-Cholesky factorisation: O(n r^3) work and O(n r^2) memory, one factorisation for all axes that share times.
+Method. The optimum is a spline of degree 2r-1 (Euler–Lagrange: ``p^(2r) = 0`` on each segment). A
+segment of degree 2r-1 is fixed by its position and derivatives 1..r-1 at both ends (Hermite data), so
+the unknowns are the derivatives 1..r-1 at the interior knots. With ``e_i`` the Hermite data of segment
+``i`` in its normalised time ``s``, its cost is ``T_i^(1-2r) e_i^T H e_i`` with one constant matrix ``H``
+(exact rationals). Summing over segments gives a symmetric positive-definite block-tridiagonal system in
+the knot derivatives — the cubic spline's tridiagonal slope system, generalised. It is assembled
+vectorised straight into LAPACK band storage, symmetrically (Jacobi) scaled so segment times from
+milliseconds to minutes mix safely, and solved by a banded Cholesky factorisation: O(n r^3) work and O(n
+r^2) memory, one factorisation for all axes that share times.
 
 The stationarity conditions of this system are continuity of derivatives r..2r-2 at interior knots, so the
 result is C^(2r-2) — a superset of the paper's eq. 46 constraints, hence also the optimum of the paper's
@@ -73,7 +74,7 @@ def hermite_constants(r: int) -> tuple[FloatArray, FloatArray]:
     a_inv = _inverse(_hermite_matrix(r))
     w = [Fraction(factorial(j), factorial(j - r)) if j >= r else Fraction(0) for j in range(n)]
     q = [
-        [w[j] * w[l] / (j + l - 2 * r + 1) if j >= r and l >= r else Fraction(0) for l in range(n)]
+        [w[j] * w[c] / (j + c - 2 * r + 1) if j >= r and c >= r else Fraction(0) for c in range(n)]
         for j in range(n)
     ]
     # H = A_inv^T Q A_inv
@@ -129,9 +130,7 @@ def min_derivative_coefficients(
 
     # Hermite data in normalised time: T^k * p^(k) at both ends of every segment.
     tk = durations[:, None] ** np.arange(r)[None, :]  # (n, r)
-    e = np.concatenate(
-        [knot[:-1] * tk[:, :, None], knot[1:] * tk[:, :, None]], axis=1
-    )  # (n, 2r, D)
+    e = np.concatenate([knot[:-1] * tk[:, :, None], knot[1:] * tk[:, :, None]], axis=1)  # (n, 2r, D)
     coeffs = np.einsum("ab,nbd->dna", a_inv, e)
     return np.ascontiguousarray(coeffs)
 
@@ -148,18 +147,16 @@ def _solve_free_derivatives(
     # G_i[a, b] = T^(1-2r) T^(k_a) T^(k_b) H[a, b], k_a = a mod r.
     k = np.tile(np.arange(r), 2)
     log_t = np.log(durations)
-    g = h[None, :, :] * np.exp(
-        log_t[:, None, None] * (1 - 2 * r + k[None, :, None] + k[None, None, :])
-    )
+    g = h[None, :, :] * np.exp(log_t[:, None, None] * (1 - 2 * r + k[None, :, None] + k[None, None, :]))
 
     # Contribution of the fixed values: rhs = -G x_fixed, summed over the two knots of each segment.
     x_fixed = np.where(fixed[:, :, None], knot, 0.0).reshape(n + 1, r, -1)
     local = np.concatenate([x_fixed[:-1], x_fixed[1:]], axis=1)  # (n, 2r, D)
     y = np.einsum("nab,nbd->nad", g, local)
-    rhs = np.zeros_like(x_fixed)
-    rhs[:-1] -= y[:, :r]
-    rhs[1:] -= y[:, r:]
-    rhs = rhs.reshape(size, -1)
+    rhs3 = np.zeros_like(x_fixed)
+    rhs3[:-1] -= y[:, :r]
+    rhs3[1:] -= y[:, r:]
+    rhs = rhs3.reshape(size, -1)
 
     # Lower band storage: ab[u, c] = K[c + u, c]; segment i occupies rows/cols i*r .. i*r + 2r - 1.
     ab = np.zeros((m, size))

@@ -71,7 +71,7 @@ def plan_axes(
     stops: np.ndarray,
     accel_limit_mps2: float | None = None,
 ) -> list[PiecewisePolynomial]:
-    """Plan the columns of ``values`` (n+1, D) through ``times`` with ``method``; one polynomial per column."""
+    """Plan each column of ``values`` (n+1, D) through ``times`` with ``method``."""
     if method in _OPTIMAL_ORDER:
         coeffs = min_derivative_coefficients(np.diff(times), values, _OPTIMAL_ORDER[method], stops)
         return [PiecewisePolynomial(times, coeffs[d]) for d in range(coeffs.shape[0])]
@@ -131,7 +131,7 @@ def plan_mission(mission: Mission, *, method: str | None = None) -> Trajectory:
 
 
 def trajectory_cost(traj: Trajectory) -> dict[str, float]:
-    """Integral of the squared minimised derivative per axis (x, y, z in its method's order, yaw in its own)."""
+    """Integral of the squared minimised derivative per axis (yaw in its own method's order)."""
     k_pos = COST_ORDER.get(traj.method, 4)
     k_yaw = COST_ORDER.get(traj.yaw_method, 2)
     return {

@@ -2,9 +2,9 @@
 
 Each segment gets the time of a rest-to-rest trapezoidal velocity profile along its straight line, at the
 cruise speed ``min(speed, velocity limit)`` and the acceleration limit: ``T = D / v + v / a`` when the segment
-is long enough to reach cruise (``D >= v^2 / a``), otherwise the triangular ``T = 2 sqrt(D / a)``. The same rule
-with the yaw-rate limit (and its default) gives the time to turn; a segment takes the longer of the two, and
-never less than the floor ``min_segment_time``.
+is long enough to reach cruise (``D >= v^2 / a``), otherwise the triangular ``T = 2 sqrt(D / a)``.
+The same rule with the yaw-rate limit (and its default) gives the time to turn; a segment takes the
+longer of the two, and never less than the floor ``min_segment_time``.
 """
 
 from __future__ import annotations

@@ -47,8 +47,7 @@ class Trajectory:
             axis: PiecewisePolynomial = getattr(self, name)
             if axis.breaks[0] != wt[0] or axis.breaks[-1] != wt[-1]:
                 raise ValueError(
-                    f"axis {name} spans [{axis.breaks[0]}, {axis.breaks[-1]}], "
-                    f"waypoints [{wt[0]}, {wt[-1]}]"
+                    f"axis {name} spans [{axis.breaks[0]}, {axis.breaks[-1]}], waypoints [{wt[0]}, {wt[-1]}]"
                 )
 
     # -- time ----------------------------------------------------------------------------------
@@ -80,9 +79,7 @@ class Trajectory:
 
     def position(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
         """(..., 3) m / s^k: the ``derivative``-th derivative of position at times ``t``."""
-        return np.stack(
-            [self.x(t, derivative), self.y(t, derivative), self.z(t, derivative)], axis=-1
-        )
+        return np.stack([self.x(t, derivative), self.y(t, derivative), self.z(t, derivative)], axis=-1)
 
     def yaw_at(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
         """(...) rad / s^k: yaw or its derivative at times ``t``."""
@@ -120,9 +117,7 @@ class Trajectory:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Trajectory:
         if data.get("format") != FORMAT:
-            raise ValueError(
-                f"not a gcs trajectory (format {data.get('format')!r}, expected {FORMAT!r})"
-            )
+            raise ValueError(f"not a gcs trajectory (format {data.get('format')!r}, expected {FORMAT!r})")
         axes = {
             name: PiecewisePolynomial(
                 np.asarray(data["axes"][name]["breaks_s"], dtype=float),
