@@ -1,0 +1,100 @@
+"""Checks and figures of merit computed from a trajectory: peaks, samples, limit checks."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from gcs.planning.polynomial import FloatArray
+from gcs.planning.trajectory import Trajectory
+
+SAMPLES_PER_PIECE = 64
+CSV_COLUMNS = (
+    "t",
+    "x",
+    "y",
+    "z",
+    "yaw",
+    "vx",
+    "vy",
+    "vz",
+    "ax",
+    "ay",
+    "az",
+    "jx",
+    "jy",
+    "jz",
+    "sx",
+    "sy",
+    "sz",
+)
+
+
+@dataclass(frozen=True)
+class Peaks:
+    """Largest magnitudes along the trajectory, with the times they occur (s)."""
+
+    speed_mps: float
+    speed_t_s: float
+    accel_mps2: float
+    accel_t_s: float
+    yaw_rate_radps: float
+
+
+def _all_breaks(traj: Trajectory) -> FloatArray:
+    return np.unique(np.concatenate([a.breaks for a in traj.axes()]))
+
+
+def dense_times(traj: Trajectory, per_piece: int = SAMPLES_PER_PIECE) -> FloatArray:
+    """Times covering every piece of every axis with ``per_piece`` samples, breaks included."""
+    br = _all_breaks(traj)
+    s = np.linspace(0.0, 1.0, per_piece, endpoint=False)
+    t = (br[:-1, None] + np.diff(br)[:, None] * s[None, :]).reshape(-1)
+    return np.concatenate([t, br[-1:]])
+
+
+def _peak_norm(traj: Trajectory, derivative: int, t: FloatArray) -> tuple[float, float]:
+    """Max over time of |d^k pos / dt^k|, refined by a bounded 1-D search around the best sample."""
+    values = np.linalg.norm(traj.position(t, derivative), axis=1)
+    i = int(np.argmax(values))
+    best_t, best = float(t[i]), float(values[i])
+    lo, hi = float(t[max(i - 1, 0)]), float(t[min(i + 1, t.size - 1)])
+    if hi > lo:
+        res = minimize_scalar(
+            lambda tt: -float(np.linalg.norm(traj.position(np.array([tt]), derivative)[0])),
+            bounds=(lo, hi),
+            method="bounded",
+            options={"xatol": 1e-9 * max(1.0, hi)},
+        )
+        if -res.fun > best:
+            best_t, best = float(res.x), float(-res.fun)
+    return best, best_t
+
+
+def peaks(traj: Trajectory) -> Peaks:
+    """Peak speed, acceleration and yaw rate over the whole trajectory."""
+    t = dense_times(traj)
+    speed, speed_t = _peak_norm(traj, 1, t)
+    accel, accel_t = _peak_norm(traj, 2, t)
+    yaw_rate = float(np.max(np.abs(traj.yaw(t, 1))))
+    return Peaks(speed, speed_t, accel, accel_t, yaw_rate)
+
+
+def sample_times(traj: Trajectory, dt_s: float) -> FloatArray:
+    """A grid of step ``dt_s`` from start to end that contains every waypoint time exactly."""
+    if not dt_s > 0:
+        raise ValueError("dt must be > 0")
+    grid = traj.start_time + dt_s * np.arange(int(np.floor(traj.duration / dt_s)) + 1)
+    wt = traj.waypoint_times
+    # Drop grid points that would sit within a hair of a waypoint time, so rows stay distinct.
+    near = np.min(np.abs(grid[:, None] - wt[None, :]), axis=1) < 1e-9 * max(1.0, traj.end_time)
+    return np.unique(np.concatenate([grid[~near], wt]))
+
+
+def sample_table(traj: Trajectory, t: FloatArray) -> FloatArray:
+    """(N, 17) samples in the order of :data:`CSV_COLUMNS`: t, pose, then vel, acc, jerk, snap (SI)."""
+    cols = [t[:, None], traj.position(t, 0), traj.yaw(t, 0)[:, None]]
+    cols += [traj.position(t, k) for k in (1, 2, 3, 4)]
+    return np.hstack(cols)
