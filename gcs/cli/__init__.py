@@ -1,1 +1,1 @@
-"""The ``gcs`` command line: thin wrappers over library calls; the only place that touches files and clocks."""
+"""The ``gcs`` command line: thin wrappers over library calls; the only place with files and clocks."""

@@ -11,7 +11,7 @@ from gcs.figures import find_missions, render
 from gcs.plotting import save_figure
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("figures", help="render the paper's figures to PNG", description=__doc__)
     p.add_argument("--missions", type=Path, default=Path("missions/paper"), help="figure missions folder")
     p.add_argument("--out", type=Path, default=Path("figures"), help="output folder (created)")

@@ -16,7 +16,7 @@ class OutputError(GcsError):
     exit_code = 1
 
 
-def write_atomic(path: str | Path, write: Callable[[Path], None]) -> None:
+def write_atomic(path: str | Path, write: Callable[[Path], object]) -> None:
     """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it into place."""
     target = Path(path)
     parent = target.parent if str(target.parent) else Path(".")

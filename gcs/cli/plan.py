@@ -19,7 +19,7 @@ from gcs.planning.analysis import CSV_COLUMNS, Peaks, peaks, sample_table, sampl
 from gcs.planning.minderiv import ORDER_NAMES
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plan", help="plan a mission into a trajectory", description=__doc__)
     p.add_argument("mission", type=Path, help="mission YAML file")
     p.add_argument("--method", choices=METHODS, help="override the mission's planner.method")
@@ -81,7 +81,8 @@ def print_summary(info: dict[str, Any], out: TextIO) -> None:
         f"waypoints {info['waypoints']}  segments {info['segments']}  times {timing}",
         f"duration  {info['total_time_s']:.3f} s",
         f"peaks     speed {pk['speed_mps']:.3f} m/s (t={pk['speed_t_s']:.2f} s)  "
-        f"accel {pk['accel_mps2']:.3f} m/s² (t={pk['accel_t_s']:.2f} s)  yaw rate {pk['yaw_rate_dps']:.1f} °/s",
+        f"accel {pk['accel_mps2']:.3f} m/s² (t={pk['accel_t_s']:.2f} s)  "
+        f"yaw rate {pk['yaw_rate_dps']:.1f} °/s",
         "cost      ∫{}² dt  x {x:.6g}  y {y:.6g}  z {z:.6g}  yaw {yaw:.6g}".format(what, **info["cost"]),
         f"solved in {info['solve_ms']:.3f} ms",
     ]

@@ -135,35 +135,53 @@ def min_derivative_coefficients(
     return np.ascontiguousarray(coeffs)
 
 
+def _segment_hessians(durations: NDArray[np.floating], h: FloatArray, dtype: type) -> NDArray[np.floating]:
+    """(n, 2r, 2r) Hessians of each segment's cost in physical knot variables, in ``dtype``.
+
+    ``G_i[a, b] = T_i^(1-2r+k_a+k_b) H[a, b]`` with ``k_a = a mod r`` the derivative order of variable ``a``.
+    """
+    r = h.shape[0] // 2
+    k = np.tile(np.arange(r), 2)
+    neg_powers = 2 * r - 1 - k[:, None] - k[None, :]  # 1 .. 2r-1
+    inv_t = 1 / np.asarray(durations, dtype=dtype)
+    # (1/T)^j by repeated multiplication: exact to rounding in any dtype, and fast for long double.
+    inv_pows = np.cumprod(np.repeat(inv_t[:, None], 2 * r - 1, axis=1), axis=1)  # (n, 2r-1): j = 1..
+    return h.astype(dtype)[None, :, :] * inv_pows[:, neg_powers - 1]
+
+
+def _cost_gradient(g: NDArray[np.floating], x: NDArray[np.floating]) -> NDArray[np.floating]:
+    """K @ x for the block-tridiagonal K made of the segment Hessians ``g``; x is (n+1, r, D)."""
+    r = x.shape[1]
+    y = np.matmul(g, np.concatenate([x[:-1], x[1:]], axis=1))
+    out = np.zeros_like(x)
+    out[:-1] += y[:, :r]
+    out[1:] += y[:, r:]
+    return out
+
+
 def _solve_free_derivatives(
     durations: FloatArray, knot: FloatArray, fixed: NDArray[np.bool_], h: FloatArray
 ) -> FloatArray:
-    """Fill the free knot derivatives of ``knot`` (n+1, r, D) by the banded SPD solve (see module doc)."""
+    """Fill the free knot derivatives of ``knot`` (n+1, r, D) by the banded SPD solve (see module doc).
+
+    One step of iterative refinement follows, with the residual (the cost gradient at the free variables)
+    computed in extended precision: where short and long segments alternate (0.05 s next to 60 s) the scaled
+    system still has a condition number near 1e7, and the refinement takes the error from ~1e-9 to ~1e-12
+    of the trajectory's size (tests/unit/test_minderiv.py, against 50-digit arithmetic).
+    """
     n = durations.size
     r = knot.shape[1]
     m = 2 * r
     size = (n + 1) * r
-    # Local Hessian of segment i in physical knot variables (p, p', ..., p^(r-1) at both ends):
-    # G_i[a, b] = T^(1-2r) T^(k_a) T^(k_b) H[a, b], k_a = a mod r.
-    k = np.tile(np.arange(r), 2)
-    log_t = np.log(durations)
-    g = h[None, :, :] * np.exp(log_t[:, None, None] * (1 - 2 * r + k[None, :, None] + k[None, None, :]))
-
-    # Contribution of the fixed values: rhs = -G x_fixed, summed over the two knots of each segment.
-    x_fixed = np.where(fixed[:, :, None], knot, 0.0).reshape(n + 1, r, -1)
-    local = np.concatenate([x_fixed[:-1], x_fixed[1:]], axis=1)  # (n, 2r, D)
-    y = np.einsum("nab,nbd->nad", g, local)
-    rhs3 = np.zeros_like(x_fixed)
-    rhs3[:-1] -= y[:, :r]
-    rhs3[1:] -= y[:, r:]
-    rhs = rhs3.reshape(size, -1)
+    g = _segment_hessians(durations, h, np.float64)
+    free = ~fixed.reshape(-1)
+    fixed3 = fixed[:, :, None]
 
     # Lower band storage: ab[u, c] = K[c + u, c]; segment i occupies rows/cols i*r .. i*r + 2r - 1.
     ab = np.zeros((m, size))
     for a in range(m):
         for b in range(a + 1):
             ab[a - b, b : b + r * n : r] += g[:, a, b]
-    free = ~fixed.reshape(-1)
     cols = np.arange(size)
     for u in range(m):
         rows = cols + u
@@ -172,17 +190,27 @@ def _solve_free_derivatives(
         keep[valid] = free[cols[valid]] & free[rows[valid]]
         ab[u, ~keep] = 0.0
     ab[0, ~free] = 1.0
-    rhs[~free] = 0.0
-
     diag = ab[0]
     if not np.all(np.isfinite(ab)) or np.any(diag <= 0):
         raise PlanningError("segment times out of range for an accurate solve")
+    # Symmetric Jacobi scaling: variables of every derivative order and segment length become O(1).
     s = 1.0 / np.sqrt(diag)
     for u in range(m):
         ab[u, : size - u] *= s[: size - u] * s[u:]
     try:
-        z = scipy.linalg.solveh_banded(ab, rhs * s[:, None], lower=True, check_finite=False)
+        chol = scipy.linalg.cholesky_banded(ab, lower=True, check_finite=False)
     except np.linalg.LinAlgError as exc:
         raise PlanningError(f"minimum-derivative system is singular: {exc}") from None
-    sol = (z * s[:, None]).reshape(n + 1, r, -1)
-    return np.where(fixed[:, :, None], knot, sol)
+
+    def correction(x: NDArray[np.floating], dtype: type) -> FloatArray:
+        """Newton step for the free variables from the cost gradient at ``x`` (fixed values in place)."""
+        grad = _cost_gradient(g if dtype is np.float64 else _segment_hessians(durations, h, dtype), x)
+        rhs = -np.where(fixed3, 0.0, grad).reshape(size, -1).astype(np.float64)
+        z = scipy.linalg.cho_solve_banded((chol, True), rhs * s[:, None], check_finite=False)
+        return np.asarray(z * s[:, None]).reshape(n + 1, r, -1)
+
+    x0 = np.where(fixed3, knot, 0.0)
+    x1 = x0 + correction(x0, np.float64)
+    x_ext = x1.astype(np.longdouble)
+    x2 = (x_ext + correction(x_ext, np.longdouble)).astype(np.float64)
+    return np.where(fixed3, knot, x2)
