@@ -84,7 +84,7 @@ class Problem:
         return np.concatenate([[0.0], np.cumsum(self.durations)])
 
     def sample_times(self) -> FloatArray:
-        """``SAMPLES_PER_SEGMENT`` evenly spaced times per segment, each segment's start included, plus the end."""
+        """``SAMPLES_PER_SEGMENT`` even times per segment (its start included), plus the final time."""
         breaks = self.breaks
         s = np.arange(SAMPLES_PER_SEGMENT) / SAMPLES_PER_SEGMENT
         t = (breaks[:-1, None] + s[None, :] * self.durations[:, None]).ravel()
@@ -111,6 +111,7 @@ class Samples:
 
 class Planner(Protocol):
     name: str
+    short: str  # column prefix in the table
 
     def prepare(self, problem: Problem) -> Callable[[], Any]:
         """Build the peer's inputs (untimed) and return the timed solve."""
@@ -121,6 +122,7 @@ class Planner(Protocol):
 
 class Ours:
     name = "ours"
+    short = "ours"
 
     def prepare(self, problem: Problem) -> Callable[[], tuple[FloatArray, FloatArray]]:
         durations, positions, yaw = problem.durations, problem.positions, problem.yaw[:, None]
@@ -148,6 +150,7 @@ def ours_yaw_order4(problem: Problem, t: FloatArray) -> FloatArray:
 
 class MinsnapTrajectories:
     name = "minsnap-trajectories"
+    short = "MT"
 
     def __init__(self) -> None:
         import minsnap_trajectories
@@ -200,6 +203,7 @@ class MinsnapTrajectories:
 
 class Rotorpy:
     name = "rotorpy"
+    short = "RP"
 
     def __init__(self) -> None:
         from rotorpy.trajectories.minsnap import MinSnap
@@ -350,36 +354,49 @@ def machine_lines() -> list[str]:
 
 def fmt_ms(seconds: float) -> str:
     ms = seconds * 1e3
-    return f"{ms:.3f}" if ms < 1 else f"{ms:.2f}" if ms < 100 else f"{ms:.0f}"
+    return f"{ms:.3f}" if ms < 1 else f"{ms:.2f}" if ms < 100 else f"{ms:,.0f}"
 
 
 def fmt_e(x: float) -> str:
     return "—" if np.isnan(x) else f"{x:.1e}"
 
 
+def fmt_ratio(x: float) -> str:
+    return f"{x:.1f}×" if x < 10 else f"{x:,.0f}×"
+
+
 def markdown_table(
     sizes: Sequence[int],
     results: dict[int, dict[str, Cell]],
-    peers: Sequence[str],
+    peers: Sequence[Planner],
     knot_err: dict[int, float],
 ) -> str:
     head = ["N", "ours ms", "ours µs/wp", "ours wp err"]
     for p in peers:
-        head += [f"{p} ms", f"{p}/ours", f"{p} max ‖Δp‖ m", f"{p} max |Δψ| rad"]
+        head += [f"{p.short} ms", f"{p.short}/ours", f"{p.short} max ‖Δp‖ m", f"{p.short} max ‖Δψ‖ rad"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---:|" * len(head)]
     for n in sizes:
         row = results[n]
         ours = row["ours"]
-        cells = [str(n), fmt_ms(ours.median_s), f"{ours.median_s / n * 1e6:.2f}", fmt_e(knot_err[n])]
+        cells = [f"{n:,}", fmt_ms(ours.median_s), f"{ours.median_s / n * 1e6:.2f}", fmt_e(knot_err[n])]
         for p in peers:
-            c = row.get(p)
+            c = row.get(p.name)
             if c is None:
                 cells += ["—"] * 4
             else:
-                cells += [fmt_ms(c.median_s), f"{c.median_s / ours.median_s:,.0f}×", fmt_e(c.max_dp_m)]
-                cells += [fmt_e(c.max_dyaw_rad)]
+                cells += [fmt_ms(c.median_s), fmt_ratio(c.median_s / ours.median_s)]
+                cells += [fmt_e(c.max_dp_m), fmt_e(c.max_dyaw_rad)]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def python_speed_reference() -> float:
+    """Seconds for 2e6 interpreted additions: tells how fast this (possibly shared) machine was."""
+    t0 = time.perf_counter()
+    x = 0
+    for i in range(2_000_000):
+        x += i
+    return time.perf_counter() - t0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -421,9 +438,22 @@ def run(args: argparse.Namespace) -> int:
                 flush=True,
             )
 
-    print("\n".join(f"<!-- {line} -->" for line in machine_lines()))
+    lines = [
+        *machine_lines(),
+        f"speed reference: {python_speed_reference() * 1e3:.0f} ms for 2e6 Python adds",
+    ]
+    print("\n".join(f"<!-- {line} -->" for line in lines))
     print()
-    print(markdown_table((*peer_sizes, *ours_only), results, [p.name for p in peers], knot_err))
+    print(markdown_table((*peer_sizes, *ours_only), results, peers, knot_err))
+    print()
+    legend = {"MT": "minsnap-trajectories closed form", "RP": "rotorpy MinSnap (cvxopt QP)"}
+    for p in peers:
+        print(f"{p.short} = {legend.get(p.short, p.name)}. ", end="")
+    print(
+        "Times: median of one 4-axis plan. Δp: largest position distance to ours over "
+        f"{SAMPLES_PER_SEGMENT} samples per segment; Δψ: same for yaw (RP: vs our order-4 yaw, RP's yaw is "
+        "minimum snap). ours wp err: our largest miss at the waypoints."
+    )
     print()
     for n, limit in TARGETS_S.items():
         if n in results:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -150,10 +151,14 @@ class _Reader:
         lo_open: bool = False,
         what: str = "a number",
     ) -> float | None:
-        if not isinstance(node, yaml.ScalarNode) or node.tag not in (_INT_TAG, _FLOAT_TAG):
+        if _is_plain_yaml12_number(node):
+            # PyYAML follows YAML 1.1, where `1e9` (no dot) is a string; YAML 1.2 and users say number.
+            value = float(node.value)
+        elif not isinstance(node, yaml.ScalarNode) or node.tag not in (_INT_TAG, _FLOAT_TAG):
             self.fail(node, path, f"expected {what}, got {_kind(node)}")
             return None
-        value = float(_construct(node))
+        else:
+            value = float(_construct(node))
         if not math.isfinite(value):
             self.fail(node, path, f"expected a finite number, got {node.value}")
             return None
@@ -448,6 +453,18 @@ def _field_node(mapping: yaml.Node, key: str) -> yaml.Node:
             if isinstance(k, yaml.ScalarNode) and k.value == key:
                 return v
     return mapping
+
+
+_YAML12_FLOAT = re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?$")
+
+
+def _is_plain_yaml12_number(node: yaml.Node) -> bool:
+    return (
+        isinstance(node, yaml.ScalarNode)
+        and node.tag == _STR_TAG
+        and node.style is None
+        and _YAML12_FLOAT.match(str(node.value)) is not None
+    )
 
 
 def _construct(node: yaml.ScalarNode) -> Any:

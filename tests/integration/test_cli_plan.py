@@ -1,0 +1,135 @@
+"""``gcs plan`` and ``gcs figures`` as a user runs them: real subprocesses, real files."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs.planning import Trajectory
+
+REPO = Path(__file__).resolve().parents[2]
+SQUARE = REPO / "missions" / "square.yaml"
+
+
+def gcs(*args: str | Path, cwd: Path = REPO) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "gcs.cli.main", *map(str, args)],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+
+
+def test_plan_prints_a_readable_summary() -> None:
+    res = gcs("plan", SQUARE)
+    assert res.returncode == 0, res.stderr
+    for word in ("min_snap", "waypoints 5", "segments 4", "duration  12.000 s", "peaks", "solved in"):
+        assert word in res.stdout
+
+
+def test_plan_json_has_the_promised_fields() -> None:
+    res = gcs("plan", SQUARE, "--json")
+    assert res.returncode == 0, res.stderr
+    info = json.loads(res.stdout)
+    for key in (
+        "method",
+        "waypoints",
+        "segments",
+        "durations_s",
+        "total_time_s",
+        "solve_ms",
+        "cost",
+        "peaks",
+    ):
+        assert key in info
+    assert info["method"] == "min_snap"
+    assert info["waypoints"] == 5
+    assert info["durations_s"] == [3.0, 3.0, 3.0, 3.0]
+    assert set(info["cost"]) == {"x", "y", "z", "yaw"}
+    assert info["peaks"]["speed_mps"] > 4.0 / 3.0  # at least the mean speed of a 4 m, 3 s side
+    assert info["solve_ms"] > 0
+
+
+def test_plan_writes_trajectory_csv_and_plot(tmp_path: Path) -> None:
+    out, samples, plot = tmp_path / "plan.json", tmp_path / "s.csv", tmp_path / "plan.png"
+    res = gcs("plan", SQUARE, "--out", out, "--csv", samples, "--dt", "0.07", "--plot", plot)
+    assert res.returncode == 0, res.stderr
+    traj = Trajectory.from_json(out.read_text())
+    np.testing.assert_allclose(traj.position(traj.waypoint_times)[:, 0], [0, 4, 4, 0, 0], atol=1e-12)
+    with samples.open() as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == "t,x,y,z,yaw,vx,vy,vz,ax,ay,az,jx,jy,jz,sx,sy,sz".split(",")
+    table = np.array(rows[1:], dtype=float)
+    t = table[:, 0]
+    assert np.all(np.diff(t) > 0)
+    for tw in (0.0, 3.0, 6.0, 9.0, 12.0):  # waypoint times appear exactly (3.0 is not a multiple of 0.07)
+        assert tw in t
+    row = table[t == 6.0][0]
+    np.testing.assert_allclose(row[1:4], [4.0, 4.0, 2.0], atol=1e-12)
+    np.testing.assert_allclose(row[5:8], [0.0, 0.0, 0.0], atol=1e-12)  # stop waypoint
+    np.testing.assert_allclose(table[:, 5:8], traj.position(t, 1), atol=1e-12)
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_invalid_mission_exits_2_with_a_located_message_and_writes_nothing(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(SQUARE.read_text().replace("t: 6.0", "t: 2.0"))
+    out = tmp_path / "plan.json"
+    res = gcs("plan", bad, "--out", out, "--plot", tmp_path / "p.png")
+    assert res.returncode == 2
+    assert "Traceback" not in res.stderr
+    assert f"{bad}:13:" in res.stderr
+    assert "waypoints[2].t" in res.stderr
+    assert list(tmp_path.iterdir()) == [bad]
+
+
+def test_yaml_garbage_exits_2_without_traceback(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("waypoints: [ {x: 1\n")
+    res = gcs("plan", bad)
+    assert res.returncode == 2
+    assert "YAML syntax error" in res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_unplannable_mission_exits_3_with_the_reason(tmp_path: Path) -> None:
+    lines = ["planner: {method: global_poly}", "waypoints:"]
+    lines += [f"  - {{x: {i}, y: 0, z: 1}}" for i in range(40)]
+    path = tmp_path / "many.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    res = gcs("plan", path)
+    assert res.returncode == 3
+    assert "Runge" in res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_unwritable_output_exits_1_without_traceback(tmp_path: Path) -> None:
+    res = gcs("plan", SQUARE, "--out", tmp_path / "missing-dir" / "plan.json")
+    assert res.returncode == 1
+    assert "does not exist" in res.stderr
+    assert "Traceback" not in res.stderr
+
+
+@pytest.mark.parametrize("method", ["linear", "lspb", "cubic", "quintic", "septic", "global_poly",
+                                    "min_accel", "min_jerk"])  # fmt: skip
+def test_every_method_plans_the_example(method: str) -> None:
+    res = gcs("plan", SQUARE, "--method", method, "--json")
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["method"] == method
+
+
+def test_figures_render_every_paper_figure(tmp_path: Path) -> None:
+    res = gcs("figures", "--out", tmp_path / "figs")
+    assert res.returncode == 0, res.stderr
+    pngs = sorted(p.name for p in (tmp_path / "figs").iterdir())
+    assert pngs == ["fig2.png", "fig3.png", "fig4.png", "fig5.png", "fig6.png"]
+    for p in (tmp_path / "figs").iterdir():
+        assert p.read_bytes()[:4] == b"\x89PNG"
