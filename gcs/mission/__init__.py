@@ -1,10 +1,22 @@
 """Mission files: parse and validate YAML into frozen, SI-unit dataclasses."""
 
 from gcs.mission.loader import load_mission, parse_mission
-from gcs.mission.model import METHODS, Home, Limits, Method, Mission, PlannerConfig, Waypoint
+from gcs.mission.model import (
+    METHODS,
+    Corridor,
+    Guide,
+    Home,
+    Limits,
+    Method,
+    Mission,
+    PlannerConfig,
+    Waypoint,
+)
 
 __all__ = [
     "METHODS",
+    "Corridor",
+    "Guide",
     "Home",
     "Limits",
     "Method",

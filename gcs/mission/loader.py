@@ -18,8 +18,11 @@ import yaml
 
 from gcs.errors import Location, MissionError, MissionIssue
 from gcs.mission.model import (
+    DEFAULT_CORRIDOR_SAMPLES,
     METHODS,
+    Corridor,
     Frame,
+    Guide,
     Home,
     Limits,
     Method,
@@ -44,9 +47,14 @@ MAX_WAYPOINTS = 100_000
 
 _TOP_KEYS = ("name", "frame", "home", "planner", "waypoints")
 _HOME_KEYS = ("lat", "lon", "alt")
-_PLANNER_KEYS = ("method", "yaw_method", "speed", "limits", "min_segment_time")
+_PLANNER_KEYS = ("method", "yaw_method", "speed", "limits", "min_segment_time", "corridor", "guide")
+_CORRIDOR_KEYS = ("width", "box", "samples")
+_BOX_KEYS = ("x", "y", "z")
+_GUIDE_KEYS = ("weight", "samples")
+MAX_SAMPLES = 200
+MAX_GUIDE_WEIGHT = 1.0e9
 _LIMIT_KEYS = ("velocity", "acceleration", "yaw_rate")
-_WAYPOINT_KEYS = ("x", "y", "z", "yaw_deg", "t", "stop")
+_WAYPOINT_KEYS = ("x", "y", "z", "yaw_deg", "t", "stop", "corridor", "guide")
 
 
 def load_mission(path: str | Path) -> Mission:
@@ -227,7 +235,7 @@ class _Reader:
         if name is None:
             name = Path(self.source).stem if self.source and not self.source.startswith("<") else "mission"
         frame_value: Frame = "ned" if frame == "ned" else "enu"
-        return Mission(
+        mission = Mission(
             name=name,
             waypoints=waypoints,
             frame=frame_value,
@@ -235,6 +243,9 @@ class _Reader:
             planner=planner,
             source=self.source,
         )
+        if not self.boxes_hold_their_waypoints(mission, top["waypoints"]):
+            return None
+        return mission
 
     def home(self, node: yaml.Node) -> Home | None:
         fields = self.mapping(node, "home", _HOME_KEYS, required=_HOME_KEYS)
@@ -275,6 +286,10 @@ class _Reader:
             ),
             "limits": self.limits(fields["limits"]) if "limits" in fields else defaults.limits,
         }
+        corridor = self.corridor(fields["corridor"], "planner.corridor") if "corridor" in fields else None
+        guide = self.guide(fields["guide"], "planner.guide") if "guide" in fields else None
+        if ("corridor" in fields and corridor is None) or ("guide" in fields and guide is None):
+            return None
         if any(v is None for v in values.values()):
             return None
         chosen_method: Method = values["method"]
@@ -293,6 +308,8 @@ class _Reader:
             speed_mps=values["speed"],
             limits=values["limits"],
             min_segment_time_s=values["min_segment_time"],
+            corridor=corridor,
+            guide=guide,
         )
 
     def limits(self, node: yaml.Node) -> Limits | None:
@@ -333,6 +350,76 @@ class _Reader:
             acceleration_mps2=accel,
             yaw_rate_radps=math.radians(yaw_rate) if yaw_rate is not None else None,
         )
+
+    def samples(self, fields: dict[str, yaml.Node], path: str) -> int | None:
+        node = fields.get("samples")
+        if node is None:
+            return DEFAULT_CORRIDOR_SAMPLES
+        value = self.number(node, _join(path, "samples"), lo=1, hi=MAX_SAMPLES, what="a whole number")
+        if value is None:
+            return None
+        if value != int(value):
+            self.fail(node, _join(path, "samples"), f"expected a whole number, got {value:g}")
+            return None
+        return int(value)
+
+    def corridor(self, node: yaml.Node, path: str) -> Corridor | None:
+        fields = self.mapping(node, path, _CORRIDOR_KEYS)
+        if fields is None:
+            return None
+        samples = self.samples(fields, path)
+        if ("width" in fields) == ("box" in fields):
+            self.fail(node, path, "expected exactly one of 'width' (a tube) or 'box' (axis bounds)")
+            return None
+        if "width" in fields:
+            width = self.number(
+                fields["width"], _join(path, "width"), lo=0, lo_open=True, hi=MAX_COORD_M, what="a width in m"
+            )
+            if width is None or samples is None:
+                return None
+            return Corridor(width_m=width, samples=samples)
+        box_path = _join(path, "box")
+        box_fields = self.mapping(fields["box"], box_path, _BOX_KEYS)
+        if box_fields is None or samples is None:
+            return None
+        if not box_fields:
+            self.fail(fields["box"], box_path, "expected bounds for at least one of x, y, z")
+            return None
+        bounds: list[tuple[float, float] | None] = []
+        ok = True
+        for axis in _BOX_KEYS:
+            if axis not in box_fields:
+                bounds.append(None)
+                continue
+            pair = self.interval(box_fields[axis], _join(box_path, axis))
+            ok = ok and pair is not None
+            bounds.append(pair)
+        if not ok:
+            return None
+        return Corridor(box=(bounds[0], bounds[1], bounds[2]), samples=samples)
+
+    def interval(self, node: yaml.Node, path: str) -> tuple[float, float] | None:
+        if not isinstance(node, yaml.SequenceNode) or len(node.value) != 2:
+            self.fail(node, path, f"expected [min, max], got {_kind(node)}")
+            return None
+        lo = self.number(node.value[0], f"{path}[0]", lo=-MAX_COORD_M, hi=MAX_COORD_M)
+        hi = self.number(node.value[1], f"{path}[1]", lo=-MAX_COORD_M, hi=MAX_COORD_M)
+        if lo is None or hi is None:
+            return None
+        if not lo < hi:
+            self.fail(node, path, f"expected min < max, got [{lo:g}, {hi:g}]")
+            return None
+        return (lo, hi)
+
+    def guide(self, node: yaml.Node, path: str) -> Guide | None:
+        fields = self.mapping(node, path, _GUIDE_KEYS, required=("weight",))
+        if fields is None or "weight" not in fields:
+            return None
+        weight = self.number(fields["weight"], _join(path, "weight"), lo=0, hi=MAX_GUIDE_WEIGHT)
+        samples = self.samples(fields, path)
+        if weight is None or samples is None:
+            return None
+        return Guide(weight=weight, samples=samples)
 
     def waypoints(self, node: yaml.Node) -> tuple[Waypoint, ...] | None:
         if not isinstance(node, yaml.SequenceNode):
@@ -377,7 +464,22 @@ class _Reader:
                 None,
             )
             stop = self.optional(fields, "stop", path, self.boolean, False)
+            corridor = self.corridor(fields["corridor"], f"{path}.corridor") if "corridor" in fields else None
+            guide = self.guide(fields["guide"], f"{path}.guide") if "guide" in fields else None
             if x is None or y is None or z is None or yaw_deg is None or stop is None:
+                ok = False
+                continue
+            if ("corridor" in fields and corridor is None) or ("guide" in fields and guide is None):
+                ok = False
+                continue
+            if i == 0 and (corridor is not None or guide is not None):
+                key = "corridor" if corridor is not None else "guide"
+                self.fail(
+                    fields[key],
+                    f"{path}.{key}",
+                    "a waypoint's corridor or guide applies to the segment that ends there; "
+                    "the first waypoint ends no segment (use planner.corridor / planner.guide)",
+                )
                 ok = False
                 continue
             if "t" in fields and t is None:
@@ -392,6 +494,8 @@ class _Reader:
                     yaw_rad=math.radians(yaw_deg),
                     t_s=t,
                     stop=stop,
+                    corridor=corridor,
+                    guide=guide,
                     line=item.start_mark.line + 1,
                 )
             )
@@ -401,6 +505,27 @@ class _Reader:
         if not self.timing(out, nodes):
             return None
         return tuple(out)
+
+    def boxes_hold_their_waypoints(self, mission: Mission, node: yaml.Node) -> bool:
+        """Each box corridor must contain both waypoints of its segment (else no trajectory can exist)."""
+        items = node.value if isinstance(node, yaml.SequenceNode) else []
+        for i in range(len(mission.waypoints) - 1):
+            corridor = mission.segment_corridor(i)
+            if corridor is None or corridor.box is None:
+                continue
+            for j in (i, i + 1):
+                wp = mission.waypoints[j]
+                for axis, bounds, value in zip("xyz", corridor.box, wp.pos_m, strict=True):
+                    if bounds is not None and not bounds[0] <= value <= bounds[1]:
+                        self.fail(
+                            items[j] if j < len(items) else node,
+                            f"waypoints[{j}].{axis}",
+                            f"{axis}={value:g} lies outside the corridor box of segment {i} "
+                            f"(waypoints[{i}] to waypoints[{i + 1}]): "
+                            f"{axis} in [{bounds[0]:g}, {bounds[1]:g}]",
+                        )
+                        return False
+        return True
 
     def timing(self, wps: list[Waypoint], nodes: list[yaml.Node]) -> bool:
         """Either every waypoint has ``t`` (0 first, strictly increasing) or none does."""

@@ -51,6 +51,39 @@ class Limits:
     yaw_rate_radps: float | None = None
 
 
+DEFAULT_CORRIDOR_SAMPLES = 8
+
+
+@dataclass(frozen=True)
+class Corridor:
+    """Where a segment's trajectory must stay.
+
+    ``width_m``: a tube of that half-width (m) around the straight segment between its two waypoints (a
+    finite cylinder, extended by the half-width beyond each end). ``box``: axis-aligned bounds per axis
+    ``((xmin, xmax), (ymin, ymax), (zmin, zmax))`` in the mission frame, ``None`` for an unbounded axis
+    (the paper's eq. 50). Exactly one of the two is set. ``samples``: virtual waypoints per segment at which
+    the corridor is imposed before the continuous-time check.
+    """
+
+    width_m: float | None = None
+    box: tuple[tuple[float, float] | None, tuple[float, float] | None, tuple[float, float] | None] | None = (
+        None
+    )
+    samples: int = DEFAULT_CORRIDOR_SAMPLES
+
+
+@dataclass(frozen=True)
+class Guide:
+    """Guided polynomials (paper §4.4): the weight β of ∫‖p − ℓ‖² against the derivative cost.
+
+    β is dimensionless: each segment's guiding integral is scaled by ``T^-2r`` so that it weighs like the
+    segment's own derivative cost (see docs/planning.md). ``samples``: virtual waypoints per segment.
+    """
+
+    weight: float
+    samples: int = DEFAULT_CORRIDOR_SAMPLES
+
+
 @dataclass(frozen=True)
 class PlannerConfig:
     """How the mission is to be planned."""
@@ -60,6 +93,8 @@ class PlannerConfig:
     speed_mps: float = 2.0
     limits: Limits = field(default_factory=Limits)
     min_segment_time_s: float = 0.5
+    corridor: Corridor | None = None
+    guide: Guide | None = None
 
 
 @dataclass(frozen=True)
@@ -68,6 +103,7 @@ class Waypoint:
 
     ``t_s`` is the absolute time from the start, or ``None`` when the mission leaves timing to the planner.
     ``stop`` asks for rest (zero velocity and higher derivatives up to the method's order) at this waypoint.
+    ``corridor`` and ``guide`` override the planner's for the segment that *ends* at this waypoint.
     ``line`` is the 1-based line of the waypoint in its file, for messages.
     """
 
@@ -77,6 +113,8 @@ class Waypoint:
     yaw_rad: float
     t_s: float | None = None
     stop: bool = False
+    corridor: Corridor | None = None
+    guide: Guide | None = None
     line: int = 0
 
     @property
@@ -95,6 +133,14 @@ class Mission:
     home: Home | None = None
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     source: str = "<memory>"
+
+    def segment_corridor(self, i: int) -> Corridor | None:
+        """Corridor of segment ``i`` (from waypoint i to i+1): the waypoint's override or the planner's."""
+        return self.waypoints[i + 1].corridor or self.planner.corridor
+
+    def segment_guide(self, i: int) -> Guide | None:
+        """Guide of segment ``i``: the override on waypoint i+1 or the planner's."""
+        return self.waypoints[i + 1].guide or self.planner.guide
 
     @property
     def timed(self) -> bool:
