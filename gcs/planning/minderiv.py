@@ -22,69 +22,20 @@ coefficient system in 50-digit arithmetic and against OSQP.
 
 from __future__ import annotations
 
-from fractions import Fraction
-from functools import cache
-from math import factorial
-
 import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
 from gcs.errors import PlanningError
+from gcs.planning.hermite import hermite_gram, hermite_inverse, piece_hessians
 from gcs.planning.polynomial import FloatArray
 
 ORDER_NAMES = {2: "acceleration", 3: "jerk", 4: "snap"}
 
 
-def _hermite_matrix(r: int) -> list[list[Fraction]]:
-    """Rows map monomial coefficients of degree 2r-1 to q^(k)(0), k<r, then q^(k)(1), k<r."""
-    n = 2 * r
-    a = [[Fraction(0)] * n for _ in range(n)]
-    for k in range(r):
-        a[k][k] = Fraction(factorial(k))
-        for j in range(k, n):
-            a[r + k][j] = Fraction(factorial(j), factorial(j - k))
-    return a
-
-
-def _inverse(m: list[list[Fraction]]) -> list[list[Fraction]]:
-    """Exact Gauss–Jordan inverse of a small rational matrix."""
-    n = len(m)
-    aug = [row[:] + [Fraction(int(i == j)) for j in range(n)] for i, row in enumerate(m)]
-    for col in range(n):
-        pivot = next(r for r in range(col, n) if aug[r][col] != 0)
-        aug[col], aug[pivot] = aug[pivot], aug[col]
-        p = aug[col][col]
-        aug[col] = [v / p for v in aug[col]]
-        for r in range(n):
-            if r != col and aug[r][col] != 0:
-                f = aug[r][col]
-                aug[r] = [vr - f * vc for vr, vc in zip(aug[r], aug[col], strict=True)]
-    return [row[n:] for row in aug]
-
-
-@cache
 def hermite_constants(r: int) -> tuple[FloatArray, FloatArray]:
-    """(A_inv, H) for order ``r``: coefficients from Hermite data, and the cost matrix in Hermite data.
-
-    A_inv : (2r, 2r), ``c = A_inv @ e``. H : (2r, 2r), ``∫_0^1 (q^(r))^2 ds = e^T H e``. Both computed in
-    exact rational arithmetic and rounded once.
-    """
-    n = 2 * r
-    a_inv = _inverse(_hermite_matrix(r))
-    w = [Fraction(factorial(j), factorial(j - r)) if j >= r else Fraction(0) for j in range(n)]
-    q = [
-        [w[j] * w[c] / (j + c - 2 * r + 1) if j >= r and c >= r else Fraction(0) for c in range(n)]
-        for j in range(n)
-    ]
-    # H = A_inv^T Q A_inv
-    qa = [[sum(q[i][k] * a_inv[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
-    h = [[sum(a_inv[k][i] * qa[k][j] for k in range(n)) for j in range(n)] for i in range(n)]
-    a_inv_f = np.array([[float(v) for v in row] for row in a_inv])
-    h_f = np.array([[float(v) for v in row] for row in h])
-    a_inv_f.setflags(write=False)
-    h_f.setflags(write=False)
-    return a_inv_f, h_f
+    """(A_inv, H) for order ``r``: coefficients from Hermite data, and the r-th derivative cost matrix."""
+    return hermite_inverse(r), hermite_gram(r, r)
 
 
 def min_derivative_coefficients(
@@ -136,17 +87,9 @@ def min_derivative_coefficients(
 
 
 def _segment_hessians(durations: NDArray[np.floating], h: FloatArray, dtype: type) -> NDArray[np.floating]:
-    """(n, 2r, 2r) Hessians of each segment's cost in physical knot variables, in ``dtype``.
-
-    ``G_i[a, b] = T_i^(1-2r+k_a+k_b) H[a, b]`` with ``k_a = a mod r`` the derivative order of variable ``a``.
-    """
+    """(n, 2r, 2r) Hessians of each segment's cost in physical knot variables, in ``dtype``."""
     r = h.shape[0] // 2
-    k = np.tile(np.arange(r), 2)
-    neg_powers = 2 * r - 1 - k[:, None] - k[None, :]  # 1 .. 2r-1
-    inv_t = 1 / np.asarray(durations, dtype=dtype)
-    # (1/T)^j by repeated multiplication: exact to rounding in any dtype, and fast for long double.
-    inv_pows = np.cumprod(np.repeat(inv_t[:, None], 2 * r - 1, axis=1), axis=1)  # (n, 2r-1): j = 1..
-    return h.astype(dtype)[None, :, :] * inv_pows[:, neg_powers - 1]
+    return piece_hessians(durations, h, 1 - 2 * r, dtype)
 
 
 def _cost_gradient(g: NDArray[np.floating], x: NDArray[np.floating]) -> NDArray[np.floating]:
