@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from gcs.errors import PlanningError
 from gcs.mission import Mission
 from gcs.planning import interpolation
+from gcs.planning.corridor import SegmentSpec, plan_corridor
 from gcs.planning.minderiv import min_derivative_coefficients
 from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
 from gcs.planning.timing import allocate_times, unwrap_shortest
@@ -93,14 +94,31 @@ def plan_waypoints(
     yaw_method: str,
     frame: str = "enu",
     accel_limit_mps2: float | None = None,
+    segments: list[SegmentSpec] | None = None,
     metadata: dict[str, object] | None = None,
 ) -> Trajectory:
-    """Plan position with ``method`` and yaw with ``yaw_method`` through the waypoint arrays ``wp``."""
+    """Plan position with ``method`` and yaw with ``yaw_method`` through the waypoint arrays ``wp``.
+
+    ``segments`` (one per segment) adds corridors and guides; they need an optimal method. The corridor
+    report (solver, solves, iterations, verified violation) is stored in ``metadata["corridor"]``.
+    """
     if wp.times.size < 2:
         raise PlanningError("a trajectory needs at least two waypoints")
     if not np.all(np.isfinite(wp.times)) or np.any(np.diff(wp.times) <= 0):
         raise PlanningError("waypoint times must be finite and strictly increasing")
-    x, y, z = plan_axes(method, wp.times, wp.pos, wp.stops, accel_limit_mps2)
+    meta: dict[str, object] = dict(metadata or {})
+    constrained = segments is not None and any(s.corridor is not None or s.guide_weight > 0 for s in segments)
+    if constrained:
+        assert segments is not None
+        if method not in _OPTIMAL_ORDER:
+            raise PlanningError(
+                f"corridors and guides shape an optimal trajectory; method '{method}' has no cost to "
+                "trade against them (use min_accel, min_jerk or min_snap)"
+            )
+        (x, y, z), report = plan_corridor(wp.times, wp.pos, wp.stops, _OPTIMAL_ORDER[method], segments)
+        meta["corridor"] = asdict(report)
+    else:
+        x, y, z = plan_axes(method, wp.times, wp.pos, wp.stops, accel_limit_mps2)
     (yaw,) = plan_axes(yaw_method, wp.times, wp.yaw[:, None], wp.stops)
     traj = Trajectory(
         x=x,
@@ -111,9 +129,27 @@ def plan_waypoints(
         frame=frame,
         method=method,
         yaw_method=yaw_method,
-        metadata=dict(metadata or {}),
+        metadata=meta,
     )
     return traj
+
+
+def segment_specs(mission: Mission) -> list[SegmentSpec]:
+    """Each segment's corridor and guide, with the mission-wide ones as defaults."""
+    specs = []
+    for i in range(len(mission.waypoints) - 1):
+        corridor = mission.segment_corridor(i)
+        guide = mission.segment_guide(i)
+        weight = guide.weight if guide is not None else 0.0
+        specs.append(
+            SegmentSpec(
+                corridor=corridor,
+                guide_weight=weight,
+                pieces=guide.samples if guide is not None and weight > 0 else 1,
+                samples=corridor.samples if corridor is not None else 1,
+            )
+        )
+    return specs
 
 
 def plan_mission(mission: Mission, *, method: str | None = None) -> Trajectory:
@@ -126,6 +162,7 @@ def plan_mission(mission: Mission, *, method: str | None = None) -> Trajectory:
         yaw_method=mission.planner.yaw_method,
         frame=mission.frame,
         accel_limit_mps2=mission.planner.limits.acceleration_mps2,
+        segments=segment_specs(mission),
         metadata={"mission": mission.name, "source": mission.source},
     )
 
