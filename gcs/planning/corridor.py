@@ -39,10 +39,12 @@ from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
 TOLERANCE_M = 1e-3
 MAX_ROUNDS = 12
 _OCTAGON_APOTHEM = math.cos(math.pi / 8)  # inscribed regular octagon: inside the true tube
+_ADMM_BUDGETS = (1000, 20000)
+_USABLE_STATUS = ("solved", "solved inaccurate", "maximum iterations reached")
 _OSQP_SETTINGS = {
     "eps_abs": 1e-4,
     "eps_rel": 1e-4,
-    "max_iter": 40000,
+    "max_iter": 1000,
     "polishing": False,  # we polish ourselves (see _polish); OSQP's own prints to stdout when idle
     "verbose": False,
     "adaptive_rho": True,
@@ -79,6 +81,7 @@ class CorridorReport:
     worst_segment: int | None
     guide_weights: tuple[float, ...]
     polished: bool  # every solve ended on the exact optimum of its active set (else OSQP's ADMM accuracy)
+    polish_steps: int = 0  # KKT solves of the active-set polish, over all solves
 
 
 @dataclass(frozen=True)
@@ -207,24 +210,44 @@ def plan_corridor(
     iterations = 0
     solves = 0
     polished = True
+    polish_steps = 0
     warm: FloatArray | None = None
     for _round in range(max_rounds + 1):
         a_mat, lo, hi = _constraint_matrix(points, lay, a_inv, free, x_fixed, d, n_free)
+        groups = np.array([pt.piece * 1e6 + round(pt.s * 1e5) for pt in points])
+        normals = np.array([pt.normal for pt in points])
         solver = osqp.OSQP()
         solver.setup(P=scipy.sparse.triu(2.0 * p_block, format="csc"), q=q_block, A=a_mat, l=lo, u=hi,
                      **_OSQP_SETTINGS)  # fmt: skip
-        if warm is not None:
+        if warm is not None and warm.size == q_block.size:
             solver.warm_start(x=warm)
-        res = solver.solve(raise_error=False)
         solves += 1
-        iterations += int(res.info.iter)
-        if res.info.status not in ("solved", "solved inaccurate") or res.x is None:
-            raise PlanningError(f"corridor QP failed: OSQP status '{res.info.status}'")
-        warm = res.x
-        x_opt, ok = _polish(p_block, q_block, a_mat, lo, hi, res.y)
-        polished = polished and ok
+        # ADMM converges slowly on minimum-snap objectives split into short pieces (condition numbers grow
+        # like pieces^8), but its iterate names the active set long before it is accurate; the polish then
+        # solves the KKT system of that set exactly and checks every KKT condition. When the polish does not
+        # settle, ADMM runs on (warm) with a larger budget.
+        ok = False
+        for budget in _ADMM_BUDGETS:
+            solver.update_settings(max_iter=budget)
+            res = solver.solve(raise_error=False)
+            iterations += int(res.info.iter)
+            status = str(res.info.status)
+            if status not in _USABLE_STATUS or res.x is None or not np.all(np.isfinite(res.x)):
+                raise PlanningError(f"corridor QP failed: OSQP status '{status}'")
+            x_opt, ok, steps = _polish(p_block, q_block, a_mat, lo, hi, res.y, res.x, groups, normals)
+            polish_steps += steps
+            if ok or status == "solved":
+                break
+            solver.warm_start(x=res.x, y=res.y)
         if not ok:
+            if status != "solved":
+                raise PlanningError(
+                    f"corridor QP failed: OSQP status '{status}' after {iterations} iterations and the "
+                    "active-set polish did not settle"
+                )
+            polished = False
             x_opt = res.x
+        warm = x_opt
         y = x_opt.reshape(3, n_free).T
         knots = knots_from(y * d[:, None])
         axes = _axes(knots, lay, a_inv)
@@ -232,7 +255,7 @@ def plan_corridor(
         if not new_points:
             report = CorridorReport(
                 "osqp", solves, iterations, int(a_mat.shape[0]), lay.tau.size, max(worst, 0.0),
-                worst_seg if worst > 0 else None, tuple(float(b) for b in beta), polished,
+                worst_seg if worst > 0 else None, tuple(float(b) for b in beta), polished, polish_steps,
             )  # fmt: skip
             return axes, report
         points.extend(new_points)
@@ -250,41 +273,105 @@ def _polish(
     lo: FloatArray,
     hi: FloatArray,
     y_dual: FloatArray,
-    max_iter: int = 10,
-) -> tuple[FloatArray, bool]:
-    """Exact optimum on the active set OSQP found, by primal–dual active-set steps on the KKT system.
+    x_admm: FloatArray,
+    group: np.ndarray,
+    normals: FloatArray,
+    max_iter: int = 200,
+) -> tuple[FloatArray, bool, int]:
+    """Exact optimum by active-set steps on the KKT system, started from the active set OSQP found.
 
-    Rows with a non-zero OSQP multiplier start as active (at the bound its sign names). Each step solves
-    ``[2P A_W^T; A_W 0] [x; y] = [-q; b_W]`` directly, then adds rows the solution violates and drops rows
-    whose multiplier has the wrong sign; it stops when neither happens (the KKT conditions hold exactly).
-    Returns (x, True) on success, (unused, False) when the active set does not settle.
+    A row starts active when OSQP's iterate sits on its bound with a multiplier of the right sign. Each step
+    solves ``[2P A_W^T; A_W 0] [x; y] = [-q; b_W]`` directly (immune to the conditioning that slows ADMM).
+    While the working set changes in bulk it drops every row with a wrong-sign multiplier and adds every
+    violated one (primal–dual active set); if that repeats a working set, it falls back to one change per
+    step (drop the worst wrong sign, else add the most violated). It stops when the KKT conditions hold.
+    Returns (x, converged, steps).
     """
     n = p_block.shape[0]
-    scale = max(1.0, float(np.max(np.abs(y_dual)))) if y_dual.size else 1.0
-    upper = y_dual > 1e-7 * scale
-    lower = y_dual < -1e-7 * scale
+    ax0 = a_mat @ x_admm
+    y_scale = max(float(np.max(np.abs(y_dual))), 1e-300) if y_dual.size else 1.0
+    near = 1e-4 * (1.0 + np.abs(ax0))
+    cand_up = (y_dual > 1e-7 * y_scale) & ((ax0 > hi - near) | (y_dual > 1e-3 * y_scale))
+    cand_lo = (y_dual < -1e-7 * y_scale) & ((ax0 < lo + near) | (y_dual < -1e-3 * y_scale))
+    upper = np.zeros_like(cand_up)
+    lower = np.zeros_like(cand_lo)
+    by_strength = np.argsort(-np.abs(y_dual))
+    _admit(by_strength[(cand_up | cand_lo)[by_strength]], upper, lower, ax0 > 0.5 * (lo + hi), group, normals,
+           n - 1)  # fmt: skip
     two_p = (2.0 * p_block).tocsc()
-    for _ in range(max_iter):
+    seen: set[bytes] = set()
+    bulk = True
+    x = x_admm
+    for step in range(1, max_iter + 1):
         active = np.flatnonzero(upper | lower)
         a_w = a_mat[active]
         b_w = np.where(upper[active], hi[active], lo[active])
-        kkt = scipy.sparse.bmat([[two_p, a_w.T], [a_w, None]], format="csc")
+        kkt = scipy.sparse.bmat([[two_p, a_w.T], [a_w, None]], format="csc") if active.size else two_p
         try:
             sol = scipy.sparse.linalg.splu(kkt).solve(np.concatenate([-q, b_w]))
-        except RuntimeError:
-            return q, False
+        except RuntimeError:  # dependent active rows: leave it to the caller
+            return x_admm, False, step
         x, y_w = sol[:n], sol[n:]
         ax = a_mat @ x
         tol = 1e-9 * (1.0 + np.abs(ax))
-        add_hi = (ax > hi + tol) & ~upper
-        add_lo = (ax < lo - tol) & ~lower
-        wrong = np.zeros(a_mat.shape[0], dtype=bool)
-        wrong[active] = np.where(upper[active], y_w < -1e-9 * scale, y_w > 1e-9 * scale)
-        if not (add_hi.any() or add_lo.any() or wrong.any()):
-            return x, True
-        upper = (upper & ~wrong) | add_hi
-        lower = (lower & ~wrong) | add_lo
-    return q, False
+        viol = np.maximum(ax - hi, lo - ax)
+        violated = (viol > tol) & ~(upper | lower)
+        y_tol = 1e-10 * max(1.0, float(np.max(np.abs(y_w)))) if y_w.size else 0.0
+        wrong_w = np.where(upper[active], y_w < -y_tol, y_w > y_tol)
+        if not violated.any() and not wrong_w.any():
+            return x, True, step
+        key = upper.tobytes() + lower.tobytes()
+        if key in seen:
+            bulk = False
+        seen.add(key)
+        if bulk:
+            drop = active[wrong_w]
+            upper[drop] = False
+            lower[drop] = False
+            # Add the most violated rows that keep the active rows independent.
+            order = np.argsort(-np.where(violated, viol, -np.inf))[: int(np.count_nonzero(violated))]
+            added = _admit(order, upper, lower, ax > hi, group, normals, n - 1)
+            if not added and not drop.size:
+                bulk = False
+        elif wrong_w.any():
+            worst = active[np.argmax(np.abs(np.where(wrong_w, y_w, 0.0)))]
+            upper[worst] = lower[worst] = False
+        else:
+            order = np.argsort(-np.where(violated, viol, -np.inf))[: int(np.count_nonzero(violated))]
+            if not _admit(order, upper, lower, ax > hi, group, normals, n - 1, limit=1):
+                return x_admm, False, step
+    return x_admm, False, max_iter
+
+
+def _admit(
+    order: np.ndarray,
+    upper: np.ndarray,
+    lower: np.ndarray,
+    at_upper: np.ndarray,
+    group: np.ndarray,
+    normals: FloatArray,
+    capacity: int,
+    limit: int | None = None,
+) -> int:
+    """Activate rows of ``order`` in turn, skipping any whose normal is dependent on the active rows of
+    the same constraint point (rows of different points act on different variables). Returns how many."""
+    active = upper | lower
+    count = int(np.count_nonzero(active))
+    added = 0
+    for row in order:
+        if count >= capacity or (limit is not None and added >= limit):
+            break
+        same = np.flatnonzero(active & (group == group[row]))
+        if same.size:
+            stack = np.vstack([normals[same], normals[row]])
+            if same.size >= 3 or np.linalg.matrix_rank(stack, tol=1e-6) <= same.size:
+                continue
+        upper[row] = bool(at_upper[row])
+        lower[row] = not bool(at_upper[row])
+        active[row] = True
+        count += 1
+        added += 1
+    return added
 
 
 def _assemble(g: FloatArray, h: int, n_knots: int) -> scipy.sparse.csr_matrix:
