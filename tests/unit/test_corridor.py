@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from math import factorial
 
 import numpy as np
@@ -61,7 +62,7 @@ def test_tube_is_respected_in_continuous_time_and_costs_at_least_the_optimum(wid
 
 def test_narrower_corridors_cost_more() -> None:
     costs = [_cost(plan_corridor(TIMES, POS, STOPS, 4, _tube(w))[0]) for w in (2.0, 0.5, 0.2, 0.05)]
-    assert all(a <= b * (1 + 1e-9) for a, b in zip(costs, costs[1:], strict=False))
+    assert all(a <= b * (1 + 1e-9) for a, b in itertools.pairwise(costs))
     assert costs[-1] > 2 * costs[0]
 
 

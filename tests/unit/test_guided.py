@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy.integrate import quad
@@ -28,7 +30,7 @@ def _deviation_from_path(axes: list[PiecewisePolynomial]) -> float:
     """Largest distance to the polyline through the waypoints (independent of the planner's ℓ)."""
     p = np.stack([a(T_DENSE) for a in axes], axis=1)
     best = np.full(T_DENSE.size, np.inf)
-    for a, b in zip(POS[:-1], POS[1:], strict=True):
+    for a, b in itertools.pairwise(POS):
         d = b - a
         u = np.clip((p - a) @ d / (d @ d), 0.0, 1.0)
         best = np.minimum(best, np.linalg.norm(p - (a + u[:, None] * d), axis=1))
@@ -46,7 +48,7 @@ def test_beta_zero_gives_the_unguided_optimum(order: int) -> None:
 @pytest.mark.parametrize("order", [2, 4])
 def test_deviation_from_the_straight_path_decreases_monotonically_with_beta(order: int) -> None:
     devs = [_deviation_from_path(_guided(b, order)) for b in BETAS]
-    assert all(b < a for a, b in zip(devs, devs[1:], strict=False)), devs
+    assert all(b < a for a, b in itertools.pairwise(devs)), devs
     assert devs[-1] < 0.5 * devs[0]
 
 
@@ -57,7 +59,7 @@ def test_guide_trades_derivative_cost_for_closeness_to_the_line() -> None:
             line = np.array([np.interp(t, TIMES, POS[:, k]) for k in range(3)])
             return float(np.sum((np.array([a(t) for a in axes]) - line) ** 2))
 
-        g = sum(quad(gap, a, b, limit=200)[0] for a, b in zip(TIMES[:-1], TIMES[1:], strict=True))
+        g = sum(quad(gap, a, b, limit=200)[0] for a, b in itertools.pairwise(TIMES))
         return g, sum(a.integral_of_squared(4) for a in axes)
 
     results = [terms(_guided(b)) for b in (0.0, 1.0, 100.0)]
@@ -87,7 +89,7 @@ def test_guide_with_corridor_keeps_away_from_the_walls() -> None:
 def test_runge_appears_with_virtual_waypoints_and_guiding_removes_it() -> None:
     y = POS[:, 1]
     swings = [swing_from_line(global_through_virtual(TIMES, y, s), TIMES, y) for s in (3, 4, 5, 6)]
-    assert all(b > a for a, b in zip(swings, swings[1:], strict=False)), swings  # grows with the samples
+    assert all(b > a for a, b in itertools.pairwise(swings)), swings  # grows with the samples
     assert swings[-1] > 100.0  # metres of oscillation on a 2 m zig-zag
     guided = [
         swing_from_line(global_through_virtual(TIMES, y, 6, guide_weight=b), TIMES, y) for b in (1, 10, 100)
