@@ -14,11 +14,19 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from gcs.errors import MissionError, PlanningError
+from gcs.errors import PlanningError
 from gcs.mission import Mission, load_mission
-from gcs.planning import Trajectory, mission_waypoints, plan_axes, plan_waypoints
+from gcs.planning import (
+    SegmentSpec,
+    Trajectory,
+    mission_waypoints,
+    plan_axes,
+    plan_waypoints,
+    segment_specs,
+)
 from gcs.planning.analysis import dense_times
 from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
+from gcs.planning.runge import global_through_virtual, swing_from_line, virtual_times
 
 _STYLE = {
     "linear": ("k", "-"),
@@ -172,12 +180,126 @@ def fig6(mission: Mission) -> Figure:
     return _profiles(_plan(mission), "Figure 6 — optimal minimum-snap trajectory (7th order)", 5)
 
 
+def _tube_outline(ax: Axes, a: FloatArray, b: FloatArray, width: float) -> None:
+    """Draw the 2-D footprint of a tube corridor (a capsule) around segment a→b."""
+    d = b[:2] - a[:2]
+    length = float(np.linalg.norm(d))
+    if length == 0:
+        return
+    d = d / length
+    nrm = np.array([-d[1], d[0]])
+    theta = np.linspace(0, np.pi, 30)
+    start_cap = a[:2] + width * (
+        np.cos(theta + np.pi / 2)[:, None] * d + np.sin(theta + np.pi / 2)[:, None] * nrm
+    )
+    end_cap = b[:2] + width * (
+        np.cos(theta - np.pi / 2)[:, None] * d + np.sin(theta - np.pi / 2)[:, None] * nrm
+    )
+    outline = np.vstack([a[:2] + width * nrm, start_cap, a[:2] - width * nrm, b[:2] - width * nrm, end_cap,
+                         b[:2] + width * nrm, a[:2] + width * nrm])  # fmt: skip
+    ax.fill(outline[:, 0], outline[:, 1], color="tab:green", alpha=0.12, lw=0)
+    ax.plot(outline[:, 0], outline[:, 1], color="tab:green", lw=0.6, alpha=0.6)
+
+
+def _corridor_panel(ax: Axes, mission: Mission) -> None:
+    wp = mission_waypoints(mission)
+    for i in range(wp.pos.shape[0] - 1):
+        corridor = mission.segment_corridor(i)
+        if corridor is not None and corridor.width_m is not None:
+            _tube_outline(ax, wp.pos[i], wp.pos[i + 1], corridor.width_m)
+    ax.plot(wp.pos[:, 0], wp.pos[:, 1], "k--", lw=0.8, label="straight path")
+    ax.plot(wp.pos[:, 0], wp.pos[:, 1], "ko", ms=4)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(alpha=0.3)
+
+
+def _xy(traj: Trajectory) -> FloatArray:
+    return traj.position(dense_times(traj, 100))[:, :2]
+
+
+def _plan_with(mission: Mission, *, corridor: bool, guide: float | None) -> Trajectory:
+    specs = segment_specs(mission)
+    specs = [
+        SegmentSpec(
+            corridor=s.corridor if corridor else None,
+            guide_weight=(guide if guide is not None else s.guide_weight),
+            pieces=max(s.pieces, mission.planner.guide.samples if mission.planner.guide else 8)
+            if (guide if guide is not None else s.guide_weight) > 0
+            else 1,
+            samples=s.samples,
+        )
+        for s in specs
+    ]
+    return plan_waypoints(mission_waypoints(mission), method=mission.planner.method,
+                          yaw_method=mission.planner.yaw_method, segments=specs)  # fmt: skip
+
+
+def fig7(mission: Mission) -> Figure:
+    fig = Figure(figsize=(11, 7), layout="constrained")
+    ax = fig.add_subplot(1, 1, 1)
+    _corridor_panel(ax, mission)
+    free = _plan_with(mission, corridor=False, guide=0.0)
+    held = _plan_with(mission, corridor=True, guide=0.0)
+    report = held.metadata.get("corridor", {})
+    width = mission.planner.corridor.width_m if mission.planner.corridor else None
+    ax.plot(*_xy(free).T, color="tab:gray", lw=1.3, ls=":", label="min snap, no corridor")
+    viol = report.get("max_violation_m", 0.0) if isinstance(report, dict) else 0.0
+    ax.plot(*_xy(held).T, color="tab:red", lw=1.6,
+            label=f"min snap in a {width} m tube (verified violation {viol * 1e3:.2f} mm)")  # fmt: skip
+    ax.set_title("Figure 7 — minimum-snap trajectory with corridor constraints")
+    ax.legend(fontsize=8, loc="upper left")
+    return fig
+
+
+def fig8(mission: Mission) -> Figure:
+    fig = Figure(figsize=(11, 11), layout="constrained")
+    ax = fig.add_subplot(2, 1, 1)
+    _corridor_panel(ax, mission)
+    colours = ("tab:red", "tab:orange", "tab:olive", "tab:cyan", "tab:blue")
+    for beta, colour in zip((0.0, 1.0, 10.0, 100.0, 1000.0), colours, strict=True):
+        traj = _plan_with(mission, corridor=True, guide=beta)
+        ax.plot(*_xy(traj).T, color=colour, lw=1.4, label=f"β = {beta:g}")
+    ax.set_title("Figure 8 — guided polynomials: the guide weight β shapes the trajectory")
+    ax.legend(fontsize=8, loc="upper left")
+    axr = fig.add_subplot(2, 1, 2)
+    wp = mission_waypoints(mission)
+    samples = 5
+    y = wp.pos[:, 1]
+    t = np.linspace(wp.times[0], wp.times[-1], 3000)
+    runge = global_through_virtual(wp.times, y, samples)
+    guided = global_through_virtual(wp.times, y, samples, guide_weight=10.0)
+    virtual = virtual_times(wp.times, samples)
+    axr.plot(t, np.interp(t, wp.times, y), "k--", lw=0.8, label="straight path ℓ(t)")
+    axr.plot(
+        virtual, np.interp(virtual, wp.times, y), "o", color="tab:green", ms=3, label="virtual waypoints"
+    )
+    axr.plot(t, runge(t), color="tab:gray", lw=1.2,
+             label=f"one polynomial through real + virtual waypoints (degree {runge.degree}), "
+             f"swing {swing_from_line(runge, wp.times, y):.1f} m")  # fmt: skip
+    axr.plot(t, guided(t), color="tab:blue", lw=1.5,
+             label=f"same degree, guided β = 10: swing {swing_from_line(guided, wp.times, y):.2f} m",
+             )  # fmt: skip
+    axr.plot(wp.times, y, "ko", ms=5)
+    lim = 1.5 * (np.ptp(y) + 1.0)
+    axr.set_ylim(float(np.min(y)) - lim, float(np.max(y)) + lim)
+    axr.set_xlabel("t [s]")
+    axr.set_ylabel("y [m]")
+    axr.set_title("Runge's phenomenon from virtual waypoints, removed by guiding")
+    axr.grid(alpha=0.3)
+    axr.legend(fontsize=8, loc="upper left")
+    return fig
+
+
 RENDERERS: dict[str, Callable[[Mission], Figure]] = {
     "fig2": fig2,
     "fig3": fig3,
     "fig4": fig4,
     "fig5": fig5,
     "fig6": fig6,
+    "fig7": fig7,
+    "fig8": fig8,
 }
 
 
@@ -194,8 +316,4 @@ def find_missions(directory: Path) -> dict[str, Path]:
 def render(figure_id: str, mission_path: Path) -> Figure:
     if figure_id not in RENDERERS:
         raise PlanningError(f"no renderer for {figure_id}; known: {', '.join(RENDERERS)}")
-    try:
-        mission = load_mission(mission_path)
-    except MissionError:
-        raise
-    return RENDERERS[figure_id](mission)
+    return RENDERERS[figure_id](load_mission(mission_path))

@@ -39,13 +39,12 @@ from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
 TOLERANCE_M = 1e-3
 MAX_ROUNDS = 12
 _OCTAGON_APOTHEM = math.cos(math.pi / 8)  # inscribed regular octagon: inside the true tube
-_ADMM_BUDGETS = (1000, 20000)
 _USABLE_STATUS = ("solved", "solved inaccurate", "maximum iterations reached")
 _OSQP_SETTINGS = {
     "eps_abs": 1e-4,
     "eps_rel": 1e-4,
     "max_iter": 1000,
-    "polishing": False,  # we polish ourselves (see _polish); OSQP's own prints to stdout when idle
+    "polishing": False,  # the active-set step finishes exactly (OSQP's polish also prints when idle)
     "verbose": False,
     "adaptive_rho": True,
     "sigma": 1e-13,
@@ -80,8 +79,7 @@ class CorridorReport:
     max_violation_m: float  # verified in continuous time over every corridor segment; 0 when inside
     worst_segment: int | None
     guide_weights: tuple[float, ...]
-    polished: bool  # every solve ended on the exact optimum of its active set (else OSQP's ADMM accuracy)
-    polish_steps: int = 0  # KKT solves of the active-set polish, over all solves
+    active_set_iterations: int = 0  # KKT solves of the exact active-set finish, over all solves
 
 
 @dataclass(frozen=True)
@@ -197,9 +195,7 @@ def plan_corridor(
     if not corridor_segments:
         knots = knots_from(y_free * d[:, None])
         axes = _axes(knots, lay, a_inv)
-        report = CorridorReport(
-            "direct", 1, 0, 0, lay.tau.size, 0.0, None, tuple(float(b) for b in beta), True
-        )
+        report = CorridorReport("direct", 1, 0, 0, lay.tau.size, 0.0, None, tuple(float(b) for b in beta), 0)
         return axes, report
 
     # Inequalities: rows of (piece, s, normal, lower, upper) in physical terms.
@@ -209,8 +205,10 @@ def plan_corridor(
     q_block = np.concatenate([q_axes[:, a] * d for a in range(3)])
     iterations = 0
     solves = 0
-    polished = True
     polish_steps = 0
+    x_feasible = _straight_rest_to_rest(lay, pos, h)[..., :].reshape(size, 3)[free].T.reshape(-1) / np.tile(
+        d, 3
+    )
     warm: FloatArray | None = None
     for _round in range(max_rounds + 1):
         a_mat, lo, hi = _constraint_matrix(points, lay, a_inv, free, x_fixed, d, n_free)
@@ -223,30 +221,17 @@ def plan_corridor(
             solver.warm_start(x=warm)
         solves += 1
         # ADMM converges slowly on minimum-snap objectives split into short pieces (condition numbers grow
-        # like pieces^8), but its iterate names the active set long before it is accurate; the polish then
-        # solves the KKT system of that set exactly and checks every KKT condition. When the polish does not
-        # settle, ADMM runs on (warm) with a larger budget.
-        ok = False
-        for budget in _ADMM_BUDGETS:
-            solver.update_settings(max_iter=budget)
-            res = solver.solve(raise_error=False)
-            iterations += int(res.info.iter)
-            status = str(res.info.status)
-            if status not in _USABLE_STATUS or res.x is None or not np.all(np.isfinite(res.x)):
-                raise PlanningError(f"corridor QP failed: OSQP status '{status}'")
-            x_opt, ok, steps = _polish(p_block, q_block, a_mat, lo, hi, res.y, res.x, groups, normals)
-            polish_steps += steps
-            if ok or status == "solved":
-                break
-            solver.warm_start(x=res.x, y=res.y)
-        if not ok:
-            if status != "solved":
-                raise PlanningError(
-                    f"corridor QP failed: OSQP status '{status}' after {iterations} iterations and the "
-                    "active-set polish did not settle"
-                )
-            polished = False
-            x_opt = res.x
+        # like pieces^8), but its iterate names the active set long before it is accurate; an exact
+        # active-set method started there finishes the job with direct KKT solves.
+        res = solver.solve(raise_error=False)
+        iterations += int(res.info.iter)
+        status = str(res.info.status)
+        if status not in _USABLE_STATUS or res.x is None or not np.all(np.isfinite(res.x)):
+            raise PlanningError(f"corridor QP failed: OSQP status '{status}'")
+        x_opt, steps = _active_set(
+            p_block, q_block, a_mat.tocsr(), lo, hi, x_feasible, res.x, res.y, groups, normals
+        )
+        polish_steps += steps
         warm = x_opt
         y = x_opt.reshape(3, n_free).T
         knots = knots_from(y * d[:, None])
@@ -255,7 +240,7 @@ def plan_corridor(
         if not new_points:
             report = CorridorReport(
                 "osqp", solves, iterations, int(a_mat.shape[0]), lay.tau.size, max(worst, 0.0),
-                worst_seg if worst > 0 else None, tuple(float(b) for b in beta), polished, polish_steps,
+                worst_seg if worst > 0 else None, tuple(float(b) for b in beta), polish_steps,
             )  # fmt: skip
             return axes, report
         points.extend(new_points)
@@ -266,81 +251,133 @@ def plan_corridor(
     )
 
 
-def _polish(
+class _KKT:
+    """Solves ``[2P A_W^T; A_W 0] [p; λ] = [-g; r]`` for a working set W by sparse LU."""
+
+    def __init__(self, two_p: scipy.sparse.csc_matrix, a_mat: scipy.sparse.csr_matrix) -> None:
+        self.two_p = two_p
+        self.a_mat = a_mat
+        self.n = two_p.shape[0]
+
+    def solve(
+        self, rows: np.ndarray, rhs_top: FloatArray, rhs_rows: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        if rows.size:
+            a_w = self.a_mat[rows]
+            kkt = scipy.sparse.bmat([[self.two_p, a_w.T], [a_w, None]], format="csc")
+        else:
+            kkt = self.two_p
+        sol = scipy.sparse.linalg.splu(kkt).solve(np.concatenate([rhs_top, rhs_rows]))
+        return sol[: self.n], sol[self.n :]
+
+
+def _straight_rest_to_rest(lay: _Layout, pos: FloatArray, h: int) -> FloatArray:
+    """(n_knots, h, 3) knot data of the straight path, at rest at every real waypoint: always feasible."""
+    a_inv = hermite_inverse(h)
+    e = np.zeros(2 * h)
+    e[h] = 1.0
+    sigma = a_inv @ e  # degree 2h-1 smoothstep: 0 -> 1 with derivatives 1..h-1 zero at both ends
+    frac = np.concatenate([lay.frac0, [1.0]])
+    seg = np.concatenate([lay.seg, [lay.seg[-1]]])
+    durations = lay.tau / lay.dfrac  # segment time of each piece
+    t_seg = np.concatenate([durations, durations[-1:]])
+    out = np.zeros((frac.size, h, 3))
+    delta = pos[seg + 1] - pos[seg]
+    for k in range(h):
+        dk = np.polynomial.polynomial.polyder(sigma, k) if k else sigma
+        value = np.polynomial.polynomial.polyval(frac, dk) / t_seg**k
+        out[:, k, :] = (pos[seg] if k == 0 else 0.0) + value[:, None] * delta
+    return out
+
+
+def _active_set(
     p_block: scipy.sparse.csc_matrix,
     q: FloatArray,
-    a_mat: scipy.sparse.csc_matrix,
+    a_mat: scipy.sparse.csr_matrix,
     lo: FloatArray,
     hi: FloatArray,
-    y_dual: FloatArray,
-    x_admm: FloatArray,
+    x_feasible: FloatArray,
+    x_guess: FloatArray,
+    y_guess: FloatArray,
     group: np.ndarray,
     normals: FloatArray,
-    max_iter: int = 200,
-) -> tuple[FloatArray, bool, int]:
-    """Exact optimum by active-set steps on the KKT system, started from the active set OSQP found.
+    max_iter: int = 2000,
+) -> tuple[FloatArray, int]:
+    """Exact solution of ``min ½xᵀ(2P)x + qᵀx, lo ≤ Ax ≤ hi`` by a primal active-set method.
 
-    A row starts active when OSQP's iterate sits on its bound with a multiplier of the right sign. Each step
-    solves ``[2P A_W^T; A_W 0] [x; y] = [-q; b_W]`` directly (immune to the conditioning that slows ADMM).
-    While the working set changes in bulk it drops every row with a wrong-sign multiplier and adds every
-    violated one (primal–dual active set); if that repeats a working set, it falls back to one change per
-    step (drop the worst wrong sign, else add the most violated). It stops when the KKT conditions hold.
-    Returns (x, converged, steps).
+    Warm start: the equality-constrained optimum on the rows OSQP's iterate (``x_guess``, ``y_guess``) holds
+    at a bound, if feasible; otherwise the feasible point (``x_feasible``, the straight rest-to-rest path)
+    moved toward it as far as feasibility allows. Each iteration is one direct KKT solve (immune to the
+    conditioning that slows ADMM); the working set changes by one row (Nocedal & Wright, alg. 16.3).
+    Returns (x, iterations).
     """
-    n = p_block.shape[0]
-    ax0 = a_mat @ x_admm
-    y_scale = max(float(np.max(np.abs(y_dual))), 1e-300) if y_dual.size else 1.0
-    near = 1e-4 * (1.0 + np.abs(ax0))
-    cand_up = (y_dual > 1e-7 * y_scale) & ((ax0 > hi - near) | (y_dual > 1e-3 * y_scale))
-    cand_lo = (y_dual < -1e-7 * y_scale) & ((ax0 < lo + near) | (y_dual < -1e-3 * y_scale))
-    upper = np.zeros_like(cand_up)
-    lower = np.zeros_like(cand_lo)
-    by_strength = np.argsort(-np.abs(y_dual))
-    _admit(by_strength[(cand_up | cand_lo)[by_strength]], upper, lower, ax0 > 0.5 * (lo + hi), group, normals,
-           n - 1)  # fmt: skip
-    two_p = (2.0 * p_block).tocsc()
-    seen: set[bytes] = set()
-    bulk = True
-    x = x_admm
-    for step in range(1, max_iter + 1):
-        active = np.flatnonzero(upper | lower)
-        a_w = a_mat[active]
-        b_w = np.where(upper[active], hi[active], lo[active])
-        kkt = scipy.sparse.bmat([[two_p, a_w.T], [a_w, None]], format="csc") if active.size else two_p
-        try:
-            sol = scipy.sparse.linalg.splu(kkt).solve(np.concatenate([-q, b_w]))
-        except RuntimeError:  # dependent active rows: leave it to the caller
-            return x_admm, False, step
-        x, y_w = sol[:n], sol[n:]
-        ax = a_mat @ x
-        tol = 1e-9 * (1.0 + np.abs(ax))
-        viol = np.maximum(ax - hi, lo - ax)
-        violated = (viol > tol) & ~(upper | lower)
-        y_tol = 1e-10 * max(1.0, float(np.max(np.abs(y_w)))) if y_w.size else 0.0
-        wrong_w = np.where(upper[active], y_w < -y_tol, y_w > y_tol)
-        if not violated.any() and not wrong_w.any():
-            return x, True, step
-        key = upper.tobytes() + lower.tobytes()
-        if key in seen:
-            bulk = False
-        seen.add(key)
-        if bulk:
-            drop = active[wrong_w]
-            upper[drop] = False
-            lower[drop] = False
-            # Add the most violated rows that keep the active rows independent.
-            order = np.argsort(-np.where(violated, viol, -np.inf))[: int(np.count_nonzero(violated))]
-            added = _admit(order, upper, lower, ax > hi, group, normals, n - 1)
-            if not added and not drop.size:
-                bulk = False
-        elif wrong_w.any():
-            worst = active[np.argmax(np.abs(np.where(wrong_w, y_w, 0.0)))]
-            upper[worst] = lower[worst] = False
-        else:
-            order = np.argsort(-np.where(violated, viol, -np.inf))[: int(np.count_nonzero(violated))]
-            if not _admit(order, upper, lower, ax > hi, group, normals, n - 1, limit=1):
-                return x_admm, False, step
-    return x_admm, False, max_iter
+    kkt = _KKT((2.0 * p_block).tocsc(), a_mat)
+    tol = 1e-9
+
+    def feasible_step(x: FloatArray, p: FloatArray, working: np.ndarray) -> tuple[float, int]:
+        ax, ap = a_mat @ x, a_mat @ p
+        alpha, block = 1.0, -1
+        free_rows = ~working
+        up = free_rows & (ap > 1e-14 * (1 + np.abs(ax)))
+        dn = free_rows & (ap < -1e-14 * (1 + np.abs(ax)))
+        if up.any():
+            r = np.where(up, (hi - ax) / np.where(up, ap, 1.0), np.inf)
+            i = int(np.argmin(r))
+            if r[i] < alpha:
+                alpha, block = max(float(r[i]), 0.0), i
+        if dn.any():
+            r = np.where(dn, (lo - ax) / np.where(dn, ap, -1.0), np.inf)
+            i = int(np.argmin(r))
+            if r[i] < alpha:
+                alpha, block = max(float(r[i]), 0.0), i
+        return alpha, block
+
+    # Warm start.
+    y_scale = max(float(np.max(np.abs(y_guess))), 1e-300) if y_guess.size else 1.0
+    upper = np.zeros(a_mat.shape[0], dtype=bool)
+    lower = np.zeros(a_mat.shape[0], dtype=bool)
+    strong = np.argsort(-np.abs(y_guess))
+    strong = strong[np.abs(y_guess[strong]) > 1e-6 * y_scale]
+    _admit(strong, upper, lower, y_guess > 0, group, normals, kkt.n - 1)
+    working = upper | lower
+    rows = np.flatnonzero(working)
+    x_w, _ = kkt.solve(rows, -q, np.where(upper[rows], hi[rows], lo[rows]))
+    ax = a_mat @ x_w
+    if np.all(ax <= hi + tol * (1 + np.abs(ax))) and np.all(ax >= lo - tol * (1 + np.abs(ax))):
+        x = x_w
+    else:
+        working[:] = upper[:] = lower[:] = False
+        alpha, block = feasible_step(x_feasible, x_guess - x_feasible, working)
+        x = x_feasible + alpha * (x_guess - x_feasible)
+        if block >= 0:
+            upper[block] = (a_mat[block] @ x).item() > 0.5 * (lo[block] + hi[block])
+            lower[block] = not upper[block]
+        working = upper | lower
+
+    on_minimum = False  # x minimises the objective on the current working set (a full step was taken)
+    for it in range(1, max_iter + 1):
+        rows = np.flatnonzero(working)
+        g = 2.0 * (p_block @ x) + q
+        p, lam = kkt.solve(rows, -g, np.zeros(rows.size))
+        if on_minimum or np.max(np.abs(p)) <= 1e-12 * (1.0 + np.max(np.abs(x))):
+            # Stationary on W: optimal if every multiplier has the sign of its bound (λ ≥ 0 upper, ≤ 0 lower).
+            signed = np.where(upper[rows], lam, -lam)
+            lam_tol = 1e-10 * max(1.0, float(np.max(np.abs(lam)))) if lam.size else 0.0
+            if lam.size == 0 or signed.min() >= -lam_tol:
+                return x, it
+            drop = rows[int(np.argmin(signed))]
+            working[drop] = upper[drop] = lower[drop] = False
+            on_minimum = False
+            continue
+        alpha, block = feasible_step(x, p, working)
+        x = x + alpha * p
+        on_minimum = block < 0
+        if block >= 0:
+            at_upper = (a_mat[block] @ x).item() > 0.5 * (lo[block] + hi[block])
+            working[block] = True
+            upper[block] = at_upper
+            lower[block] = not at_upper
+    raise PlanningError(f"corridor QP: the active-set method did not finish in {max_iter} iterations")
 
 
 def _admit(

@@ -130,6 +130,6 @@ def test_figures_render_every_paper_figure(tmp_path: Path) -> None:
     res = gcs("figures", "--out", tmp_path / "figs")
     assert res.returncode == 0, res.stderr
     pngs = sorted(p.name for p in (tmp_path / "figs").iterdir())
-    assert pngs == ["fig2.png", "fig3.png", "fig4.png", "fig5.png", "fig6.png"]
+    assert pngs == [f"fig{k}.png" for k in range(2, 9)]
     for p in (tmp_path / "figs").iterdir():
         assert p.read_bytes()[:4] == b"\x89PNG"

@@ -54,7 +54,6 @@ def test_tube_is_respected_in_continuous_time_and_costs_at_least_the_optimum(wid
     assert worst <= width + 1e-3
     assert report.max_violation_m <= 1e-3
     assert report.max_violation_m >= worst - width - 1e-6  # the report is not optimistic
-    assert report.polished
     exact = plan_axes("min_snap", TIMES, POS, STOPS)
     assert _cost(axes) >= _cost(exact) * (1 - 1e-9)
     np.testing.assert_allclose(np.stack([a(TIMES) for a in axes], axis=1), POS, atol=1e-9)
