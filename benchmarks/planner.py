@@ -29,11 +29,18 @@ Each cell: one untimed warm-up solve (its result is the one checked), then repea
 reported. Differences are taken at 20 samples per segment (plus the final time) in absolute time: the
 largest Euclidean position difference and the largest yaw difference. Input objects a peer needs
 (``Waypoint`` lists, the ``v_avg`` array) are built outside the timed region.
+
+BLAS threads: by default every loaded BLAS (numpy's, scipy's and cvxopt's own OpenBLAS copies) is limited to
+one thread with threadpoolctl for the whole run. With the libraries' defaults, two 2-thread OpenBLAS pools in
+one process on a 2-core machine made the dense peers erratic (some sizes many times slower than larger
+ones); one thread is their faster and steadier setting here, and ours barely uses BLAS threads.
+``--blas-threads 0`` leaves the defaults.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import importlib.metadata
 import os
@@ -273,24 +280,22 @@ class Cell:
 def time_solve(
     solve: Callable[[], Any], budget_s: float, min_repeats: int, max_repeats: int
 ) -> tuple[Any, Cell]:
-    """Warm up once (untimed; its result is returned), then time repeats; median wall time."""
-    t0 = time.perf_counter()
+    """Warm up once (untimed; its result is returned), then time solves until ``budget_s`` of them
+    (at least ``min_repeats``, at most ``max_repeats``); median wall time."""
     result = solve()
-    estimate = max(time.perf_counter() - t0, 1e-7)
-    repeats = int(np.clip(budget_s / estimate, min_repeats, max_repeats))
-    times = []
+    times: list[float] = []
     gc_was_enabled = gc.isenabled()
     gc.collect()
     gc.disable()
     try:
-        for _ in range(repeats):
+        while len(times) < max_repeats and (len(times) < min_repeats or sum(times) < budget_s):
             t0 = time.perf_counter()
             solve()
             times.append(time.perf_counter() - t0)
     finally:
         if gc_was_enabled:
             gc.enable()
-    return result, Cell(statistics.median(times), repeats)
+    return result, Cell(statistics.median(times), len(times))
 
 
 def waypoint_error(samples: Samples, problem: Problem) -> float:
@@ -337,7 +342,7 @@ def machine_lines() -> list[str]:
         import threadpoolctl
 
         blas = "; ".join(
-            f"{i.get('internal_api')} {i.get('version')} {i.get('architecture', '')} x{i.get('num_threads')}"
+            f"{i.get('prefix')} {i.get('version')} {i.get('architecture')} {i.get('num_threads')} threads"
             for i in threadpoolctl.threadpool_info()
             if i.get("user_api") == "blas"
         )
@@ -348,7 +353,8 @@ def machine_lines() -> list[str]:
         f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
         f"cvxopt {version('cvxopt')}, minsnap-trajectories {version('minsnap-trajectories')}, "
         f"rotorpy {version('rotorpy')}",
-        f"BLAS: {blas}; OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', '(unset)')}",
+        f"BLAS: {blas}; OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE', '(unset)')}, "
+        f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', '(unset)')}",
     ]
 
 
@@ -407,6 +413,33 @@ def run(args: argparse.Namespace) -> int:
     min_repeats, max_repeats = (2, 20) if args.quick else (3, 500)
     peers = [] if args.no_peers else load_peers(err)
     ours = Ours()
+    # Warm every planner up once on a small problem: imports, caches, first-call costs.
+    tiny = make_problem(5, np.random.default_rng([args.seed, 0]))
+    for planner in (ours, *peers):
+        planner.prepare(tiny)()
+    with contextlib.ExitStack() as stack:
+        if args.blas_threads > 0:
+            try:
+                from threadpoolctl import threadpool_limits
+            except ImportError:
+                print("# threadpoolctl not installed: BLAS thread counts left as they are", file=err)
+            else:
+                stack.enter_context(threadpool_limits(limits=args.blas_threads, user_api="blas"))
+        return measure(args, ours, peers, peer_sizes, ours_only, budget, (min_repeats, max_repeats))
+
+
+def measure(
+    args: argparse.Namespace,
+    ours: Ours,
+    peers: Sequence[Planner],
+    peer_sizes: Sequence[int],
+    ours_only: Sequence[int],
+    budget: float,
+    repeat_range: tuple[int, int],
+) -> int:
+    """Time and check every cell, print the report; 1 if a correctness check failed."""
+    err = sys.stderr
+    min_repeats, max_repeats = repeat_range
     results: dict[int, dict[str, Cell]] = {}
     knot_err: dict[int, float] = {}
     failures: list[str] = []
@@ -471,6 +504,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=20261213, help="seed of every problem (with N)")
     parser.add_argument("--budget", type=float, default=1.0, help="timed seconds per planner and size")
     parser.add_argument("--no-peers", action="store_true", help="time only our planner")
+    parser.add_argument(
+        "--blas-threads",
+        type=int,
+        default=1,
+        help="BLAS threads for every loaded BLAS (threadpoolctl); 0 leaves the libraries' defaults",
+    )
     return run(parser.parse_args(argv))
 
 
