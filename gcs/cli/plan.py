@@ -13,10 +13,18 @@ from typing import Any, TextIO
 import numpy as np
 
 from gcs.cli.output import write_atomic, write_text_atomic
+from gcs.errors import InfeasibleTrajectory
+from gcs.feasibility import LIMITS, FeasibilityReport, mission_vehicle, plan_feasible
+from gcs.flatness import trajectory_state
 from gcs.mission import METHODS, Mission, load_mission
 from gcs.planning import COST_ORDER, Trajectory, plan_mission, trajectory_cost
 from gcs.planning.analysis import CSV_COLUMNS, Peaks, peaks, sample_table, sample_times
 from gcs.planning.minderiv import ORDER_NAMES
+from gcs.vehicle import Vehicle
+
+# Flatness columns of --csv: attitude quaternion (w, x, y, z; body → mission frame), collective thrust (N),
+# body rates p, q, r (rad/s, body FLU for ENU missions, FRD for NED).
+FLATNESS_COLUMNS = ("qw", "qx", "qy", "qz", "thrust_n", "p", "q", "r")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -28,24 +36,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--csv", type=Path, metavar="SAMPLES.csv", help="write samples as CSV")
     p.add_argument("--dt", type=float, default=0.01, help="CSV sample step, s (default 0.01)")
     p.add_argument("--plot", type=Path, metavar="PLAN.png", help="plot path and derivatives")
+    p.add_argument(
+        "--no-scale", action="store_true", help="check the limits without scaling time; exit 3 on a violation"
+    )
+    p.add_argument(
+        "--no-feasibility", action="store_true", help="plan only: no vehicle, no limits (any method plans)"
+    )
     p.set_defaults(run=run)
 
 
-def summary(mission: Mission, traj: Trajectory, solve_ms: float, pk: Peaks) -> dict[str, Any]:
+def summary(
+    mission: Mission, traj: Trajectory, solve_ms: float, pk: Peaks, report: FeasibilityReport | None
+) -> dict[str, Any]:
     """The facts ``gcs plan`` reports, JSON-compatible."""
-    limits = mission.planner.limits
-    warnings = []
-    if limits.velocity_mps is not None and pk.speed_mps > limits.velocity_mps * (1 + 1e-9):
-        warnings.append(
-            f"peak speed {pk.speed_mps:.3f} m/s at t={pk.speed_t_s:.2f} s exceeds "
-            f"planner.limits.velocity {limits.velocity_mps:g} m/s"
-        )
-    if limits.acceleration_mps2 is not None and pk.accel_mps2 > limits.acceleration_mps2 * (1 + 1e-9):
-        warnings.append(
-            f"peak acceleration {pk.accel_mps2:.3f} m/s² at t={pk.accel_t_s:.2f} s exceeds "
-            f"planner.limits.acceleration {limits.acceleration_mps2:g} m/s²"
-        )
-    return {
+    corridor = traj.metadata.get("corridor")
+    guide = mission.planner.guide
+    info: dict[str, Any] = {
         "mission": mission.name,
         "source": mission.source,
         "frame": mission.frame,
@@ -54,11 +60,17 @@ def summary(mission: Mission, traj: Trajectory, solve_ms: float, pk: Peaks) -> d
         "waypoints": int(traj.waypoint_times.size),
         "segments": traj.segment_count,
         "timed": mission.timed,
+        "time_allocation": mission.planner.time_allocation,
         "durations_s": traj.durations.tolist(),
         "total_time_s": traj.duration,
         "solve_ms": solve_ms,
         "cost": trajectory_cost(traj),
         "cost_derivative": {"position": COST_ORDER[traj.method], "yaw": COST_ORDER[traj.yaw_method]},
+        "feasible": report.feasible if report is not None else None,
+        "time_scale": report.scale if report is not None else 1.0,
+        "corridor_max_violation_m": corridor["max_violation_m"] if isinstance(corridor, dict) else None,
+        "corridor": corridor if isinstance(corridor, dict) else None,
+        "guide_weight": guide.weight if guide is not None else 0.0,
         "peaks": {
             "speed_mps": pk.speed_mps,
             "speed_t_s": pk.speed_t_s,
@@ -66,37 +78,78 @@ def summary(mission: Mission, traj: Trajectory, solve_ms: float, pk: Peaks) -> d
             "accel_t_s": pk.accel_t_s,
             "yaw_rate_dps": float(np.degrees(pk.yaw_rate_radps)),
         },
-        "warnings": warnings,
+        "bounds": {},
+        "violations": [],
     }
+    if report is not None:
+        info["peaks"].update(report.peaks())
+        info["peak_times_s"] = report.peak_times()
+        info["peak_error_bounds"] = report.error_bounds()
+        info["bounds"] = report.bounds()
+        info["violations"] = [c.describe() for c in report.violations()]
+    return info
 
 
 def print_summary(info: dict[str, Any], out: TextIO) -> None:
     k = info["cost_derivative"]["position"]
     what = ORDER_NAMES.get(k, {1: "velocity"}.get(k, f"derivative {k}"))
-    pk = info["peaks"]
-    timing = "given" if info["timed"] else "allocated"
+    timing = "given" if info["timed"] else f"allocated ({info['time_allocation']})"
     lines = [
         f"mission   {info['mission']}  ({info['source']}, frame {info['frame'].upper()})",
         f"method    {info['method']} (yaw: {info['yaw_method']})",
         f"waypoints {info['waypoints']}  segments {info['segments']}  times {timing}",
-        f"duration  {info['total_time_s']:.3f} s",
-        f"peaks     speed {pk['speed_mps']:.3f} m/s (t={pk['speed_t_s']:.2f} s)  "
-        f"accel {pk['accel_mps2']:.3f} m/s² (t={pk['accel_t_s']:.2f} s)  "
-        f"yaw rate {pk['yaw_rate_dps']:.1f} °/s",
+        f"duration  {info['total_time_s']:.3f} s"
+        + (
+            f"  (segment times scaled x{info['time_scale']:.4f} to meet the limits)"
+            if abs(info["time_scale"] - 1.0) > 1e-12
+            else ""
+        ),
         "cost      ∫{}² dt  x {x:.6g}  y {y:.6g}  z {z:.6g}  yaw {yaw:.6g}".format(what, **info["cost"]),
-        f"solved in {info['solve_ms']:.3f} ms",
     ]
-    for w in info["warnings"]:
-        lines.append(f"warning   {w}")
+    if info["corridor"]:
+        c = info["corridor"]
+        lines.append(
+            f"corridor  verified max violation {c['max_violation_m'] * 1e3:.3f} mm  ({c['solves']} solves, "
+            f"{c['osqp_iterations']} OSQP iterations, {c['active_set_iterations']} active-set steps, "
+            f"{c['constraint_rows']} rows, {c['pieces']} pieces)"
+        )
+    if info["guide_weight"]:
+        lines.append(f"guide     β = {info['guide_weight']:g}")
+    pk, bounds = info["peaks"], info["bounds"]
+    if bounds:
+        lines.append("limits    peak (at t) vs bound")
+        for name, (unit, kind, _, label) in LIMITS.items():
+            bound = bounds.get(name)
+            mark = "" if bound is None else ("ok" if name not in info.get("_bad", ()) else "VIOLATED")
+            bound_txt = "—" if bound is None else f"{'≤' if kind == 'max' else '≥'} {bound:.4g}"
+            lines.append(f"  {label:<20} {pk[name]:>10.4g} {unit:<14} (t={info['peak_times_s'][name]:7.3f} s)"
+                         f"  {bound_txt:<10} {mark}")  # fmt: skip
+    else:
+        lines.append(
+            f"peaks     speed {pk['speed_mps']:.3f} m/s (t={pk['speed_t_s']:.2f} s)  "
+            f"accel {pk['accel_mps2']:.3f} m/s² (t={pk['accel_t_s']:.2f} s)  "
+            f"yaw rate {pk['yaw_rate_dps']:.1f} °/s"
+        )
+    lines.append(f"feasible  {info['feasible']}" if info["feasible"] is not None else "feasible  not checked")
+    for v in info["violations"]:
+        lines.append(f"violation {v}")
+    lines.append(f"solved in {info['solve_ms']:.3f} ms")
     out.write("\n".join(lines) + "\n")
 
 
-def write_csv(path: Path, traj: Trajectory, dt_s: float) -> None:
-    table = sample_table(traj, sample_times(traj, dt_s))
+def write_csv(path: Path, traj: Trajectory, dt_s: float, vehicle: Vehicle | None) -> None:
+    """Samples on a ``dt_s`` grid with every waypoint time; with a vehicle, the flatness columns too."""
+    t = sample_times(traj, dt_s)
+    table = sample_table(traj, t)
+    columns = list(CSV_COLUMNS)
+    if vehicle is not None:
+        state = trajectory_state(traj, t, vehicle)
+        table = np.hstack([table, state.quaternion, state.thrust_n[:, None], state.body_rate_radps])
+        columns += list(FLATNESS_COLUMNS)
 
     def write(tmp: Path) -> None:
         buf = io.StringIO()
-        np.savetxt(buf, table, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt="%.17g")
+        np.savetxt(buf, table, delimiter=",", header=",".join(columns), comments="", fmt="%.17g")
         tmp.write_text(buf.getvalue(), encoding="utf-8")
 
     write_atomic(path, write)
@@ -107,10 +160,24 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"gcs plan: --dt must be > 0, got {args.dt}\n")
         return 2
     mission = load_mission(args.mission)
+    vehicle = mission_vehicle(mission)
     started = time.perf_counter()
-    traj = plan_mission(mission, method=args.method)
+    report: FeasibilityReport | None
+    if args.no_feasibility:
+        traj, report = plan_mission(mission, method=args.method), None
+    else:
+        traj, report = plan_feasible(mission, vehicle, scale=not args.no_scale, method=args.method)
     solve_ms = (time.perf_counter() - started) * 1e3
-    info = summary(mission, traj, solve_ms, peaks(traj))
+    info = summary(mission, traj, solve_ms, peaks(traj), report)
+    if report is not None and not report.feasible:
+        info["_bad"] = [c.name for c in report.violations()]
+        if args.json:
+            sys.stdout.write(json.dumps({k: v for k, v in info.items() if not k.startswith("_")}) + "\n")
+        else:
+            print_summary(info, sys.stdout)
+        raise InfeasibleTrajectory(
+            "the trajectory breaks its limits (--no-scale): " + "; ".join(info["violations"])
+        )
     if args.out:
         traj_with_info = Trajectory(
             traj.x, traj.y, traj.z, traj.yaw, traj.waypoint_times, traj.frame, traj.method,
@@ -118,11 +185,11 @@ def run(args: argparse.Namespace) -> int:
         )  # fmt: skip
         write_text_atomic(args.out, traj_with_info.to_json(indent=None) + "\n")
     if args.csv:
-        write_csv(args.csv, traj, args.dt)
+        write_csv(args.csv, traj, args.dt, None if args.no_feasibility else vehicle)
     if args.plot:
         from gcs.plotting import plot_trajectory, save_figure
 
-        fig = plot_trajectory(traj)
+        fig = plot_trajectory(traj, mission=mission)
         fmt = args.plot.suffix.lstrip(".").lower() or "png"
         write_atomic(args.plot, lambda tmp: save_figure(fig, tmp, fmt=fmt))
     if args.json:

@@ -45,15 +45,34 @@ MAX_ACCEL_MPS2 = 100.0
 MAX_YAW_DEG = 1.0e5
 MAX_WAYPOINTS = 100_000
 
-_TOP_KEYS = ("name", "frame", "home", "planner", "waypoints")
+_TOP_KEYS = ("name", "frame", "home", "vehicle", "planner", "waypoints")
 _HOME_KEYS = ("lat", "lon", "alt")
-_PLANNER_KEYS = ("method", "yaw_method", "speed", "limits", "min_segment_time", "corridor", "guide")
+_PLANNER_KEYS = (
+    "method",
+    "yaw_method",
+    "speed",
+    "limits",
+    "min_segment_time",
+    "corridor",
+    "guide",
+    "time_allocation",
+    "time_weight",
+)
 _CORRIDOR_KEYS = ("width", "box", "samples")
 _BOX_KEYS = ("x", "y", "z")
 _GUIDE_KEYS = ("weight", "samples")
 MAX_SAMPLES = 200
 MAX_GUIDE_WEIGHT = 1.0e9
-_LIMIT_KEYS = ("velocity", "acceleration", "yaw_rate")
+_LIMIT_KEYS = (
+    "velocity",
+    "acceleration",
+    "jerk",
+    "tilt_deg",
+    "thrust",
+    "body_rate_dps",
+    "yaw_rate_dps",
+    "rotor_speed",
+)
 _WAYPOINT_KEYS = ("x", "y", "z", "yaw_deg", "t", "stop", "corridor", "guide")
 
 
@@ -224,6 +243,9 @@ class _Reader:
         if top is None:
             return None
         name = self.optional(top, "name", "", self.string, None)
+        vehicle_path = self.vehicle(top["vehicle"]) if "vehicle" in top else ""
+        if vehicle_path is None:
+            return None
         frame = self.optional(top, "frame", "", lambda n, p: self.choice(n, p, ("enu", "ned")), "enu")
         home = self.home(top["home"]) if "home" in top else None
         planner = self.planner(top["planner"]) if "planner" in top else PlannerConfig()
@@ -242,10 +264,25 @@ class _Reader:
             home=home,
             planner=planner,
             source=self.source,
+            vehicle_path=vehicle_path or None,
         )
         if not self.boxes_hold_their_waypoints(mission, top["waypoints"]):
             return None
         return mission
+
+    def vehicle(self, node: yaml.Node) -> str | None:
+        """``vehicle: default`` or a vehicle file relative to the mission's folder → resolved path or ''."""
+        value = self.string(node, "vehicle")
+        if value is None:
+            return None
+        if value == "default":
+            return ""
+        base = Path(self.source).parent if not self.source.startswith("<") else Path.cwd()
+        path = (base / value).resolve()
+        if not path.is_file():
+            self.fail(node, "vehicle", f"expected 'default' or a vehicle file; {path} does not exist")
+            return None
+        return str(path)
 
     def home(self, node: yaml.Node) -> Home | None:
         fields = self.mapping(node, "home", _HOME_KEYS, required=_HOME_KEYS)
@@ -286,6 +323,15 @@ class _Reader:
             ),
             "limits": self.limits(fields["limits"]) if "limits" in fields else defaults.limits,
         }
+        allocation = self.optional(
+            fields, "time_allocation", "planner", lambda n, p: self.choice(n, p, ("trapezoid", "optimize")),
+            "trapezoid",
+        )  # fmt: skip
+        time_weight = self.optional(
+            fields, "time_weight", "planner", lambda n, p: self.number(n, p, lo=0, lo_open=True, hi=1e6), 1.0
+        )
+        if allocation is None or time_weight is None:
+            return None
         corridor = self.corridor(fields["corridor"], "planner.corridor") if "corridor" in fields else None
         guide = self.guide(fields["guide"], "planner.guide") if "guide" in fields else None
         if ("corridor" in fields and corridor is None) or ("guide" in fields and guide is None):
@@ -310,46 +356,80 @@ class _Reader:
             min_segment_time_s=values["min_segment_time"],
             corridor=corridor,
             guide=guide,
+            time_allocation="optimize" if allocation == "optimize" else "trapezoid",
+            time_weight=time_weight,
         )
 
     def limits(self, node: yaml.Node) -> Limits | None:
-        fields = self.mapping(node, "planner.limits", _LIMIT_KEYS)
+        path = "planner.limits"
+        fields = self.mapping(node, path, _LIMIT_KEYS)
         if fields is None:
             return None
-        path = "planner.limits"
-        velocity = self.optional(
-            fields,
-            "velocity",
-            path,
-            lambda n, p: self.number(n, p, lo=0, lo_open=True, hi=MAX_SPEED_MPS),
-            None,
+        positive = {  # key: (upper bound, what)
+            "velocity": (MAX_SPEED_MPS, "a speed in m/s"),
+            "acceleration": (MAX_ACCEL_MPS2, "an acceleration in m/s²"),
+            "jerk": (1.0e4, "a jerk in m/s³"),
+            "tilt_deg": (89.0, "an angle in degrees"),
+            "body_rate_dps": (3600.0, "a rate in deg/s"),
+            "yaw_rate_dps": (3600.0, "a rate in deg/s"),
+        }
+        values: dict[str, float | None] = {}
+        ok = True
+        for key, (hi, what) in positive.items():
+            if key in fields:
+                values[key] = self.number(fields[key], _join(path, key), lo=0, lo_open=True, hi=hi, what=what)
+                ok = ok and values[key] is not None
+        thrust_ok, thrust = self.range_of(
+            fields, "thrust", path, lo=0.0, hi=1.0, what="a fraction of max thrust"
         )
-        accel = self.optional(
-            fields,
-            "acceleration",
-            path,
-            lambda n, p: self.number(n, p, lo=0, lo_open=True, hi=MAX_ACCEL_MPS2),
-            None,
+        rotor_ok, rotor = self.range_of(
+            fields, "rotor_speed", path, lo=0.0, hi=1.0e5, what="a speed in rad/s"
         )
-        yaw_rate = self.optional(
-            fields,
-            "yaw_rate",
-            path,
-            lambda n, p: self.number(n, p, lo=0, lo_open=True, hi=3600, what="a rate in deg/s"),
-            None,
-        )
-        bad = [
-            k
-            for k, v in (("velocity", velocity), ("acceleration", accel), ("yaw_rate", yaw_rate))
-            if k in fields and v is None
-        ]
-        if bad:
+        if not (ok and thrust_ok and rotor_ok):
             return None
+        rad = math.radians
+
+        def opt(key: str, convert: Callable[[float], float] = float) -> float | None:
+            v = values.get(key)
+            return convert(v) if v is not None else None
+
         return Limits(
-            velocity_mps=velocity,
-            acceleration_mps2=accel,
-            yaw_rate_radps=math.radians(yaw_rate) if yaw_rate is not None else None,
+            velocity_mps=opt("velocity"),
+            acceleration_mps2=opt("acceleration"),
+            jerk_mps3=opt("jerk"),
+            tilt_rad=opt("tilt_deg", rad),
+            thrust_min_frac=thrust[0] if thrust else None,
+            thrust_max_frac=thrust[1] if thrust else None,
+            body_rate_radps=opt("body_rate_dps", rad),
+            yaw_rate_radps=opt("yaw_rate_dps", rad),
+            rotor_speed_min_radps=rotor[0] if rotor else None,
+            rotor_speed_max_radps=rotor[1] if rotor else None,
         )
+
+    def range_of(
+        self, fields: dict[str, yaml.Node], key: str, path: str, *, lo: float, hi: float, what: str
+    ) -> tuple[bool, tuple[float | None, float | None] | None]:
+        """``{min: a, max: b}`` (either optional) → (valid, (a, b) or None when absent)."""
+        if key not in fields:
+            return True, None
+        sub = _join(path, key)
+        rf = self.mapping(fields[key], sub, ("min", "max"))
+        if rf is None:
+            return False, None
+        if not rf:
+            self.fail(fields[key], sub, "expected at least one of min, max")
+            return False, None
+        got: dict[str, float | None] = {}
+        for bound in ("min", "max"):
+            if bound in rf:
+                got[bound] = self.number(rf[bound], _join(sub, bound), lo=lo, hi=hi, what=what)
+                if got[bound] is None:
+                    return False, None
+        low, high = got.get("min"), got.get("max")
+        if low is not None and high is not None and not low < high:
+            self.fail(fields[key], sub, f"expected min < max, got min {low:g}, max {high:g}")
+            return False, None
+        return True, (low, high)
 
     def samples(self, fields: dict[str, yaml.Node], path: str) -> int | None:
         node = fields.get("samples")

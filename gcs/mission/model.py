@@ -44,11 +44,22 @@ class Home:
 
 @dataclass(frozen=True)
 class Limits:
-    """Kinematic limits; ``None`` means the mission sets none (defaults apply where one is needed)."""
+    """Dynamic limits the trajectory must respect; ``None`` means the mission sets none.
+
+    Thrust fractions are of the vehicle's maximum thrust. Rotor speeds default to the vehicle's own range
+    (a physical limit that always applies); the others apply only when set.
+    """
 
     velocity_mps: float | None = None
     acceleration_mps2: float | None = None
+    jerk_mps3: float | None = None
+    tilt_rad: float | None = None
+    thrust_min_frac: float | None = None
+    thrust_max_frac: float | None = None
+    body_rate_radps: float | None = None
     yaw_rate_radps: float | None = None
+    rotor_speed_min_radps: float | None = None
+    rotor_speed_max_radps: float | None = None
 
 
 DEFAULT_CORRIDOR_SAMPLES = 8
@@ -95,6 +106,8 @@ class PlannerConfig:
     min_segment_time_s: float = 0.5
     corridor: Corridor | None = None
     guide: Guide | None = None
+    time_allocation: Literal["trapezoid", "optimize"] = "trapezoid"
+    time_weight: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -133,6 +146,7 @@ class Mission:
     home: Home | None = None
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     source: str = "<memory>"
+    vehicle_path: str | None = None  # resolved vehicle file; None: the packaged default vehicle
 
     def segment_corridor(self, i: int) -> Corridor | None:
         """Corridor of segment ``i`` (from waypoint i to i+1): the waypoint's override or the planner's."""

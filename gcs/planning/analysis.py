@@ -55,7 +55,7 @@ def dense_times(traj: Trajectory, per_piece: int = SAMPLES_PER_PIECE) -> FloatAr
     return np.concatenate([t, br[-1:]])
 
 
-def _peak_norm(traj: Trajectory, derivative: int, t: FloatArray) -> tuple[float, float]:
+def peak_norm(traj: Trajectory, derivative: int, t: FloatArray) -> tuple[float, float]:
     """Max over time of |d^k pos / dt^k|, refined by a bounded 1-D search around the best sample."""
     values = np.linalg.norm(traj.position(t, derivative), axis=1)
     i = int(np.argmax(values))
@@ -76,8 +76,8 @@ def _peak_norm(traj: Trajectory, derivative: int, t: FloatArray) -> tuple[float,
 def peaks(traj: Trajectory) -> Peaks:
     """Peak speed, acceleration and yaw rate over the whole trajectory."""
     t = dense_times(traj)
-    speed, speed_t = _peak_norm(traj, 1, t)
-    accel, accel_t = _peak_norm(traj, 2, t)
+    speed, speed_t = peak_norm(traj, 1, t)
+    accel, accel_t = peak_norm(traj, 2, t)
     yaw_rate = float(np.max(np.abs(traj.yaw(t, 1))))
     return Peaks(speed, speed_t, accel, accel_t, yaw_rate)
 

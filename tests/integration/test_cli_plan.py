@@ -31,7 +31,15 @@ def gcs(*args: str | Path, cwd: Path = REPO) -> subprocess.CompletedProcess[str]
 def test_plan_prints_a_readable_summary() -> None:
     res = gcs("plan", SQUARE)
     assert res.returncode == 0, res.stderr
-    for word in ("min_snap", "waypoints 5", "segments 4", "duration  12.000 s", "peaks", "solved in"):
+    for word in (
+        "min_snap",
+        "waypoints 5",
+        "segments 4",
+        "duration  12.000 s",
+        "limits",
+        "tilt",
+        "solved in",
+    ):
         assert word in res.stdout
 
 
@@ -66,7 +74,7 @@ def test_plan_writes_trajectory_csv_and_plot(tmp_path: Path) -> None:
     np.testing.assert_allclose(traj.position(traj.waypoint_times)[:, 0], [0, 4, 4, 0, 0], atol=1e-12)
     with samples.open() as f:
         rows = list(csv.reader(f))
-    assert rows[0] == "t,x,y,z,yaw,vx,vy,vz,ax,ay,az,jx,jy,jz,sx,sy,sz".split(",")
+    assert rows[0][:17] == "t,x,y,z,yaw,vx,vy,vz,ax,ay,az,jx,jy,jz,sx,sy,sz".split(",")
     table = np.array(rows[1:], dtype=float)
     t = table[:, 0]
     assert np.all(np.diff(t) > 0)
@@ -118,12 +126,96 @@ def test_unwritable_output_exits_1_without_traceback(tmp_path: Path) -> None:
     assert "Traceback" not in res.stderr
 
 
-@pytest.mark.parametrize("method", ["linear", "lspb", "cubic", "quintic", "septic", "global_poly",
-                                    "min_accel", "min_jerk"])  # fmt: skip
-def test_every_method_plans_the_example(method: str) -> None:
+@pytest.mark.parametrize("method", ["quintic", "septic", "global_poly", "min_jerk"])
+def test_every_flyable_method_plans_the_example(method: str) -> None:
     res = gcs("plan", SQUARE, "--method", method, "--json")
     assert res.returncode == 0, res.stderr
-    assert json.loads(res.stdout)["method"] == method
+    info = json.loads(res.stdout)
+    assert info["method"] == method
+    assert info["feasible"] is True
+
+
+@pytest.mark.parametrize(("method", "what"), [("linear", "velocity jumps"), ("lspb", "acceleration jumps"),
+                                              ("cubic", "acceleration jumps"),
+                                              ("min_accel", "acceleration jumps")])  # fmt: skip
+# min_accel: a cubic spline can come to rest at the stop waypoint only with a jump in acceleration.
+def test_methods_without_continuous_acceleration_are_refused_unless_asked(method: str, what: str) -> None:
+    res = gcs("plan", SQUARE, "--method", method)
+    assert res.returncode == 3
+    assert what in res.stderr
+    assert "Traceback" not in res.stderr
+    res = gcs("plan", SQUARE, "--method", method, "--no-feasibility", "--json")
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["feasible"] is None
+
+
+def _with_limits(tmp_path: Path, limits: str, *, timed: bool = True) -> Path:
+    text = SQUARE.read_text().replace("limits: {velocity: 5.0, acceleration: 4.0}", f"limits: {limits}")
+    if not timed:
+        text = "\n".join(
+            line.split(", t:")[0] + "}" if line.startswith("  - {x:") else line for line in text.splitlines()
+        )
+    path = tmp_path / "limited.yaml"
+    path.write_text(text + "\n")
+    return path
+
+
+def test_no_scale_reports_the_violated_limit_with_time_and_value_and_exits_3(tmp_path: Path) -> None:
+    res = gcs("plan", _with_limits(tmp_path, "{velocity: 1.5, tilt_deg: 10}"), "--no-scale")
+    assert res.returncode == 3
+    assert "speed 2.36 m/s at t=2.170 s is above its limit 1.5 m/s" in res.stderr
+    assert "tilt" in res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_time_scaling_meets_every_limit(tmp_path: Path) -> None:
+    res = gcs("plan", _with_limits(tmp_path, "{velocity: 1.5, tilt_deg: 10, body_rate_dps: 30}"), "--json")
+    assert res.returncode == 0, res.stderr
+    info = json.loads(res.stdout)
+    assert info["feasible"] is True
+    assert info["time_scale"] > 1.0
+    assert info["total_time_s"] == pytest.approx(12.0 * info["time_scale"])
+    for name, bound in info["bounds"].items():
+        if bound is None:
+            continue
+        if name.endswith("_min") or name == "rotor_speed_min_radps":
+            assert info["peaks"][name] >= bound
+        else:
+            assert info["peaks"][name] <= bound
+    # The shortest: 0.2 % faster breaks a limit (the scale is found to 0.1 %).
+    assert max(info["peaks"][n] / b for n, b in info["bounds"].items() if b and n in
+               ("speed_mps", "tilt_deg", "body_rate_dps")) > 0.99  # fmt: skip
+
+
+def test_untimed_missions_fly_at_their_cruise_speed(tmp_path: Path) -> None:
+    res = gcs("plan", _with_limits(tmp_path, "{velocity: 5.0}", timed=False), "--json")
+    assert res.returncode == 0, res.stderr
+    info = json.loads(res.stdout)
+    assert info["timed"] is False
+    assert info["peaks"]["speed_mps"] == pytest.approx(2.0, rel=2e-3)  # planner.speed: 2.0
+
+
+def test_csv_carries_attitude_thrust_and_body_rates(tmp_path: Path) -> None:
+    out = tmp_path / "s.csv"
+    assert gcs("plan", SQUARE, "--csv", out).returncode == 0
+    header = out.read_text().splitlines()[0].split(",")
+    assert header[-8:] == ["qw", "qx", "qy", "qz", "thrust_n", "p", "q", "r"]
+    table = np.loadtxt(out, delimiter=",", skiprows=1)
+    q = table[:, 17:21]
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+    # At the stop waypoint (t = 6) the vehicle hovers: level, thrust m g, no rotation.
+    row = table[table[:, 0] == 6.0][0]
+    assert row[21] == pytest.approx(0.468 * 9.81, rel=1e-6)
+    np.testing.assert_allclose(row[22:25], 0.0, atol=1e-9)
+
+
+def test_corridor_mission_reports_the_verified_violation() -> None:
+    res = gcs("plan", REPO / "missions" / "paper" / "fig8_guided.yaml", "--json")
+    assert res.returncode == 0, res.stderr
+    info = json.loads(res.stdout)
+    assert info["corridor_max_violation_m"] <= 1e-3
+    assert info["guide_weight"] == 10.0
+    assert info["corridor"]["solver"] == "osqp"
 
 
 def test_figures_render_every_paper_figure(tmp_path: Path) -> None:

@@ -18,7 +18,7 @@ planner:
   method: min_snap
   yaw_method: min_accel
   speed: 2.0
-  limits: {velocity: 5.0, acceleration: 4.0, yaw_rate: 90}
+  limits: {velocity: 5.0, acceleration: 4.0, yaw_rate_dps: 90}
 waypoints:
   - {x: 0, y: 0, z: 1.5, yaw_deg: 0, t: 0}
   - {x: 4, y: 0, z: 2.0, yaw_deg: 90, t: 3.0}

@@ -1,0 +1,358 @@
+"""Dynamic feasibility: every limit checked on the whole trajectory, and time scaling to meet them.
+
+Limits on derivatives of position and yaw are polynomial: their peaks are found piece by piece and refined
+to the true extremum. Limits that need differential flatness (tilt, thrust, body rate, rotor speeds) are
+evaluated on a dense grid, and each peak carries an error bound for what lies between samples, from the
+quantity's own time derivative where flatness gives it (tilt changes no faster than the body rate; thrust
+rate and angular acceleration are outputs of flatness) and from the sample-to-sample change for rotor
+speeds. A limit holds when peak + error bound is within it.
+
+Scaling: stretching every segment time by ``k`` divides velocity by k, acceleration by k², jerk by k³; tilt,
+thrust and rotor speeds follow the acceleration. The scale is first estimated from those laws, then found by
+bisection on the full check to 0.1 %: the shortest uniformly scaled trajectory that meets every limit.
+Timed missions are only ever slowed down (their times are the user's); untimed ones may also be sped up.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from gcs.errors import InfeasibleTrajectory
+from gcs.flatness import trajectory_state
+from gcs.mission import Limits, Mission
+from gcs.planning.analysis import dense_times, peak_norm
+from gcs.planning.extrema import max_on_unit_interval
+from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
+from gcs.planning.trajectory import Trajectory
+from gcs.vehicle import Vehicle, default_vehicle, load_vehicle
+
+SAMPLES_PER_PIECE = 64
+SCALE_TOLERANCE = 1e-3
+_MAX_GROWTH_STEPS = 40
+
+# name: (unit, kind, exponent of the time scale it follows, description)
+LIMITS: dict[str, tuple[str, str, int, str]] = {
+    "speed_mps": ("m/s", "max", 1, "speed"),
+    "accel_mps2": ("m/s²", "max", 2, "acceleration"),
+    "jerk_mps3": ("m/s³", "max", 3, "jerk"),
+    "yaw_rate_dps": ("°/s", "max", 1, "yaw rate"),
+    "tilt_deg": ("°", "max", 2, "tilt"),
+    "thrust_frac": ("of max thrust", "max", 2, "thrust"),
+    "thrust_frac_min": ("of max thrust", "min", 2, "minimum thrust"),
+    "body_rate_dps": ("°/s", "max", 1, "body rate"),
+    "rotor_speed_radps": ("rad/s", "max", 2, "rotor speed"),
+    "rotor_speed_min_radps": ("rad/s", "min", 2, "minimum rotor speed"),
+}
+
+
+@dataclass(frozen=True)
+class LimitCheck:
+    """One limit on the whole trajectory: its extreme value, when, the bound, and the sampling error bound."""
+
+    name: str
+    peak: float
+    t_s: float
+    bound: float | None
+    error_bound: float = 0.0
+
+    @property
+    def kind(self) -> str:
+        return LIMITS[self.name][1]
+
+    @property
+    def ok(self) -> bool:
+        if self.bound is None:
+            return True
+        if self.kind == "max":
+            return self.peak + self.error_bound <= self.bound * (1 + 1e-9)
+        return self.peak - self.error_bound >= self.bound * (1 - 1e-9)
+
+    def describe(self) -> str:
+        unit, kind, _, what = LIMITS[self.name]
+        rel = "above" if kind == "max" else "below"
+        return (
+            f"{what} {self.peak:.4g} {unit} at t={self.t_s:.3f} s is {rel} its limit {self.bound:.4g} {unit}"
+            if self.bound is not None
+            else f"{what} {self.peak:.4g} {unit} at t={self.t_s:.3f} s"
+        )
+
+
+@dataclass(frozen=True)
+class FeasibilityReport:
+    """Every limit's check; ``scale`` is the factor applied to the segment times (1 when none)."""
+
+    checks: tuple[LimitCheck, ...]
+    scale: float = 1.0
+
+    @property
+    def feasible(self) -> bool:
+        return all(c.ok for c in self.checks)
+
+    def violations(self) -> list[LimitCheck]:
+        return [c for c in self.checks if not c.ok]
+
+    def peaks(self) -> dict[str, float]:
+        return {c.name: c.peak for c in self.checks}
+
+    def bounds(self) -> dict[str, float | None]:
+        return {c.name: c.bound for c in self.checks}
+
+    def peak_times(self) -> dict[str, float]:
+        return {c.name: c.t_s for c in self.checks}
+
+    def error_bounds(self) -> dict[str, float]:
+        return {c.name: c.error_bound for c in self.checks}
+
+
+def mission_vehicle(mission: Mission) -> Vehicle:
+    """The vehicle a mission names (its ``vehicle:`` file), or the packaged default."""
+    return load_vehicle(mission.vehicle_path) if mission.vehicle_path else default_vehicle()
+
+
+def bounds_for(limits: Limits, vehicle: Vehicle) -> dict[str, float | None]:
+    """Each limit's bound in the units of :data:`LIMITS`; rotor speeds default to the vehicle's range."""
+    deg = math.degrees
+    max_thrust = vehicle.max_thrust_n
+    return {
+        "speed_mps": limits.velocity_mps,
+        "accel_mps2": limits.acceleration_mps2,
+        "jerk_mps3": limits.jerk_mps3,
+        "yaw_rate_dps": deg(limits.yaw_rate_radps) if limits.yaw_rate_radps is not None else None,
+        "tilt_deg": deg(limits.tilt_rad) if limits.tilt_rad is not None else None,
+        "thrust_frac": limits.thrust_max_frac,
+        "thrust_frac_min": limits.thrust_min_frac,
+        "body_rate_dps": deg(limits.body_rate_radps) if limits.body_rate_radps is not None else None,
+        "rotor_speed_radps": min(vehicle.rotor_speed_max_radps, limits.rotor_speed_max_radps or math.inf),
+        "rotor_speed_min_radps": max(vehicle.rotor_speed_min_radps, limits.rotor_speed_min_radps or 0.0)
+        if max_thrust > 0
+        else None,
+    }
+
+
+def _yaw_rate_peak(yaw: PiecewisePolynomial) -> tuple[float, float]:
+    """Exact max |yaw'| (rad/s) and its time, piece by piece."""
+    if yaw.degree < 1:
+        return 0.0, float(yaw.breaks[0])
+    j = np.arange(1, yaw.degree + 1)
+    dc = yaw.coeffs[:, 1:] * j / yaw.durations[:, None]
+    hi, s_hi = max_on_unit_interval(dc)
+    lo, s_lo = max_on_unit_interval(-dc)
+    vals = np.maximum(hi, lo)
+    i = int(np.argmax(vals))
+    s = s_hi[i] if hi[i] >= lo[i] else s_lo[i]
+    return float(vals[i]), float(yaw.breaks[i] + s * yaw.durations[i])
+
+
+def _interval_error(rate: FloatArray, t: FloatArray) -> FloatArray:
+    """Bound on how far a quantity can exceed its samples between them, from its rate at the samples.
+
+    On [t_i, t_i+1], |f(t) − max(f_i, f_i+1)| ≤ r̂ Δt / 2 with r̂ the larger adjacent |rate|, widened by the
+    change of rate across the interval (a second-order term) — returned per sample as the larger bound of
+    the two intervals it touches.
+    """
+    dt = np.diff(t)
+    r = np.abs(rate)
+    r_hat = np.maximum(r[:-1], r[1:]) + np.abs(np.diff(r))
+    per_interval = r_hat * dt / 2.0
+    out = np.zeros_like(t)
+    out[:-1] = per_interval
+    out[1:] = np.maximum(out[1:], per_interval)
+    return out
+
+
+def check_feasibility(
+    traj: Trajectory, vehicle: Vehicle, limits: Limits, *, samples_per_piece: int = SAMPLES_PER_PIECE
+) -> FeasibilityReport:
+    """Check every limit of ``limits`` (and the vehicle's own) on the whole of ``traj``."""
+    bounds = bounds_for(limits, vehicle)
+    t = dense_times(traj, samples_per_piece)
+    checks: list[LimitCheck] = []
+    for name, k in (("speed_mps", 1), ("accel_mps2", 2), ("jerk_mps3", 3)):
+        value, at = peak_norm(traj, k, t)
+        checks.append(LimitCheck(name, value, at, bounds[name]))
+    yaw_rate, yaw_t = _yaw_rate_peak(traj.yaw)
+    checks.append(LimitCheck("yaw_rate_dps", math.degrees(yaw_rate), yaw_t, bounds["yaw_rate_dps"]))
+
+    state = trajectory_state(traj, t, vehicle)
+    omega = np.linalg.norm(state.body_rate_radps, axis=1)
+    omega_dot = np.linalg.norm(state.body_accel_radps2, axis=1)
+    tilt_err = _interval_error(
+        np.linalg.norm(state.body_rate_radps[:, :2], axis=1), t
+    )  # |d tilt/dt| ≤ |(p, q)|
+    tilt_deg = np.degrees(state.tilt_rad)
+    i = int(np.argmax(tilt_deg))
+    checks.append(LimitCheck("tilt_deg", float(tilt_deg[i]), float(t[i]), bounds["tilt_deg"],
+                             float(np.degrees(tilt_err[i]))))  # fmt: skip
+    frac = state.thrust_n / vehicle.max_thrust_n
+    frac_err = _interval_error(state.thrust_rate_nps / vehicle.max_thrust_n, t)
+    i, j = int(np.argmax(frac)), int(np.argmin(frac))
+    checks.append(
+        LimitCheck("thrust_frac", float(frac[i]), float(t[i]), bounds["thrust_frac"], float(frac_err[i]))
+    )
+    checks.append(
+        LimitCheck(
+            "thrust_frac_min", float(frac[j]), float(t[j]), bounds["thrust_frac_min"], float(frac_err[j])
+        )
+    )
+    rate_err = _interval_error(omega_dot, t)
+    i = int(np.argmax(omega))
+    checks.append(LimitCheck("body_rate_dps", math.degrees(omega[i]), float(t[i]), bounds["body_rate_dps"],
+                             math.degrees(rate_err[i])))  # fmt: skip
+    speed_sq = state.rotor_speed_sq
+    rotor = np.sqrt(np.maximum(speed_sq, 0.0))  # a negative Ω² needs a negative speed: below any minimum
+    rotor_rate = np.zeros_like(rotor)
+    rotor_rate[1:-1] = (rotor[2:] - rotor[:-2]) / (t[2:] - t[:-2])[:, None]
+    rotor_rate[0], rotor_rate[-1] = rotor_rate[1], rotor_rate[-2]
+    hi_idx = np.unravel_index(int(np.argmax(rotor)), rotor.shape)
+    lo_idx = np.unravel_index(int(np.argmin(np.where(speed_sq < 0, -1.0, rotor))), rotor.shape)
+    rotor_err = np.max([_interval_error(rotor_rate[:, m], t) for m in range(4)], axis=0)
+    checks.append(LimitCheck("rotor_speed_radps", float(rotor[hi_idx]), float(t[hi_idx[0]]),
+                             bounds["rotor_speed_radps"], float(rotor_err[hi_idx[0]])))  # fmt: skip
+    low = float(rotor[lo_idx]) if speed_sq[lo_idx] >= 0 else -math.sqrt(-float(speed_sq[lo_idx]))
+    checks.append(LimitCheck("rotor_speed_min_radps", low, float(t[lo_idx[0]]),
+                             bounds["rotor_speed_min_radps"], float(rotor_err[lo_idx[0]])))  # fmt: skip
+    return FeasibilityReport(tuple(checks))
+
+
+def scale_to_limits(
+    plan: Callable[[FloatArray], Trajectory],
+    durations: FloatArray,
+    check: Callable[[Trajectory], FeasibilityReport],
+    *,
+    allow_speedup: bool,
+    tolerance: float = SCALE_TOLERANCE,
+) -> tuple[Trajectory, FeasibilityReport]:
+    """The shortest uniform stretch ``k · durations`` whose plan passes ``check``.
+
+    ``plan(durations)`` builds the trajectory; with ``allow_speedup`` False, ``k >= 1``.
+    Raises :class:`InfeasibleTrajectory` when no stretch helps (a limit that even hovering breaks).
+    """
+    cache: dict[float, tuple[Trajectory, FeasibilityReport]] = {}
+
+    def attempt(k: float) -> tuple[Trajectory, FeasibilityReport]:
+        if k not in cache:
+            tr = plan(durations * k)
+            cache[k] = (tr, check(tr))
+        return cache[k]
+
+    def feasible(k: float) -> bool:
+        return attempt(k)[1].feasible
+
+    def done(k: float) -> tuple[Trajectory, FeasibilityReport]:
+        tr, rep = attempt(k)
+        return tr, FeasibilityReport(rep.checks, k)
+
+    first = attempt(1.0)[1]
+    if first.feasible and not allow_speedup:
+        return done(1.0)
+    # The scaling laws put the most binding limit exactly on its bound: a close first guess.
+    ratios = [
+        ((c.peak + c.error_bound) / c.bound) ** (1.0 / LIMITS[c.name][2])
+        for c in first.checks
+        if c.bound is not None and c.bound > 0 and c.kind == "max" and c.peak > 0
+    ]
+    k0 = max(ratios) if ratios else 1.0
+    if not allow_speedup:
+        k0 = max(k0, 1.0)
+    hi = k0
+    for _ in range(_MAX_GROWTH_STEPS):
+        if feasible(hi):
+            break
+        hi *= 1.25
+    else:
+        what = "; ".join(v.describe() for v in attempt(hi)[1].violations())
+        raise InfeasibleTrajectory(f"no time scaling meets the limits (even {hi:.3g}x the times): {what}")
+    floor = 1.0 if not allow_speedup else hi * 1e-3
+    lo = hi
+    while feasible(lo):
+        if lo <= floor:
+            return done(lo)
+        hi = lo
+        lo = max(lo / 1.25, floor)
+    while hi / lo > 1.0 + tolerance:
+        mid = math.sqrt(lo * hi)
+        if feasible(mid):
+            hi = mid
+        else:
+            lo = mid
+    return done(hi)
+
+
+def plan_feasible(
+    mission: Mission, vehicle: Vehicle, *, scale: bool = True, method: str | None = None
+) -> tuple[Trajectory, FeasibilityReport]:
+    """Plan ``mission`` and make it feasible for ``vehicle`` by time scaling (unless ``scale`` is False).
+
+    Untimed missions treat ``planner.speed`` as their top speed (with ``limits.velocity``), and may be sped
+    up as well as slowed down to the shortest time within the limits; timed ones are only slowed down.
+    """
+    from gcs.planning.planner import Waypoints, mission_waypoints, plan_waypoints, segment_specs
+    from gcs.planning.timeopt import optimize_durations
+
+    wp = mission_waypoints(mission)
+    cfg = mission.planner
+    chosen = method or cfg.method
+    specs = segment_specs(mission)
+    limits = cfg.limits
+    if not mission.timed:
+        top = min(v for v in (cfg.speed_mps, limits.velocity_mps) if v is not None)
+        limits = replace(limits, velocity_mps=top)
+    durations = np.diff(wp.times)
+    if cfg.time_allocation == "optimize":
+        durations = optimize_durations(wp, chosen, cfg.time_weight, cfg.min_segment_time_s)
+
+    def plan(d: FloatArray) -> Trajectory:
+        times = np.concatenate([[wp.times[0]], wp.times[0] + np.cumsum(d)])
+        return plan_waypoints(
+            Waypoints(times=times, pos=wp.pos, yaw=wp.yaw, stops=wp.stops),
+            method=chosen,
+            yaw_method=cfg.yaw_method,
+            frame=mission.frame,
+            accel_limit_mps2=limits.acceleration_mps2,
+            segments=specs,
+            metadata={"mission": mission.name, "source": mission.source},
+        )
+
+    def check(tr: Trajectory) -> FeasibilityReport:
+        return check_feasibility(tr, vehicle, limits)
+
+    first = plan(durations)
+    _refuse_jumps(first)
+    if not scale:
+        return first, check(first)
+    return scale_to_limits(plan, durations, check, allow_speedup=not mission.timed)
+
+
+def derivative_jumps(traj: Trajectory) -> tuple[float, float, float, float]:
+    """Largest jump of velocity (m/s) and acceleration (m/s²) between pieces, and where (s)."""
+    out = []
+    for k in (1, 2):
+        worst, at = 0.0, traj.start_time
+        for axis in (traj.x, traj.y, traj.z):
+            start, end = axis.boundary_values(k)
+            if start.size < 2:
+                continue
+            jump = np.abs(end[:-1] - start[1:])
+            i = int(np.argmax(jump))
+            scale = 1.0 + max(float(np.max(np.abs(start))), float(np.max(np.abs(end))))
+            if jump[i] > 1e-7 * scale and jump[i] > worst:
+                worst, at = float(jump[i]), float(axis.breaks[i + 1])
+        out.extend([worst, at])
+    return out[0], out[1], out[2], out[3]
+
+
+def _refuse_jumps(traj: Trajectory) -> None:
+    """A jump in velocity needs infinite thrust; one in acceleration an instant change of tilt."""
+    dv, tv, da, ta = derivative_jumps(traj)
+    if dv > 0 or da > 0:
+        what = (f"velocity jumps by {dv:.3g} m/s at t={tv:.3f} s" if dv > 0
+                else f"acceleration jumps by {da:.3g} m/s² at t={ta:.3f} s")  # fmt: skip
+        raise InfeasibleTrajectory(
+            f"method '{traj.method}' is not flyable: {what} (no vehicle can follow that: it needs "
+            "continuous velocity and acceleration); use quintic, septic, min_jerk or min_snap, or "
+            "--no-feasibility to plan it anyway"
+        )

@@ -1,0 +1,63 @@
+"""Time allocation by optimisation: minimise the derivative cost + ρ·(total time) over segment durations.
+
+With the knot derivatives x*(T) optimal for durations T, the cost is J(T) = Σ_i x*ᵀ G_i(T_i) x* and, since
+the constraints (waypoints, rest) do not depend on T, the envelope theorem gives its gradient from one solve:
+∂J/∂T_i = Σ_ab (1 − 2r + k_a + k_b) / T_i · G_i[a, b] x*_a x*_b. L-BFGS-B works on log T (positive times,
+relative steps) with the floor ``min_segment_time``.
+
+ρ is made dimensionless against the trapezoidal allocation T⁰: ρ_eff = ρ (2r − 1) J(T⁰) / ΣT⁰, so that
+ρ = 1 keeps the trapezoidal total time when only a uniform stretch is allowed (J scales as k^(1-2r)), and the
+optimiser redistributes time between segments; larger ρ asks for a faster trajectory.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import minimize
+
+from gcs.planning.hermite import hermite_gram, piece_hessians
+from gcs.planning.minderiv import min_derivative_coefficients
+from gcs.planning.planner import _OPTIMAL_ORDER, Waypoints
+from gcs.planning.polynomial import FloatArray, falling_factorials
+
+
+def cost_and_gradient(durations: FloatArray, wp: Waypoints, order: int) -> tuple[float, FloatArray]:
+    """Total ∫(p^(r))² dt over x, y, z for ``durations``, and its gradient with respect to them."""
+    coeffs = min_derivative_coefficients(durations, wp.pos, order, wp.stops)  # (3, n, 2r)
+    r = order
+    kk = np.arange(r)
+    # Physical knot derivatives at both ends of each segment, from the coefficients.
+    start = np.stack([coeffs[:, :, k] * falling_factorials(2 * r - 1, k)[0] for k in range(r)], axis=2)
+    end = np.stack(
+        [(coeffs[:, :, k:] * falling_factorials(2 * r - 1, k)).sum(axis=2) for k in range(r)], axis=2
+    )
+    scale = durations[None, :, None] ** -kk[None, None, :]
+    x = np.concatenate([start * scale, end * scale], axis=2)  # (3, n, 2r) physical Hermite data
+    h = hermite_gram(r, r)
+    g = piece_hessians(durations, h, 1 - 2 * r)  # (n, 2r, 2r)
+    k2 = np.tile(kk, 2)
+    power = (1 - 2 * r + k2[:, None] + k2[None, :]).astype(float)
+    quad = np.einsum("dna,nab,dnb->n", x, g, x)
+    dquad = np.einsum("dna,nab,dnb->n", x, g * power[None] / durations[:, None, None], x)
+    return float(quad.sum()), dquad
+
+
+def optimize_durations(
+    wp: Waypoints, method: str, time_weight: float, min_segment_time_s: float
+) -> FloatArray:
+    """Segment durations minimising J(T) + ρ_eff ΣT, started from the waypoints' current times."""
+    order = _OPTIMAL_ORDER.get(method, 4)
+    t0 = np.diff(wp.times)
+    j0, _ = cost_and_gradient(t0, wp, order)
+    rho = time_weight * (2 * order - 1) * j0 / t0.sum()
+    scale = j0 if j0 > 0 else 1.0
+
+    def objective(u: FloatArray) -> tuple[float, FloatArray]:
+        t = np.exp(u)
+        j, dj = cost_and_gradient(t, wp, order)
+        return (j + rho * t.sum()) / scale, (dj + rho) * t / scale
+
+    lo = np.log(min_segment_time_s)
+    res = minimize(objective, np.log(np.maximum(t0, min_segment_time_s)), jac=True, method="L-BFGS-B",
+                   bounds=[(lo, None)] * t0.size, options={"maxiter": 200})  # fmt: skip
+    return np.exp(res.x)
