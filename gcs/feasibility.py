@@ -114,7 +114,11 @@ def mission_vehicle(mission: Mission) -> Vehicle:
 
 
 def bounds_for(limits: Limits, vehicle: Vehicle) -> dict[str, float | None]:
-    """Each limit's bound in the units of :data:`LIMITS`; rotor speeds default to the vehicle's range."""
+    """Each limit's bound in the units of :data:`LIMITS`.
+
+    Physical limits always apply: rotor speeds within the vehicle's range, tilt at most 90° (thrust with an
+    upward component). The others apply only when the mission sets them.
+    """
     deg = math.degrees
     max_thrust = vehicle.max_thrust_n
     return {
@@ -122,7 +126,8 @@ def bounds_for(limits: Limits, vehicle: Vehicle) -> dict[str, float | None]:
         "accel_mps2": limits.acceleration_mps2,
         "jerk_mps3": limits.jerk_mps3,
         "yaw_rate_dps": deg(limits.yaw_rate_radps) if limits.yaw_rate_radps is not None else None,
-        "tilt_deg": deg(limits.tilt_rad) if limits.tilt_rad is not None else None,
+        # Beyond 90° the thrust points down: no multirotor follows that, whatever else it allows.
+        "tilt_deg": deg(limits.tilt_rad) if limits.tilt_rad is not None else 90.0,
         "thrust_frac": limits.thrust_max_frac,
         "thrust_frac_min": limits.thrust_min_frac,
         "body_rate_dps": deg(limits.body_rate_radps) if limits.body_rate_radps is not None else None,
@@ -202,19 +207,23 @@ def check_feasibility(
     i = int(np.argmax(omega))
     checks.append(LimitCheck("body_rate_dps", math.degrees(omega[i]), float(t[i]), bounds["body_rate_dps"],
                              math.degrees(rate_err[i])))  # fmt: skip
+    # Rotor speeds: bound Ω² (smooth: linear in thrust and torque) between samples, then take roots.
     speed_sq = state.rotor_speed_sq
-    rotor = np.sqrt(np.maximum(speed_sq, 0.0))  # a negative Ω² needs a negative speed: below any minimum
-    rotor_rate = np.zeros_like(rotor)
-    rotor_rate[1:-1] = (rotor[2:] - rotor[:-2]) / (t[2:] - t[:-2])[:, None]
-    rotor_rate[0], rotor_rate[-1] = rotor_rate[1], rotor_rate[-2]
-    hi_idx = np.unravel_index(int(np.argmax(rotor)), rotor.shape)
-    lo_idx = np.unravel_index(int(np.argmin(np.where(speed_sq < 0, -1.0, rotor))), rotor.shape)
-    rotor_err = np.max([_interval_error(rotor_rate[:, m], t) for m in range(4)], axis=0)
-    checks.append(LimitCheck("rotor_speed_radps", float(rotor[hi_idx]), float(t[hi_idx[0]]),
-                             bounds["rotor_speed_radps"], float(rotor_err[hi_idx[0]])))  # fmt: skip
-    low = float(rotor[lo_idx]) if speed_sq[lo_idx] >= 0 else -math.sqrt(-float(speed_sq[lo_idx]))
-    checks.append(LimitCheck("rotor_speed_min_radps", low, float(t[lo_idx[0]]),
-                             bounds["rotor_speed_min_radps"], float(rotor_err[lo_idx[0]])))  # fmt: skip
+    sq_rate = np.gradient(speed_sq, t, axis=0)
+    sq_err = np.stack([_interval_error(sq_rate[:, m], t) for m in range(4)], axis=1)
+    hi_idx = np.unravel_index(int(np.argmax(speed_sq + sq_err)), speed_sq.shape)
+    lo_idx = np.unravel_index(int(np.argmin(speed_sq - sq_err)), speed_sq.shape)
+    top, top_err = float(speed_sq[hi_idx]), float(sq_err[hi_idx])
+    bottom, bottom_err = float(speed_sq[lo_idx]), float(sq_err[lo_idx])
+
+    def root(v: float) -> float:  # a negative Ω² needs a negative speed: below any minimum
+        return math.copysign(math.sqrt(abs(v)), v)
+
+    checks.append(LimitCheck("rotor_speed_radps", root(top), float(t[hi_idx[0]]), bounds["rotor_speed_radps"],
+                             root(top + top_err) - root(top)))  # fmt: skip
+    bottom_bound = root(bottom) - root(bottom - bottom_err)
+    checks.append(LimitCheck("rotor_speed_min_radps", root(bottom), float(t[lo_idx[0]]),
+                             bounds["rotor_speed_min_radps"], bottom_bound))  # fmt: skip
     return FeasibilityReport(tuple(checks))
 
 
