@@ -255,33 +255,58 @@ def scale_to_limits(
         tr, rep = attempt(k)
         return tr, FeasibilityReport(rep.checks, k)
 
-    first = attempt(1.0)[1]
-    if first.feasible and not allow_speedup:
-        return done(1.0)
-    # The scaling laws put the most binding limit exactly on its bound: a close first guess.
-    ratios = [
-        ((c.peak + c.error_bound) / c.bound) ** (1.0 / LIMITS[c.name][2])
-        for c in first.checks
-        if c.bound is not None and c.bound > 0 and c.kind == "max" and c.peak > 0
-    ]
-    k0 = max(ratios) if ratios else 1.0
-    if not allow_speedup:
-        k0 = max(k0, 1.0)
-    hi = k0
-    for _ in range(_MAX_GROWTH_STEPS):
-        if feasible(hi):
+    def binding_factor(rep: FeasibilityReport) -> float:
+        """The stretch that puts the most binding limit on its bound, by its scaling law."""
+        factors = []
+        for c in rep.checks:
+            if c.bound is None or c.bound <= 0:
+                continue
+            expo = LIMITS[c.name][2]
+            if c.kind == "max":
+                ratio = (c.peak + c.error_bound) / c.bound if c.peak > 0 else 0.0
+            else:
+                low = c.peak - c.error_bound
+                ratio = c.bound / low if low > 0 else 2.0
+            if ratio > 0:
+                factors.append(ratio ** (1.0 / expo))
+        return max(factors) if factors else 1.0
+
+    # Fixed point on the scaling laws: exact for speed, acceleration and jerk, close for the others, so it
+    # usually lands within the tolerance in two or three plans. Bisection finishes the job otherwise.
+    floor = 1.0 if not allow_speedup else 0.0
+    k = 1.0
+    feasible_k = math.inf
+    infeasible_k = floor
+    for _ in range(8):
+        rep = attempt(k)[1]
+        if rep.feasible:
+            feasible_k = min(feasible_k, k)
+        else:
+            infeasible_k = max(infeasible_k, k)
+        k_next = max(k * binding_factor(rep), floor)
+        if rep.feasible and (abs(k_next / k - 1.0) < tolerance / 2 or k_next == k):
+            return done(k)
+        if not math.isfinite(k_next) or k_next <= 0:
             break
-        hi *= 1.25
-    else:
-        what = "; ".join(v.describe() for v in attempt(hi)[1].violations())
-        raise InfeasibleTrajectory(f"no time scaling meets the limits (even {hi:.3g}x the times): {what}")
-    floor = 1.0 if not allow_speedup else hi * 1e-3
-    lo = hi
-    while feasible(lo):
-        if lo <= floor:
-            return done(lo)
-        hi = lo
-        lo = max(lo / 1.25, floor)
+        k = k_next
+    if not math.isfinite(feasible_k):
+        hi = max(k, infeasible_k, 1e-6)
+        for _ in range(_MAX_GROWTH_STEPS):
+            if feasible(hi):
+                break
+            infeasible_k = max(infeasible_k, hi)
+            hi *= 1.25
+        else:
+            what = "; ".join(v.describe() for v in attempt(hi)[1].violations())
+            raise InfeasibleTrajectory(f"no time scaling meets the limits (even {hi:.3g}x the times): {what}")
+        feasible_k = hi
+    lo, hi = infeasible_k, feasible_k
+    if lo <= 0:
+        lo = hi / 2.0
+        while feasible(lo) and lo > 1e-3 * hi:
+            hi, lo = lo, lo / 2.0
+    if not allow_speedup and hi <= 1.0:
+        return done(1.0)
     while hi / lo > 1.0 + tolerance:
         mid = math.sqrt(lo * hi)
         if feasible(mid):

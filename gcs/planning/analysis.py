@@ -7,7 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from gcs.planning.polynomial import FloatArray
+from gcs.planning.extrema import max_on_unit_interval, product_rows
+from gcs.planning.polynomial import FloatArray, falling_factorials
 from gcs.planning.trajectory import Trajectory
 
 SAMPLES_PER_PIECE = 64
@@ -55,8 +56,36 @@ def dense_times(traj: Trajectory, per_piece: int = SAMPLES_PER_PIECE) -> FloatAr
     return np.concatenate([t, br[-1:]])
 
 
-def peak_norm(traj: Trajectory, derivative: int, t: FloatArray) -> tuple[float, float]:
-    """Max over time of |d^k pos / dt^k|, refined by a bounded 1-D search around the best sample."""
+def peak_norm(traj: Trajectory, derivative: int, t: FloatArray | None = None) -> tuple[float, float]:
+    """Max over time of |d^k pos / dt^k| (and when), exactly: per piece, the squared norm is a polynomial.
+
+    When the three position axes share their pieces (every planner here), each piece's
+    ``Σ_axis (q_axis^(k)(s))²`` is maximised on [0, 1] (:func:`max_on_unit_interval`). Otherwise the
+    samples ``t`` (default: a dense grid) are refined by a bounded 1-D search around the best one.
+    """
+    axes = (traj.x, traj.y, traj.z)
+    if all(np.array_equal(a.breaks, traj.x.breaks) for a in axes[1:]):
+        dur = traj.x.durations
+        sq = None
+        for a in axes:
+            d = a.degree
+            if derivative > d:
+                continue
+            dc = a.coeffs[:, derivative:] * falling_factorials(d, derivative) / dur[:, None] ** derivative
+            term = product_rows(dc, dc)
+            if sq is None:
+                sq = term
+            else:
+                width = max(sq.shape[1], term.shape[1])
+                sq = np.pad(sq, ((0, 0), (0, width - sq.shape[1]))) + np.pad(
+                    term, ((0, 0), (0, width - term.shape[1]))
+                )
+        if sq is None:
+            return 0.0, traj.start_time
+        vmax, s_at = max_on_unit_interval(sq)
+        i = int(np.argmax(vmax))
+        return float(np.sqrt(max(vmax[i], 0.0))), float(traj.x.breaks[i] + s_at[i] * dur[i])
+    t = dense_times(traj) if t is None else t
     values = np.linalg.norm(traj.position(t, derivative), axis=1)
     i = int(np.argmax(values))
     best_t, best = float(t[i]), float(values[i])
