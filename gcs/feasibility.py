@@ -337,7 +337,7 @@ def plan_feasible(
         limits = replace(limits, velocity_mps=top)
     durations = np.diff(wp.times)
     if cfg.time_allocation == "optimize":
-        durations = optimize_durations(wp, chosen, cfg.time_weight, cfg.min_segment_time_s)
+        durations = optimize_durations(wp, chosen, cfg.time_weight, cfg.min_segment_time_s, cfg.yaw_method)
 
     def plan(d: FloatArray) -> Trajectory:
         times = np.concatenate([[wp.times[0]], wp.times[0] + np.cumsum(d)])

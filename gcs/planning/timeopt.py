@@ -21,9 +21,12 @@ from gcs.planning.planner import _OPTIMAL_ORDER, Waypoints
 from gcs.planning.polynomial import FloatArray, falling_factorials
 
 
-def cost_and_gradient(durations: FloatArray, wp: Waypoints, order: int) -> tuple[float, FloatArray]:
-    """Total ∫(p^(r))² dt over x, y, z for ``durations``, and its gradient with respect to them."""
-    coeffs = min_derivative_coefficients(durations, wp.pos, order, wp.stops)  # (3, n, 2r)
+def cost_and_gradient(
+    durations: FloatArray, wp: Waypoints, order: int, values: FloatArray | None = None
+) -> tuple[float, FloatArray]:
+    """Total ∫(p^(r))² dt over the columns of ``values`` (default: x, y, z) and its gradient in the times."""
+    cols = wp.pos if values is None else values
+    coeffs = min_derivative_coefficients(durations, cols, order, wp.stops)  # (D, n, 2r)
     r = order
     kk = np.arange(r)
     # Physical knot derivatives at both ends of each segment, from the coefficients.
@@ -32,7 +35,7 @@ def cost_and_gradient(durations: FloatArray, wp: Waypoints, order: int) -> tuple
         [(coeffs[:, :, k:] * falling_factorials(2 * r - 1, k)).sum(axis=2) for k in range(r)], axis=2
     )
     scale = durations[None, :, None] ** -kk[None, None, :]
-    x = np.concatenate([start * scale, end * scale], axis=2)  # (3, n, 2r) physical Hermite data
+    x = np.concatenate([start * scale, end * scale], axis=2)  # (D, n, 2r) physical Hermite data
     h = hermite_gram(r, r)
     g = piece_hessians(durations, h, 1 - 2 * r)  # (n, 2r, 2r)
     k2 = np.tile(kk, 2)
@@ -42,19 +45,31 @@ def cost_and_gradient(durations: FloatArray, wp: Waypoints, order: int) -> tuple
     return float(quad.sum()), dquad
 
 
+def _total(
+    durations: FloatArray, wp: Waypoints, order: int, yaw_order: int | None
+) -> tuple[float, FloatArray]:
+    """Position cost plus the yaw's own (rad treated like m): turning needs time as much as moving."""
+    j, dj = cost_and_gradient(durations, wp, order)
+    if yaw_order is not None:
+        jy, djy = cost_and_gradient(durations, wp, yaw_order, wp.yaw[:, None])
+        j, dj = j + jy, dj + djy
+    return j, dj
+
+
 def optimize_durations(
-    wp: Waypoints, method: str, time_weight: float, min_segment_time_s: float
+    wp: Waypoints, method: str, time_weight: float, min_segment_time_s: float, yaw_method: str | None = None
 ) -> FloatArray:
-    """Segment durations minimising J(T) + ρ_eff ΣT, started from the waypoints' current times."""
+    """Segment durations minimising J(T) + ρ_eff ΣT (J: position and yaw costs), from the current times."""
     order = _OPTIMAL_ORDER.get(method, 4)
+    yaw_order = _OPTIMAL_ORDER.get(yaw_method) if yaw_method is not None else None
     t0 = np.diff(wp.times)
-    j0, _ = cost_and_gradient(t0, wp, order)
+    j0, _ = _total(t0, wp, order, yaw_order)
     rho = time_weight * (2 * order - 1) * j0 / t0.sum()
     scale = j0 if j0 > 0 else 1.0
 
     def objective(u: FloatArray) -> tuple[float, FloatArray]:
         t = np.exp(u)
-        j, dj = cost_and_gradient(t, wp, order)
+        j, dj = _total(t, wp, order, yaw_order)
         return (j + rho * t.sum()) / scale, (dj + rho) * t / scale
 
     lo = np.log(min_segment_time_s)
