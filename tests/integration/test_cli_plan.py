@@ -225,3 +225,13 @@ def test_figures_render_every_paper_figure(tmp_path: Path) -> None:
     assert pngs == [f"fig{k}.png" for k in range(2, 9)]
     for p in (tmp_path / "figs").iterdir():
         assert p.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("mission", sorted((REPO / "missions").rglob("*.yaml")), ids=lambda p: p.stem)
+def test_every_example_mission_plans_feasibly(mission: Path) -> None:
+    res = gcs("plan", mission, "--json")
+    assert res.returncode == 0, res.stderr
+    info = json.loads(res.stdout)
+    assert info["feasible"] is True
+    if info["corridor"] is not None:
+        assert info["corridor_max_violation_m"] <= 1e-3
