@@ -32,7 +32,7 @@ import scipy.sparse.linalg
 
 from gcs.errors import InfeasibleTrajectory, PlanningError
 from gcs.mission.model import Corridor
-from gcs.planning.extrema import max_on_unit_interval, product_rows
+from gcs.planning.extrema import max_on_unit_interval, polyval_rows, product_rows, refine_max, unit_grid
 from gcs.planning.hermite import hermite_gram, hermite_inverse, hermite_moments, piece_hessians
 from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
 
@@ -200,55 +200,80 @@ def plan_corridor(
 
     # Inequalities: rows of (piece, s, normal, lower, upper) in physical terms.
     geo = _geometry(lay, specs, pos)
-    points = _initial_points(lay, geo, pos, specs)
+    rows = _initial_rows(lay, geo, specs)
     p_block = scipy.sparse.block_diag([p_scaled] * 3, format="csc")
     q_block = np.concatenate([q_axes[:, a] * d for a in range(3)])
+    beta_t = tuple(float(b) for b in beta)
     iterations = 0
     solves = 0
-    polish_steps = 0
-    x_feasible = _straight_rest_to_rest(lay, pos, h)[..., :].reshape(size, 3)[free].T.reshape(-1) / np.tile(
-        d, 3
-    )
-    warm: FloatArray | None = None
+    steps_total = 0
+    x_feasible = _straight_rest_to_rest(lay, pos, h).reshape(size, 3)[free].T.reshape(-1) / np.tile(d, 3)
+    x_free = y_free.T.reshape(-1)
+    working: tuple[np.ndarray, np.ndarray] | None = None
+    solver_name = "osqp"
+    worst, worst_seg = 0.0, None
     for _round in range(max_rounds + 1):
-        a_mat, lo, hi = _constraint_matrix(points, lay, a_inv, free, x_fixed, d, n_free)
-        groups = np.array([pt.piece * 1e6 + round(pt.s * 1e5) for pt in points])
-        normals = np.array([pt.normal for pt in points])
-        solver = osqp.OSQP()
-        solver.setup(P=scipy.sparse.triu(2.0 * p_block, format="csc"), q=q_block, A=a_mat, l=lo, u=hi,
-                     **_OSQP_SETTINGS)  # fmt: skip
-        if warm is not None and warm.size == q_block.size:
-            solver.warm_start(x=warm)
+        a_mat, lo, hi = _constraint_matrix(rows, lay, a_inv, free, x_fixed, d, n_free)
         solves += 1
-        # ADMM converges slowly on minimum-snap objectives split into short pieces (condition numbers grow
-        # like pieces^8), but its iterate names the active set long before it is accurate; an exact
-        # active-set method started there finishes the job with direct KKT solves.
-        res = solver.solve(raise_error=False)
-        iterations += int(res.info.iter)
-        status = str(res.info.status)
-        if status not in _USABLE_STATUS or res.x is None or not np.all(np.isfinite(res.x)):
-            raise PlanningError(f"corridor QP failed: OSQP status '{status}'")
-        x_opt, steps = _active_set(
-            p_block, q_block, a_mat.tocsr(), lo, hi, x_feasible, res.x, res.y, groups, normals
-        )
-        polish_steps += steps
-        warm = x_opt
-        y = x_opt.reshape(3, n_free).T
-        knots = knots_from(y * d[:, None])
+        ax_free = a_mat @ x_free
+        if _round == 0 and _inside(ax_free, lo, hi):
+            # The unconstrained optimum already meets every sampled row: it is the QP's optimum.
+            x_opt, solver_name = x_free, "direct"
+            working = (np.zeros(lo.size, dtype=bool), np.zeros(lo.size, dtype=bool))
+        else:
+            if working is None:
+                # ADMM converges slowly on minimum-snap objectives split into short pieces (condition
+                # numbers grow like pieces^8), but its iterate names the active set long before it is
+                # accurate; an exact active-set method started there finishes with direct KKT solves.
+                solver = osqp.OSQP()
+                solver.setup(P=scipy.sparse.triu(2.0 * p_block, format="csc"), q=q_block, A=a_mat, l=lo,
+                             u=hi, **_OSQP_SETTINGS)  # fmt: skip
+                res = solver.solve(raise_error=False)
+                iterations += int(res.info.iter)
+                status = str(res.info.status)
+                if status not in _USABLE_STATUS or res.x is None or not np.all(np.isfinite(res.x)):
+                    raise PlanningError(f"corridor QP failed: OSQP status '{status}'")
+                y_dual = np.asarray(res.y)
+                y_scale = max(float(np.max(np.abs(y_dual))), 1e-300)
+                ranked = np.argsort(-np.abs(y_dual))
+                ranked = ranked[np.abs(y_dual[ranked]) > 1e-6 * y_scale]
+                start_up = np.zeros(lo.size, dtype=bool)
+                start_lo = np.zeros(lo.size, dtype=bool)
+                _admit(ranked, start_up, start_lo, y_dual > 0, rows.group, rows.normal, p_block.shape[0] - 1)
+                guess = np.asarray(res.x)
+            else:
+                # A re-solve after the continuous-time check: the last working set, and the rows just added.
+                grow = lo.size - working[0].size
+                start_up = np.concatenate([working[0], np.zeros(grow, dtype=bool)])
+                start_lo = np.concatenate([working[1], np.zeros(grow, dtype=bool)])
+                guess = x_opt
+            x_opt, steps, working = _active_set(
+                p_block, q_block, a_mat.tocsr(), lo, hi, x_feasible, guess, start_up, start_lo, rows
+            )
+            steps_total += steps
+        knots = knots_from(x_opt.reshape(3, n_free).T * d[:, None])
         axes = _axes(knots, lay, a_inv)
-        worst, worst_seg, new_points = _verify(axes, lay, geo, pos, tolerance_m)
-        if not new_points:
+        worst, worst_seg, new_rows = _verify(axes, lay, geo, tolerance_m)
+        if new_rows is None:
             report = CorridorReport(
-                "osqp", solves, iterations, int(a_mat.shape[0]), lay.tau.size, max(worst, 0.0),
-                worst_seg if worst > 0 else None, tuple(float(b) for b in beta), polish_steps,
+                solver_name, solves, iterations, int(a_mat.shape[0]), lay.tau.size, max(worst, 0.0),
+                worst_seg if worst > 0 else None, beta_t, steps_total,
             )  # fmt: skip
             return axes, report
-        points.extend(new_points)
+        rows = rows.extend(new_rows)
+        if solver_name == "direct":
+            solver_name = "osqp"
+            working = None
     raise InfeasibleTrajectory(
         f"segment {worst_seg} cannot be kept inside its corridor: after {solves} solves the trajectory still "
         f"leaves it by {worst * 1e3:.1f} mm (tolerance {tolerance_m * 1e3:.1f} mm); widen the corridor, "
         "add samples or give the segment more time"
     )
+
+
+def _inside(ax: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
+    slack = 1e-9 * (1.0 + np.abs(ax))
+    return bool(np.all(ax >= lo - slack) and np.all(ax <= hi + slack))
 
 
 class _KKT:
@@ -298,21 +323,26 @@ def _active_set(
     hi: FloatArray,
     x_feasible: FloatArray,
     x_guess: FloatArray,
-    y_guess: FloatArray,
-    group: np.ndarray,
-    normals: FloatArray,
-    max_iter: int = 2000,
-) -> tuple[FloatArray, int]:
+    upper: np.ndarray,
+    lower: np.ndarray,
+    rows: _Rows,
+    max_iter: int = 5000,
+) -> tuple[FloatArray, int, tuple[np.ndarray, np.ndarray]]:
     """Exact solution of ``min ½xᵀ(2P)x + qᵀx, lo ≤ Ax ≤ hi`` by a primal active-set method.
 
-    Warm start: the equality-constrained optimum on the rows OSQP's iterate (``x_guess``, ``y_guess``) holds
-    at a bound, if feasible; otherwise the feasible point (``x_feasible``, the straight rest-to-rest path)
-    moved toward it as far as feasibility allows. Each iteration is one direct KKT solve (immune to the
-    conditioning that slows ADMM); the working set changes by one row (Nocedal & Wright, alg. 16.3).
-    Returns (x, iterations).
+    Warm start: the equality-constrained optimum on the guessed working set (``upper``/``lower``: rows at
+    their upper/lower bound), growing it by the rows that optimum violates until it is feasible (a few
+    rounds; OSQP's guess misses only a handful). If that fails, the feasible straight rest-to-rest path
+    (``x_feasible``) moved toward ``x_guess`` as far as feasibility allows, with an empty working set. Each
+    iteration is then one direct KKT solve (immune to the conditioning that slows ADMM) and one row in or out
+    (Nocedal & Wright, alg. 16.3). Returns (x, KKT solves, final working set).
     """
     kkt = _KKT((2.0 * p_block).tocsc(), a_mat)
     tol = 1e-9
+    upper = upper.copy()
+    lower = lower.copy()
+    capacity = kkt.n - 1
+    solves = 0
 
     def feasible_step(x: FloatArray, p: FloatArray, working: np.ndarray) -> tuple[float, int]:
         ax, ap = a_mat @ x, a_mat @ p
@@ -332,40 +362,54 @@ def _active_set(
                 alpha, block = max(float(r[i]), 0.0), i
         return alpha, block
 
-    # Warm start.
-    y_scale = max(float(np.max(np.abs(y_guess))), 1e-300) if y_guess.size else 1.0
-    upper = np.zeros(a_mat.shape[0], dtype=bool)
-    lower = np.zeros(a_mat.shape[0], dtype=bool)
-    strong = np.argsort(-np.abs(y_guess))
-    strong = strong[np.abs(y_guess[strong]) > 1e-6 * y_scale]
-    _admit(strong, upper, lower, y_guess > 0, group, normals, kkt.n - 1)
-    working = upper | lower
-    rows = np.flatnonzero(working)
-    x_w, _ = kkt.solve(rows, -q, np.where(upper[rows], hi[rows], lo[rows]))
-    ax = a_mat @ x_w
-    if np.all(ax <= hi + tol * (1 + np.abs(ax))) and np.all(ax >= lo - tol * (1 + np.abs(ax))):
-        x = x_w
-    else:
-        working[:] = upper[:] = lower[:] = False
-        alpha, block = feasible_step(x_feasible, x_guess - x_feasible, working)
+    x: FloatArray | None = None
+    for _ in range(12):
+        working_rows = np.flatnonzero(upper | lower)
+        try:
+            x_w, _ = kkt.solve(
+                working_rows, -q, np.where(upper[working_rows], hi[working_rows], lo[working_rows])
+            )
+        except RuntimeError:  # dependent rows in the guess
+            break
+        solves += 1
+        ax = a_mat @ x_w
+        viol = np.maximum(ax - hi, lo - ax)
+        bad = viol > tol * (1 + np.abs(ax))
+        if not bad.any():
+            x = x_w
+            break
+        order = np.flatnonzero(bad)
+        order = order[np.argsort(-viol[order])]
+        if not _admit(order, upper, lower, ax > hi, rows.group, rows.normal, capacity):
+            break
+    if x is None:
+        upper[:] = False
+        lower[:] = False
+        alpha, block = feasible_step(x_feasible, x_guess - x_feasible, upper | lower)
         x = x_feasible + alpha * (x_guess - x_feasible)
         if block >= 0:
             upper[block] = (a_mat[block] @ x).item() > 0.5 * (lo[block] + hi[block])
             lower[block] = not upper[block]
-        working = upper | lower
+    working = upper | lower
 
     on_minimum = False  # x minimises the objective on the current working set (a full step was taken)
-    for it in range(1, max_iter + 1):
-        rows = np.flatnonzero(working)
+    for _ in range(max_iter):
+        active = np.flatnonzero(working)
         g = 2.0 * (p_block @ x) + q
-        p, lam = kkt.solve(rows, -g, np.zeros(rows.size))
+        try:
+            p, lam = kkt.solve(active, -g, np.zeros(active.size))
+        except RuntimeError as exc:
+            raise PlanningError(
+                f"corridor QP: singular KKT system in the active-set method ({exc})"
+            ) from None
+        solves += 1
         if on_minimum or np.max(np.abs(p)) <= 1e-12 * (1.0 + np.max(np.abs(x))):
             # Stationary on W: optimal if every multiplier has the sign of its bound (λ ≥ 0 upper, ≤ 0 lower).
-            signed = np.where(upper[rows], lam, -lam)
+            signed = np.where(upper[active], lam, -lam)
             lam_tol = 1e-10 * max(1.0, float(np.max(np.abs(lam)))) if lam.size else 0.0
             if lam.size == 0 or signed.min() >= -lam_tol:
-                return x, it
-            drop = rows[int(np.argmin(signed))]
+                return x, solves, (upper, lower)
+            drop = active[int(np.argmin(signed))]
             working[drop] = upper[drop] = lower[drop] = False
             on_minimum = False
             continue
@@ -431,14 +475,35 @@ def _axes(knots: FloatArray, lay: _Layout, a_inv: FloatArray) -> list[PiecewiseP
 
 
 @dataclass(frozen=True)
-class _Point:
-    """``lower ≤ normal · p(t) ≤ upper`` at local time ``s`` of piece ``piece``."""
+class _Rows:
+    """Corridor constraint rows ``lower ≤ normal · p(t) ≤ upper`` at local time ``s`` of piece ``piece``.
 
-    piece: int
-    s: float
-    normal: tuple[float, float, float]
-    lower: float
-    upper: float
+    All arrays (R, ...); ``group`` identifies the sample point (rows of one point act on the same knots).
+    """
+
+    piece: np.ndarray
+    s: FloatArray
+    normal: FloatArray  # (R, 3)
+    lower: FloatArray
+    upper: FloatArray
+
+    @property
+    def group(self) -> FloatArray:
+        return self.piece * 1.0e6 + np.round(self.s * 1.0e5)
+
+    @property
+    def size(self) -> int:
+        return int(self.piece.size)
+
+    def extend(self, other: _Rows) -> _Rows:
+        return _Rows(*(np.concatenate([a, b]) for a, b in zip(self._fields(), other._fields(), strict=True)))
+
+    def _fields(self) -> tuple[np.ndarray, ...]:
+        return (self.piece, self.s, self.normal, self.lower, self.upper)
+
+    @staticmethod
+    def empty() -> _Rows:
+        return _Rows(np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
 
 
 @dataclass(frozen=True)
@@ -450,6 +515,8 @@ class _Geometry:
     hi: FloatArray
     a: FloatArray  # (K, 3) tube start
     d: FloatArray  # (K, 3) tube unit direction (zero for a point-like tube)
+    u: FloatArray  # (K, 3) unit normals of the tube (any two orthonormal for a point-like one)
+    v: FloatArray
     length: FloatArray  # (K,) tube length, m
     width: FloatArray  # (K,) tube half-width, m
 
@@ -473,8 +540,7 @@ def _geometry(lay: _Layout, specs: list[SegmentSpec], pos: FloatArray) -> _Geome
     kind = np.zeros(k, dtype=int)
     lo = np.full((k, 3), -np.inf)
     hi = np.full((k, 3), np.inf)
-    a = np.zeros((k, 3))
-    d = np.zeros((k, 3))
+    a, d, u, v = (np.zeros((k, 3)) for _ in range(4))
     length = np.zeros(k)
     width = np.zeros(k)
     for i, spec in enumerate(specs):
@@ -490,56 +556,71 @@ def _geometry(lay: _Layout, specs: list[SegmentSpec], pos: FloatArray) -> _Geome
         else:
             assert c.width_m is not None
             kind[mask] = 2
-            di, _, _, li = _tube_frame(pos[i], pos[i + 1])
-            a[mask], d[mask], length[mask], width[mask] = pos[i], di, li, c.width_m
-    return _Geometry(kind, lo, hi, a, d, length, width)
+            di, ui, vi, li = _tube_frame(pos[i], pos[i + 1])
+            a[mask], d[mask], u[mask], v[mask] = pos[i], di, ui, vi
+            length[mask], width[mask] = li, c.width_m
+    return _Geometry(kind, lo, hi, a, d, u, v, length, width)
 
 
-def _bounds_at(
-    piece: int, s: float, geo: _Geometry, pos_start: FloatArray, pos_end: FloatArray
-) -> list[_Point]:
-    """The sampled corridor constraints of one point: box bounds, or the tube's octagon and end caps."""
-    if geo.kind[piece] == 1:
-        return [
-            _Point(piece, s, tuple(np.eye(3)[axis]), float(geo.lo[piece, axis]), float(geo.hi[piece, axis]))
-            for axis in range(3)
-            if np.isfinite(geo.lo[piece, axis]) or np.isfinite(geo.hi[piece, axis])
-        ]
-    w = float(geo.width[piece])
-    a = geo.a[piece]
-    d, u, v, length = _tube_frame(pos_start, pos_end)
-    if length == 0.0:
-        half = w / math.sqrt(3.0)  # inscribed cube of the ball
-        return [_Point(piece, s, tuple(e), float(e @ a) - half, float(e @ a) + half) for e in np.eye(3)]
-    out = []
-    for j in range(4):
-        theta = j * math.pi / 4
-        nrm = math.cos(theta) * u + math.sin(theta) * v
-        c = float(nrm @ a)
-        out.append(_Point(piece, s, tuple(nrm), c - w * _OCTAGON_APOTHEM, c + w * _OCTAGON_APOTHEM))
-    c = float(d @ a)
-    out.append(_Point(piece, s, tuple(d), c - w, c + length + w))
+def _rows_at(piece: np.ndarray, s: FloatArray, geo: _Geometry) -> _Rows:
+    """The sampled corridor rows at (piece, s) points: box bounds; for a tube, the inscribed octagon around
+    the segment and bounds along it, a half-width past each end (the tube's end caps are rounded: where a
+    piece leaves them, the continuous-time check adds the tangent plane there)."""
+    parts = [_Rows.empty()]
+    box = geo.kind[piece] == 1
+    for axis in range(3):
+        sel = box & (np.isfinite(geo.lo[piece, axis]) | np.isfinite(geo.hi[piece, axis]))
+        if sel.any():
+            p_sel = piece[sel]
+            normal = np.zeros((p_sel.size, 3))
+            normal[:, axis] = 1.0
+            parts.append(_Rows(p_sel, s[sel], normal, geo.lo[p_sel, axis], geo.hi[p_sel, axis]))
+    tube = geo.kind[piece] == 2
+    line = tube & (geo.length[piece] > 0)
+    if line.any():
+        p_sel, s_sel = piece[line], s[line]
+        a, w = geo.a[p_sel], geo.width[p_sel]
+        for j in range(4):
+            theta = j * math.pi / 4
+            nrm = math.cos(theta) * geo.u[p_sel] + math.sin(theta) * geo.v[p_sel]
+            c = np.einsum("rx,rx->r", nrm, a)
+            parts.append(_Rows(p_sel, s_sel, nrm, c - w * _OCTAGON_APOTHEM, c + w * _OCTAGON_APOTHEM))
+        c = np.einsum("rx,rx->r", geo.d[p_sel], a)
+        parts.append(_Rows(p_sel, s_sel, geo.d[p_sel], c - w, c + geo.length[p_sel] + w))
+    point = tube & (geo.length[piece] == 0)
+    if point.any():
+        p_sel, s_sel = piece[point], s[point]
+        half = geo.width[p_sel] / math.sqrt(3.0)  # inscribed cube of the ball
+        for axis in range(3):
+            normal = np.zeros((p_sel.size, 3))
+            normal[:, axis] = 1.0
+            c = geo.a[p_sel, axis]
+            parts.append(_Rows(p_sel, s_sel, normal, c - half, c + half))
+    out = parts[0]
+    for part in parts[1:]:
+        out = out.extend(part)
     return out
 
 
-def _initial_points(lay: _Layout, geo: _Geometry, pos: FloatArray, specs: list[SegmentSpec]) -> list[_Point]:
-    """Corridor constraints at the virtual waypoints ``j / samples`` of every corridor segment."""
-    pts: list[_Point] = []
+def _initial_rows(lay: _Layout, geo: _Geometry, specs: list[SegmentSpec]) -> _Rows:
+    """Corridor rows at the virtual waypoints ``j / samples`` of every corridor segment."""
     first_piece = np.concatenate([[0], np.cumsum([max(1, s.pieces) for s in specs])])
+    pieces_l, s_l = [], []
     for i, spec in enumerate(specs):
-        if spec.corridor is None:
+        if spec.corridor is None or spec.samples < 2:
             continue
-        pieces = max(1, spec.pieces)
-        for j in range(1, max(1, spec.samples)):
-            f = j / spec.samples * pieces  # position in pieces
-            k = min(math.floor(f), pieces - 1)
-            p = int(first_piece[i]) + k
-            pts.extend(_bounds_at(p, f - k, geo, pos[i], pos[i + 1]))
-    return pts
+        n_pieces = max(1, spec.pieces)
+        f = np.arange(1, spec.samples) / spec.samples * n_pieces  # position in pieces
+        k = np.minimum(np.floor(f).astype(int), n_pieces - 1)
+        pieces_l.append(first_piece[i] + k)
+        s_l.append(f - k)
+    if not pieces_l:
+        return _Rows.empty()
+    return _rows_at(np.concatenate(pieces_l), np.concatenate(s_l), geo)
 
 
 def _constraint_matrix(
-    points: list[_Point],
+    rows_in: _Rows,
     lay: _Layout,
     a_inv: FloatArray,
     free: np.ndarray,
@@ -550,11 +631,8 @@ def _constraint_matrix(
     """OSQP's ``A, l, u`` in the scaled free variables (axis-major), rows normalised."""
     h = lay.h
     m = 2 * h
-    piece = np.array([pt.piece for pt in points])
-    s = np.array([pt.s for pt in points])
-    normal = np.array([pt.normal for pt in points])  # (R, 3)
-    lower = np.array([pt.lower for pt in points])
-    upper = np.array([pt.upper for pt in points])
+    piece, s, normal = rows_in.piece, rows_in.s, rows_in.normal
+    lower, upper = rows_in.lower, rows_in.upper
     n_rows = piece.size
     # value(s) = m(s)^T A_inv S e: weight of each of the piece's 2h knot variables.
     mono = s[:, None] ** np.arange(m)[None, :]  # (R, 2h)
@@ -584,68 +662,92 @@ def _constraint_matrix(
     return (inv @ a_mat).tocsc(), (lower - const) / norms, (upper - const) / norms
 
 
+def _capsule_excess(
+    coeffs: FloatArray, a: FloatArray, d: FloatArray, length: FloatArray, width: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """How far each piece gets beyond its tube: the set within ``width`` of the segment a→a+L·d (a capsule).
+
+    coeffs (3, T, m+1) piece polynomials. The squared distance to the segment is, per branch of the
+    along-track coordinate α(s): |p−a|² − α² for 0 ≤ α ≤ L, |p−a|² for α < 0, |p−a|² − 2Lα + L² for α > L —
+    each a polynomial. It is evaluated on the grid with the branch of each sample, and the best sample is
+    refined by Newton on its branch. Returns (excess m, s, outward unit normal, normal · closest point).
+    """
+    rel = coeffs.copy()
+    rel[:, :, 0] -= a.T
+    along = np.einsum("tx,xtj->tj", d, rel)  # (T, m+1); zero for a point-like tube
+    full = product_rows(rel[0], rel[0]) + product_rows(rel[1], rel[1]) + product_rows(rel[2], rel[2])
+    branch_mid = full - product_rows(along, along)
+    branch_end = full.copy()
+    branch_end[:, : along.shape[1]] -= 2.0 * length[:, None] * along
+    branch_end[:, 0] += length**2
+    grid = unit_grid()
+    n = rel.shape[1]
+    g = np.broadcast_to(grid, (n, grid.size))
+    alpha = polyval_rows(along, g)
+    values = np.where(
+        alpha < 0,
+        polyval_rows(full, g),
+        np.where(alpha > length[:, None], polyval_rows(branch_end, g), polyval_rows(branch_mid, g)),
+    )
+    best = np.argmax(values, axis=1)
+    s0 = grid[best]
+    a0 = alpha[np.arange(n), best]
+    chosen = np.where((a0 < 0)[:, None], full, np.where((a0 > length)[:, None], branch_end, branch_mid))
+    s1 = refine_max(chosen, s0)
+    v0 = values[np.arange(n), best]
+    v1 = polyval_rows(chosen, s1)
+    s_at = np.where(v1 > v0, s1, s0)
+    dist = np.sqrt(np.maximum(np.maximum(v0, v1), 0.0))
+    point = np.stack([polyval_rows(rel[x], s_at) for x in range(3)], axis=1) + a  # (T, 3)
+    alpha_at = np.clip(np.einsum("tx,tx->t", point - a, d), 0.0, length)
+    closest = a + alpha_at[:, None] * d
+    off = point - closest
+    nrm = off / np.maximum(np.linalg.norm(off, axis=1), 1e-12)[:, None]
+    return dist - width, s_at, nrm, np.einsum("tx,tx->t", nrm, closest)
+
+
 def _verify(
-    axes: list[PiecewisePolynomial], lay: _Layout, geo: _Geometry, pos: FloatArray, tolerance_m: float
-) -> tuple[float, int | None, list[_Point]]:
-    """Worst continuous-time violation (m), its segment, and new constraint points beyond tolerance."""
+    axes: list[PiecewisePolynomial], lay: _Layout, geo: _Geometry, tolerance_m: float
+) -> tuple[float, int | None, _Rows | None]:
+    """Worst continuous-time violation (m), its segment, and rows to add where it exceeds the tolerance.
+
+    Box: each bounded axis polynomial's extrema. Tube: the largest distance to the segment
+    (:func:`_capsule_excess`).
+    """
     coeffs = np.stack([ax.coeffs for ax in axes], axis=0)  # (3, K, m+1)
     k = lay.tau.size
     violation = np.full(k, -np.inf)
     where = np.zeros(k)
-    fix: list[tuple[int, tuple[float, float, float], float, float] | None] = [None] * k
+    normal = np.zeros((k, 3))
+    lower = np.full(k, -np.inf)
+    upper = np.full(k, np.inf)
     box = np.flatnonzero(geo.kind == 1)
-    if box.size:
-        for axis in range(3):
-            for sign, bound in ((1.0, geo.hi[box, axis]), (-1.0, geo.lo[box, axis])):
-                ok = np.isfinite(bound)
-                if not ok.any():
-                    continue
-                pieces = box[ok]
-                vmax, s_at = max_on_unit_interval(sign * coeffs[axis, pieces])
-                v = vmax - sign * bound[ok]
-                better = v > violation[pieces]
-                for p, vv, ss in zip(pieces[better], v[better], s_at[better], strict=True):
-                    violation[p], where[p] = vv, ss
-                    fix[p] = (axis, tuple(np.eye(3)[axis]), float(geo.lo[p, axis]), float(geo.hi[p, axis]))
+    for axis in range(3):
+        for sign, bound in ((1.0, geo.hi[box, axis]), (-1.0, geo.lo[box, axis])):
+            ok = np.isfinite(bound)
+            if not ok.any():
+                continue
+            pieces = box[ok]
+            vmax, s_at = max_on_unit_interval(sign * coeffs[axis, pieces])
+            v = vmax - sign * bound[ok]
+            better = v > violation[pieces]
+            p_b = pieces[better]
+            violation[p_b], where[p_b] = v[better], s_at[better]
+            normal[p_b] = np.eye(3)[axis]
+            lower[p_b], upper[p_b] = geo.lo[p_b, axis], geo.hi[p_b, axis]
     tube = np.flatnonzero(geo.kind == 2)
     if tube.size:
-        rel = coeffs[:, tube].copy()  # (3, T, m+1): p(s) - a
-        rel[:, :, 0] -= geo.a[tube].T
-        d = geo.d[tube]
-        along = np.einsum("tx,xtj->tj", d, rel)  # (T, m+1)
-        radial_sq = sum(product_rows(rel[x], rel[x]) for x in range(3)) - product_rows(along, along)
-        r_max, r_s = max_on_unit_interval(radial_sq)
-        v_radial = np.sqrt(np.maximum(r_max, 0.0)) - geo.width[tube]
-        a_hi, a_hi_s = max_on_unit_interval(along)
-        a_lo, a_lo_s = max_on_unit_interval(-along)
-        v_hi = a_hi - (geo.length[tube] + geo.width[tube])
-        v_lo = a_lo - geo.width[tube]
-        for j, p in enumerate(tube):
-            cands = (
-                (v_radial[j], r_s[j], "radial"),
-                (v_hi[j], a_hi_s[j], "along"),
-                (v_lo[j], a_lo_s[j], "along"),
-            )
-            v, s_at, what = max(cands, key=lambda c: c[0])
-            violation[p], where[p] = v, s_at
-            if what == "radial":
-                point = np.array([np.polynomial.polynomial.polyval(s_at, rel[x, j]) for x in range(3)])
-                off = point - (point @ d[j]) * d[j]
-                nrm = off / max(np.linalg.norm(off), 1e-12)
-                c = float(nrm @ geo.a[p])
-                w = float(geo.width[p]) - 0.5 * tolerance_m
-                fix[p] = (-1, tuple(nrm), c - w, c + w)
-            else:
-                c = float(d[j] @ geo.a[p])
-                fix[p] = (-1, tuple(d[j]), c - geo.width[p], c + geo.length[p] + geo.width[p])
+        v_t, s_t, n_t, c_t = _capsule_excess(coeffs[:, tube], geo.a[tube], geo.d[tube], geo.length[tube],
+                                             geo.width[tube])  # fmt: skip
+        violation[tube], where[tube], normal[tube] = v_t, s_t, n_t
+        # The supporting plane where the piece left the tube, half the tolerance inside it.
+        lower[tube], upper[tube] = -np.inf, c_t + geo.width[tube] - 0.5 * tolerance_m
     checked = geo.kind > 0
     if not checked.any():
-        return 0.0, None, []
+        return 0.0, None, None
     worst_piece = int(np.argmax(np.where(checked, violation, -np.inf)))
     worst = float(violation[worst_piece])
-    new_points = []
-    for p in np.flatnonzero(checked & (violation > tolerance_m)):
-        f = fix[p]
-        assert f is not None
-        new_points.append(_Point(int(p), float(where[p]), f[1], f[2], f[3]))
-    return worst, int(lay.seg[worst_piece]), new_points
+    add = np.flatnonzero(checked & (violation > tolerance_m))
+    if add.size == 0:
+        return worst, int(lay.seg[worst_piece]), None
+    return worst, int(lay.seg[worst_piece]), _Rows(add, where[add], normal[add], lower[add], upper[add])

@@ -31,31 +31,40 @@ def derivative_rows(coeffs: FloatArray) -> FloatArray:
     return coeffs[:, 1:] * j[None, :]
 
 
+def refine_max(coeffs: FloatArray, s_start: FloatArray) -> FloatArray:
+    """Newton on ``p' = 0`` from ``s_start`` (N,) for each row, kept within one grid step and [0, 1]."""
+    if coeffs.shape[1] < 3:
+        return s_start.copy()
+    d1 = derivative_rows(coeffs)
+    d2 = derivative_rows(d1)
+    h = 1.0 / GRID
+    lo, hi = np.clip(s_start - h, 0.0, 1.0), np.clip(s_start + h, 0.0, 1.0)
+    x = s_start.copy()
+    for _ in range(NEWTON_STEPS):
+        g, c = polyval_rows(d1, x), polyval_rows(d2, x)
+        step = np.where(c < 0, g / np.where(c < 0, c, -1.0), 0.0)
+        x = np.clip(x - step, lo, hi)
+    return x
+
+
+def unit_grid() -> FloatArray:
+    return np.linspace(0.0, 1.0, GRID + 1)
+
+
 def max_on_unit_interval(coeffs: FloatArray) -> tuple[FloatArray, FloatArray]:
     """(max value, where) of each polynomial row of ``coeffs`` (N, m+1) over s in [0, 1]."""
     n = coeffs.shape[0]
     if n == 0:
         return np.zeros(0), np.zeros(0)
-    grid = np.linspace(0.0, 1.0, GRID + 1)
+    grid = unit_grid()
     values = polyval_rows(coeffs, np.broadcast_to(grid, (n, grid.size)))
     best = np.argmax(values, axis=1)
     s = grid[best]
     vmax = values[np.arange(n), best]
-    if coeffs.shape[1] >= 3:
-        d1 = derivative_rows(coeffs)
-        d2 = derivative_rows(d1)
-        h = 1.0 / GRID
-        lo, hi = np.clip(s - h, 0.0, 1.0), np.clip(s + h, 0.0, 1.0)
-        x = s.copy()
-        for _ in range(NEWTON_STEPS):
-            g, c = polyval_rows(d1, x), polyval_rows(d2, x)
-            step = np.where(c < 0, g / np.where(c < 0, c, -1.0), 0.0)
-            x = np.clip(x - step, lo, hi)
-        refined = polyval_rows(coeffs, x)
-        better = refined > vmax
-        vmax = np.where(better, refined, vmax)
-        s = np.where(better, x, s)
-    return vmax, s
+    x = refine_max(coeffs, s)
+    refined = polyval_rows(coeffs, x)
+    better = refined > vmax
+    return np.where(better, refined, vmax), np.where(better, x, s)
 
 
 def product_rows(a: FloatArray, b: FloatArray) -> FloatArray:

@@ -215,7 +215,7 @@ def test_corridor_mission_reports_the_verified_violation() -> None:
     info = json.loads(res.stdout)
     assert info["corridor_max_violation_m"] <= 1e-3
     assert info["guide_weight"] == 10.0
-    assert info["corridor"]["solver"] == "osqp"
+    assert info["corridor"]["solver"] in ("osqp", "direct")
 
 
 def test_figures_render_every_paper_figure(tmp_path: Path) -> None:

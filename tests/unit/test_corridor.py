@@ -41,7 +41,9 @@ def test_without_an_active_corridor_it_equals_the_exact_planner() -> None:
     exact = plan_axes("min_snap", TIMES, POS, STOPS)
     for spec in (_tube(100.0), [SegmentSpec(Corridor(box=((-50, 50), (-50, 50), (-50, 50))), samples=8)] * 4):
         axes, report = plan_corridor(TIMES, POS, STOPS, 4, spec)
-        assert report.solver == "osqp"
+        # Every sampled row holds at the unconstrained optimum, so it is the QP's optimum: no OSQP run.
+        assert report.solver == "direct"
+        assert report.osqp_iterations == 0
         diff = max(np.max(np.abs(a(T_DENSE) - b(T_DENSE))) for a, b in zip(axes, exact, strict=True))
         assert diff <= 1e-6
 
