@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import osqp
+import scipy.linalg
 import scipy.sparse
 import scipy.sparse.linalg
 
@@ -41,8 +42,8 @@ MAX_ROUNDS = 12
 _OCTAGON_APOTHEM = math.cos(math.pi / 8)  # inscribed regular octagon: inside the true tube
 _USABLE_STATUS = ("solved", "solved inaccurate", "maximum iterations reached")
 _OSQP_SETTINGS = {
-    "eps_abs": 1e-4,
-    "eps_rel": 1e-4,
+    "eps_abs": 1e-3,  # ADMM only has to name the active set; the active-set method finishes exactly
+    "eps_rel": 1e-3,
     "max_iter": 1000,
     "polishing": False,  # the active-set step finishes exactly (OSQP's polish also prints when idle)
     "verbose": False,
@@ -207,7 +208,6 @@ def plan_corridor(
     iterations = 0
     solves = 0
     steps_total = 0
-    x_feasible = _straight_rest_to_rest(lay, pos, h).reshape(size, 3)[free].T.reshape(-1) / np.tile(d, 3)
     x_free = y_free.T.reshape(-1)
     working: tuple[np.ndarray, np.ndarray] | None = None
     solver_name = "osqp"
@@ -239,16 +239,14 @@ def plan_corridor(
                 ranked = ranked[np.abs(y_dual[ranked]) > 1e-6 * y_scale]
                 start_up = np.zeros(lo.size, dtype=bool)
                 start_lo = np.zeros(lo.size, dtype=bool)
-                _admit(ranked, start_up, start_lo, y_dual > 0, rows.group, rows.normal, p_block.shape[0] - 1)
-                guess = np.asarray(res.x)
+                _admit(ranked, start_up, start_lo, y_dual > 0, a_mat.tocsr(), p_block.shape[0] - 1)
             else:
                 # A re-solve after the continuous-time check: the last working set, and the rows just added.
                 grow = lo.size - working[0].size
                 start_up = np.concatenate([working[0], np.zeros(grow, dtype=bool)])
                 start_lo = np.concatenate([working[1], np.zeros(grow, dtype=bool)])
-                guess = x_opt
             x_opt, steps, working = _active_set(
-                p_block, q_block, a_mat.tocsr(), lo, hi, x_feasible, guess, start_up, start_lo, rows
+                p_block, q_block, a_mat.tocsr(), lo, hi, start_up, start_lo, lu
             )
             steps_total += steps
         knots = knots_from(x_opt.reshape(3, n_free).T * d[:, None])
@@ -276,43 +274,54 @@ def _inside(ax: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
     return bool(np.all(ax >= lo - slack) and np.all(ax <= hi + slack))
 
 
-class _KKT:
-    """Solves ``[2P A_W^T; A_W 0] [p; λ] = [-g; r]`` for a working set W by sparse LU."""
+def _spd_solve(mat: FloatArray, rhs: FloatArray) -> FloatArray:
+    """Solve with a symmetric positive-definite matrix (a Schur complement of independent rows)."""
+    try:
+        return np.asarray(scipy.linalg.cho_solve(scipy.linalg.cho_factor(mat, check_finite=False), rhs))
+    except np.linalg.LinAlgError:
+        return np.asarray(np.linalg.solve(mat, rhs))
 
-    def __init__(self, two_p: scipy.sparse.csc_matrix, a_mat: scipy.sparse.csr_matrix) -> None:
-        self.two_p = two_p
+
+class _KKT:
+    """Solves ``[2P A_W^T; A_W 0] [p; λ] = [-g; r]`` for working sets W through the Schur complement.
+
+    P is block-diagonal (one identical block per axis) and factorised once (``block_lu``); the columns
+    ``(2P)^-1 a_i^T`` are computed once per row and cached, so a step costs a few sparse back-solves and a
+    dense solve of size |W| instead of a new factorisation of the whole KKT matrix.
+    """
+
+    def __init__(self, block_lu: scipy.sparse.linalg.SuperLU, a_mat: scipy.sparse.csr_matrix) -> None:
+        self.lu = block_lu
         self.a_mat = a_mat
-        self.n = two_p.shape[0]
+        self.m = block_lu.shape[0]
+        self.n = 3 * self.m
+        self.cache: dict[int, FloatArray] = {}
+
+    def p_inv(self, v: FloatArray) -> FloatArray:
+        """(2P)^-1 v for v (3m,) or (3m, k)."""
+        mat = v.reshape(3, self.m, -1)
+        out = np.stack([self.lu.solve(np.ascontiguousarray(mat[a])) for a in range(3)])
+        return (0.5 * out).reshape(v.shape)
+
+    def columns(self, rows: np.ndarray) -> FloatArray:
+        missing = [int(r) for r in rows if int(r) not in self.cache]
+        if missing:
+            solved = self.p_inv(self.a_mat[missing].toarray().T)
+            for j, r in enumerate(missing):
+                self.cache[r] = solved[:, j]
+        return np.stack([self.cache[int(r)] for r in rows], axis=1) if rows.size else np.zeros((self.n, 0))
 
     def solve(
         self, rows: np.ndarray, rhs_top: FloatArray, rhs_rows: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
-        if rows.size:
-            a_w = self.a_mat[rows]
-            kkt = scipy.sparse.bmat([[self.two_p, a_w.T], [a_w, None]], format="csc")
-        else:
-            kkt = self.two_p
-        sol = scipy.sparse.linalg.splu(kkt).solve(np.concatenate([rhs_top, rhs_rows]))
-        return sol[: self.n], sol[self.n :]
-
-
-def _straight_rest_to_rest(lay: _Layout, pos: FloatArray, h: int) -> FloatArray:
-    """(n_knots, h, 3) knot data of the straight path, at rest at every real waypoint: always feasible."""
-    a_inv = hermite_inverse(h)
-    e = np.zeros(2 * h)
-    e[h] = 1.0
-    sigma = a_inv @ e  # degree 2h-1 smoothstep: 0 -> 1 with derivatives 1..h-1 zero at both ends
-    frac = np.concatenate([lay.frac0, [1.0]])
-    seg = np.concatenate([lay.seg, [lay.seg[-1]]])
-    durations = lay.tau / lay.dfrac  # segment time of each piece
-    t_seg = np.concatenate([durations, durations[-1:]])
-    out = np.zeros((frac.size, h, 3))
-    delta = pos[seg + 1] - pos[seg]
-    for k in range(h):
-        dk = np.polynomial.polynomial.polyder(sigma, k) if k else sigma
-        value = np.polynomial.polynomial.polyval(frac, dk) / t_seg**k
-        out[:, k, :] = (pos[seg] if k == 0 else 0.0) + value[:, None] * delta
-    return out
+        x0 = self.p_inv(rhs_top)
+        if rows.size == 0:
+            return x0, np.zeros(0)
+        y = self.columns(rows)  # (n, |W|)
+        a_w = self.a_mat[rows]
+        schur = np.asarray(a_w @ y)  # A_W (2P)^-1 A_W^T, SPD when the rows are independent
+        lam = _spd_solve(schur, a_w @ x0 - rhs_rows)
+        return x0 - y @ lam, lam
 
 
 def _active_set(
@@ -321,107 +330,113 @@ def _active_set(
     a_mat: scipy.sparse.csr_matrix,
     lo: FloatArray,
     hi: FloatArray,
-    x_feasible: FloatArray,
-    x_guess: FloatArray,
     upper: np.ndarray,
     lower: np.ndarray,
-    rows: _Rows,
-    max_iter: int = 5000,
+    block_lu: scipy.sparse.linalg.SuperLU,
+    max_iter: int = 20000,
 ) -> tuple[FloatArray, int, tuple[np.ndarray, np.ndarray]]:
-    """Exact solution of ``min ½xᵀ(2P)x + qᵀx, lo ≤ Ax ≤ hi`` by a primal active-set method.
+    """Exact solution of ``min ½xᵀ(2P)x + qᵀx, lo ≤ Ax ≤ hi`` by the dual active-set method.
 
-    Warm start: the equality-constrained optimum on the guessed working set (``upper``/``lower``: rows at
-    their upper/lower bound), growing it by the rows that optimum violates until it is feasible (a few
-    rounds; OSQP's guess misses only a handful). If that fails, the feasible straight rest-to-rest path
-    (``x_feasible``) moved toward ``x_guess`` as far as feasibility allows, with an empty working set. Each
-    iteration is then one direct KKT solve (immune to the conditioning that slows ADMM) and one row in or out
-    (Nocedal & Wright, alg. 16.3). Returns (x, KKT solves, final working set).
+    Goldfarb & Idnani (1983): from a dual-feasible point — the minimiser on a working set whose multipliers
+    all have the right sign — add the most violated row, moving primal and dual variables together and
+    dropping any working row whose multiplier would change sign, until every row holds. Started from the
+    working set OSQP's iterate names (or the previous round's), it needs a handful of steps; each is a
+    Schur-complement solve with the factorisation of P (:class:`_KKT`). Rows are oriented as
+    ``n·x ≤ b``: ``a`` for an upper bound, ``-a`` for a lower one; multipliers are ≥ 0.
+    Returns (x, steps, final working set as (at upper, at lower) masks).
     """
-    kkt = _KKT((2.0 * p_block).tocsc(), a_mat)
-    tol = 1e-9
+    kkt = _KKT(block_lu, a_mat)
     upper = upper.copy()
     lower = lower.copy()
-    capacity = kkt.n - 1
-    solves = 0
+    steps = 0
 
-    def feasible_step(x: FloatArray, p: FloatArray, working: np.ndarray) -> tuple[float, int]:
-        ax, ap = a_mat @ x, a_mat @ p
-        alpha, block = 1.0, -1
-        free_rows = ~working
-        up = free_rows & (ap > 1e-14 * (1 + np.abs(ax)))
-        dn = free_rows & (ap < -1e-14 * (1 + np.abs(ax)))
-        if up.any():
-            r = np.where(up, (hi - ax) / np.where(up, ap, 1.0), np.inf)
-            i = int(np.argmin(r))
-            if r[i] < alpha:
-                alpha, block = max(float(r[i]), 0.0), i
-        if dn.any():
-            r = np.where(dn, (lo - ax) / np.where(dn, ap, -1.0), np.inf)
-            i = int(np.argmin(r))
-            if r[i] < alpha:
-                alpha, block = max(float(r[i]), 0.0), i
-        return alpha, block
+    def solve_on(work_up: np.ndarray, work_lo: np.ndarray) -> tuple[FloatArray, np.ndarray, FloatArray]:
+        rows = np.flatnonzero(work_up | work_lo)
+        rhs = np.where(work_up[rows], hi[rows], lo[rows])
+        x, lam = kkt.solve(rows, -q, rhs)
+        # λ from the KKT system multiplies +a; for a lower-bound row the oriented multiplier is -λ.
+        return x, rows, np.where(work_up[rows], lam, -lam)
 
-    x: FloatArray | None = None
-    for _ in range(12):
-        working_rows = np.flatnonzero(upper | lower)
+    # Dual feasibility of the starting working set: drop the most negative multiplier until none is left.
+    while True:
         try:
-            x_w, _ = kkt.solve(
-                working_rows, -q, np.where(upper[working_rows], hi[working_rows], lo[working_rows])
-            )
-        except RuntimeError:  # dependent rows in the guess
+            x, rows, mult = solve_on(upper, lower)
+        except np.linalg.LinAlgError:
+            upper[:] = lower[:] = False
+            x, rows, mult = solve_on(upper, lower)
+        steps += 1
+        if mult.size == 0 or mult.min() >= 0:
             break
-        solves += 1
-        ax = a_mat @ x_w
-        viol = np.maximum(ax - hi, lo - ax)
-        bad = viol > tol * (1 + np.abs(ax))
-        if not bad.any():
-            x = x_w
-            break
-        order = np.flatnonzero(bad)
-        order = order[np.argsort(-viol[order])]
-        if not _admit(order, upper, lower, ax > hi, rows.group, rows.normal, capacity):
-            break
-    if x is None:
-        upper[:] = False
-        lower[:] = False
-        alpha, block = feasible_step(x_feasible, x_guess - x_feasible, upper | lower)
-        x = x_feasible + alpha * (x_guess - x_feasible)
-        if block >= 0:
-            upper[block] = (a_mat[block] @ x).item() > 0.5 * (lo[block] + hi[block])
-            lower[block] = not upper[block]
-    working = upper | lower
+        worst = rows[int(np.argmin(mult))]
+        upper[worst] = lower[worst] = False
 
-    on_minimum = False  # x minimises the objective on the current working set (a full step was taken)
+    lam_of: dict[int, float] = {int(r): float(m) for r, m in zip(rows, mult, strict=True)}
     for _ in range(max_iter):
-        active = np.flatnonzero(working)
-        g = 2.0 * (p_block @ x) + q
-        try:
-            p, lam = kkt.solve(active, -g, np.zeros(active.size))
-        except RuntimeError as exc:
-            raise PlanningError(
-                f"corridor QP: singular KKT system in the active-set method ({exc})"
-            ) from None
-        solves += 1
-        if on_minimum or np.max(np.abs(p)) <= 1e-12 * (1.0 + np.max(np.abs(x))):
-            # Stationary on W: optimal if every multiplier has the sign of its bound (λ ≥ 0 upper, ≤ 0 lower).
-            signed = np.where(upper[active], lam, -lam)
-            lam_tol = 1e-10 * max(1.0, float(np.max(np.abs(lam)))) if lam.size else 0.0
-            if lam.size == 0 or signed.min() >= -lam_tol:
-                return x, solves, (upper, lower)
-            drop = active[int(np.argmin(signed))]
-            working[drop] = upper[drop] = lower[drop] = False
-            on_minimum = False
-            continue
-        alpha, block = feasible_step(x, p, working)
-        x = x + alpha * p
-        on_minimum = block < 0
-        if block >= 0:
-            at_upper = (a_mat[block] @ x).item() > 0.5 * (lo[block] + hi[block])
-            working[block] = True
-            upper[block] = at_upper
-            lower[block] = not at_upper
-    raise PlanningError(f"corridor QP: the active-set method did not finish in {max_iter} iterations")
+        ax = a_mat @ x
+        v_hi = np.where(upper | lower, -np.inf, ax - hi)
+        v_lo = np.where(upper | lower, -np.inf, lo - ax)
+        tol = 1e-9 * (1.0 + np.abs(ax))
+        i_hi, i_lo = int(np.argmax(v_hi - tol)), int(np.argmax(v_lo - tol))
+        if v_hi[i_hi] <= tol[i_hi] and v_lo[i_lo] <= tol[i_lo]:
+            return x, steps, (upper, lower)
+        if v_hi[i_hi] - tol[i_hi] >= v_lo[i_lo] - tol[i_lo]:
+            row, sign = i_hi, 1.0
+        else:
+            row, sign = i_lo, -1.0
+        n_row = sign * a_mat[row].toarray().ravel()
+        b_row = hi[row] if sign > 0 else -lo[row]
+        lam_p = 0.0
+        while True:
+            steps += 1
+            if steps > max_iter:
+                raise PlanningError(
+                    f"corridor QP: the dual active-set method did not finish in {max_iter} steps"
+                )
+            rows = np.flatnonzero(upper | lower)
+            orient = np.where(upper[rows], 1.0, -1.0)
+            # Primal direction z and dual step r for adding n_row: z = H^-1 (n - N^T r), r = S^-1 N H^-1 n.
+            hn = kkt.p_inv(n_row)
+            if rows.size:
+                y = kkt.columns(rows) * orient[None, :]
+                n_w = a_mat[rows].multiply(orient[:, None]).tocsr()
+                schur = np.asarray(n_w @ y)
+                try:
+                    r = _spd_solve(schur, n_w @ hn)
+                except np.linalg.LinAlgError as exc:
+                    raise PlanningError(f"corridor QP: singular working set ({exc})") from None
+                z = hn - y @ r
+            else:
+                r = np.zeros(0)
+                z = hn
+            mult = np.array([lam_of[int(i)] for i in rows])
+            pos = r > 1e-14 * max(1.0, float(np.max(np.abs(r)))) if r.size else np.zeros(0, dtype=bool)
+            t1, j_drop = math.inf, -1
+            if pos.any():
+                ratios = np.where(pos, mult / np.where(pos, r, 1.0), np.inf)
+                j = int(np.argmin(ratios))
+                t1, j_drop = float(ratios[j]), int(rows[j])
+            nz = float(n_row @ z)
+            slack = float(n_row @ x) - b_row  # > 0: still violated
+            t2 = slack / nz if nz > 1e-14 * (1.0 + float(np.abs(n_row) @ np.abs(hn))) else math.inf
+            if not math.isfinite(t1) and not math.isfinite(t2):
+                raise InfeasibleTrajectory(
+                    "corridor constraints are inconsistent (no trajectory meets them all)"
+                )
+            t = min(t1, t2)
+            x = x - t * z  # z is zero when n_row depends on the working set: a pure dual step
+            for k, i in enumerate(rows):
+                lam_of[int(i)] = lam_of[int(i)] - t * float(r[k])
+            lam_p += t
+            if t2 <= t1:
+                if sign > 0:
+                    upper[row] = True
+                else:
+                    lower[row] = True
+                lam_of[row] = lam_p
+                break
+            upper[j_drop] = lower[j_drop] = False
+            lam_of.pop(j_drop, None)
+    raise PlanningError(f"corridor QP: the dual active-set method did not finish in {max_iter} steps")
 
 
 def _admit(
@@ -429,27 +444,41 @@ def _admit(
     upper: np.ndarray,
     lower: np.ndarray,
     at_upper: np.ndarray,
-    group: np.ndarray,
-    normals: FloatArray,
+    a_mat: scipy.sparse.csr_matrix,
     capacity: int,
     limit: int | None = None,
 ) -> int:
-    """Activate rows of ``order`` in turn, skipping any whose normal is dependent on the active rows of
-    the same constraint point (rows of different points act on different variables). Returns how many."""
+    """Activate rows of ``order`` in turn (at most ``limit``), skipping any dependent on the active ones.
+
+    A row acts on the knot data of one piece, so dependence is local: the candidate is tested (by rank)
+    against the active rows that share a variable with it. Keeps the KKT matrix of the working set
+    non-singular. Returns how many rows were added.
+    """
     active = upper | lower
+    by_col: dict[int, list[int]] = {}
+    for r in np.flatnonzero(active):
+        for c in a_mat.indices[a_mat.indptr[r] : a_mat.indptr[r + 1]]:
+            by_col.setdefault(int(c), []).append(int(r))
     count = int(np.count_nonzero(active))
     added = 0
     for row in order:
         if count >= capacity or (limit is not None and added >= limit):
             break
-        same = np.flatnonzero(active & (group == group[row]))
-        if same.size:
-            stack = np.vstack([normals[same], normals[row]])
-            if same.size >= 3 or np.linalg.matrix_rank(stack, tol=1e-6) <= same.size:
+        row = int(row)
+        cols = a_mat.indices[a_mat.indptr[row] : a_mat.indptr[row + 1]]
+        near = sorted({r for c in cols for r in by_col.get(int(c), ())})
+        if near:
+            block = a_mat[[*near, row]]
+            used = np.unique(block.indices)
+            dense = block[:, used].toarray()
+            scale = float(np.max(np.abs(dense))) or 1.0
+            if np.linalg.matrix_rank(dense / scale, tol=1e-9) <= len(near):
                 continue
         upper[row] = bool(at_upper[row])
         lower[row] = not bool(at_upper[row])
         active[row] = True
+        for c in cols:
+            by_col.setdefault(int(c), []).append(row)
         count += 1
         added += 1
     return added
