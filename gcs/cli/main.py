@@ -11,7 +11,7 @@ import sys
 from collections.abc import Sequence
 
 from gcs import __version__
-from gcs.cli import figures, plan
+from gcs.cli import figures, log, plan
 from gcs.errors import GcsError, MissionError
 
 
@@ -24,6 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     plan.add_parser(sub)
     figures.add_parser(sub)
+    log.add_parser(sub)
     return parser
 
 

@@ -36,6 +36,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--csv", type=Path, metavar="SAMPLES.csv", help="write samples as CSV")
     p.add_argument("--dt", type=float, default=0.01, help="CSV sample step, s (default 0.01)")
     p.add_argument("--plot", type=Path, metavar="PLAN.png", help="plot path and derivatives")
+    p.add_argument("--log", type=Path, metavar="PLAN.mcap", help="write the plan to an MCAP file (Foxglove)")
     p.add_argument(
         "--no-scale", action="store_true", help="check the limits without scaling time; exit 3 on a violation"
     )
@@ -155,6 +156,24 @@ def write_csv(path: Path, traj: Trajectory, dt_s: float, vehicle: Vehicle | None
     write_atomic(path, write)
 
 
+def write_plan_log(path: Path, traj: Trajectory, mission: Mission, info: dict[str, Any]) -> None:
+    """The plan as an MCAP file, written beside and renamed into place (nothing half-written on failure)."""
+    from gcs.clock import WallClock
+    from gcs.recorder import Recorder
+    from gcs.recorder.plan_log import record_plan
+
+    summary = (f"planned {traj.method} for {mission.name}: {traj.segment_count} segments, "
+               f"{traj.duration:.2f} s, feasible {info['feasible']}")  # fmt: skip
+
+    def write(tmp: Path) -> None:
+        with Recorder(
+            tmp, clock=WallClock(), metadata={"mission": mission.name, "source": mission.source}
+        ) as rec:
+            record_plan(rec, traj, mission, summary)
+
+    write_atomic(path, write)
+
+
 def run(args: argparse.Namespace) -> int:
     if not args.dt > 0:
         sys.stderr.write(f"gcs plan: --dt must be > 0, got {args.dt}\n")
@@ -186,6 +205,8 @@ def run(args: argparse.Namespace) -> int:
         write_text_atomic(args.out, traj_with_info.to_json(indent=None) + "\n")
     if args.csv:
         write_csv(args.csv, traj, args.dt, None if args.no_feasibility else vehicle)
+    if args.log:
+        write_plan_log(args.log, traj, mission, info)
     if args.plot:
         from gcs.plotting import plot_trajectory, save_figure
 

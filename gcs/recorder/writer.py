@@ -1,0 +1,179 @@
+"""The MCAP flight recorder: JSON messages with JSON-Schema schemas in zstd chunks, flushed on a timer.
+
+``Recorder.write`` only puts a tuple on a queue (the setpoint loop never waits for encoding or disk); a
+writer thread encodes JSON, registers schemas and channels on first use and writes. Every
+``flush_interval_s`` (1 s) it closes the open chunk and flushes the file, so a writer killed with SIGKILL
+loses at most about that much; ``close`` (also on Ctrl-C and SIGTERM through the CLI) drains the queue and
+finishes the file with its summary and index. A failure in the writer thread (disk full, ...) is raised by
+the next ``write`` or ``close`` as :class:`RecorderError`.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+import time
+from importlib import resources
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any
+
+from mcap.writer import CompressionType, Writer
+
+from gcs import __version__
+from gcs.clock import Clock
+from gcs.errors import GcsError
+
+PROFILE = "gcs"
+_STOP = object()
+
+
+class RecorderError(GcsError):
+    """The flight log cannot be written (path, permissions, disk)."""
+
+    exit_code = 1
+
+
+def schema_text(name: str) -> bytes:
+    """The JSON Schema shipped for message type ``name`` (``foxglove.PoseInFrame``, ``gcs.Setpoint``, ...)."""
+    path = resources.files("gcs.recorder") / "schemas" / f"{name}.json"
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise KeyError(f"no schema named {name!r}") from None
+
+
+def known_schemas() -> list[str]:
+    """Names of every schema the recorder ships."""
+    folder = resources.files("gcs.recorder") / "schemas"
+    return sorted(p.name[: -len(".json")] for p in folder.iterdir() if p.name.endswith(".json"))
+
+
+class Recorder:
+    """One MCAP file being written. Use as a context manager, or call :meth:`close`.
+
+    path : the file (created or truncated). clock : gives ``log_time`` (Unix-epoch ns) when a write names
+    none. flush_interval_s : the crash-loss window. chunk_size : bytes per chunk before it closes by size.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        clock: Clock,
+        flush_interval_s: float = 1.0,
+        chunk_size: int = 1 << 20,
+        metadata: dict[str, str] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.clock = clock
+        self.flush_interval_s = flush_interval_s
+        try:
+            self._file: IO[bytes] = self.path.open("wb")
+        except OSError as exc:
+            raise RecorderError(f"{self.path}: cannot write the flight log: {exc.strerror or exc}") from None
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile=PROFILE, library=f"gcs {__version__}")
+        if metadata:
+            self._writer.add_metadata("gcs", {str(k): str(v) for k, v in metadata.items()})
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._sequence: dict[int, int] = {}
+        self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._error: BaseException | None = None
+        self._closed = False
+        self.written = 0  # messages handed to the mcap writer
+        self.flushes = 0
+        self.flushed_messages = 0  # messages in closed, flushed chunks: what survives a SIGKILL
+        self._thread = threading.Thread(target=self._run, name="gcs-recorder", daemon=True)
+        self._thread.start()
+
+    # -- the hot path ----------------------------------------------------------------------------
+    def write(
+        self, topic: str, schema: str, message: dict[str, Any] | bytes, log_time_ns: int | None = None
+    ) -> None:
+        """Queue ``message`` (a JSON-able dict, or JSON bytes) on ``topic`` with schema ``schema``."""
+        if self._error is not None:
+            raise RecorderError(f"{self.path}: the flight log failed: {self._error}")
+        if self._closed:
+            raise RecorderError(f"{self.path}: the recorder is closed")
+        self._queue.put((topic, schema, message, self.clock.now_ns() if log_time_ns is None else log_time_ns))
+
+    # -- lifecycle -------------------------------------------------------------------------------
+    def close(self) -> None:
+        """Write everything queued, then finish the file (summary, index). Idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        self._queue.put(_STOP)
+        self._thread.join()
+        try:
+            if self._error is None:
+                self._writer.finish()
+        finally:
+            self._file.close()
+        if self._error is not None:
+            raise RecorderError(f"{self.path}: the flight log failed: {self._error}")
+
+    def __enter__(self) -> Recorder:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    # -- the writer thread -----------------------------------------------------------------------
+    def _channel(self, topic: str, schema: str) -> int:
+        key = f"{topic}\0{schema}"
+        cid = self._channels.get(key)
+        if cid is None:
+            sid = self._schemas.get(schema)
+            if sid is None:
+                sid = self._writer.register_schema(
+                    name=schema, encoding="jsonschema", data=schema_text(schema)
+                )
+                self._schemas[schema] = sid
+            cid = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=sid)
+            self._channels[key] = cid
+            self._sequence[cid] = 0
+        return cid
+
+    def _run(self) -> None:
+        next_flush = time.monotonic() + self.flush_interval_s
+        dirty = False
+        while True:
+            timeout = max(next_flush - time.monotonic(), 0.0)
+            try:
+                item = self._queue.get(timeout=timeout if dirty else None)
+            except queue.Empty:
+                item = None
+            try:
+                if item is _STOP:
+                    return
+                if item is not None:
+                    topic, schema, message, log_time = item
+                    data = (
+                        message
+                        if isinstance(message, bytes)
+                        else json.dumps(message, separators=(",", ":")).encode()
+                    )
+                    cid = self._channel(topic, schema)
+                    seq = self._sequence[cid]
+                    self._sequence[cid] = seq + 1
+                    self._writer.add_message(
+                        cid, log_time=log_time, data=data, publish_time=log_time, sequence=seq
+                    )
+                    self.written += 1
+                    dirty = True
+                if dirty and time.monotonic() >= next_flush:
+                    self._writer.flush()
+                    self._file.flush()
+                    self.flushes += 1
+                    self.flushed_messages = self.written
+                    dirty = False
+                    next_flush = time.monotonic() + self.flush_interval_s
+            except BaseException as exc:  # reported to the caller by write/close
+                self._error = exc
+                return

@@ -1,0 +1,179 @@
+"""The MCAP recorder: every message kind round-trips, validates against its schema, and is epoch-stamped."""
+
+from __future__ import annotations
+
+import base64
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from gcs.clock import ManualClock, ScaledClock, WallClock, stamp
+from gcs.mission import load_mission
+from gcs.planning import plan_mission
+from gcs.recorder import Recorder, RecorderError, check, inspect, iter_records, known_schemas
+from gcs.recorder import messages as m
+from gcs.recorder.reader import export_csv, flatten, repair
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _mavlink_heartbeat() -> object:
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    msg = mavlink2.MAVLink_heartbeat_message(2, 12, 1 | 128, 6 << 16, 4, 3)
+    msg.pack(mav)  # fills the wire bytes and header fields
+    return msg
+
+
+def _every_kind(t: int) -> list[tuple[str, str, dict[str, object]]]:
+    mission = load_mission(REPO / "missions" / "warehouse.yaml")
+    traj = plan_mission(mission)
+    q = (0.9238795, 0.0, 0.0, 0.3826834)
+    return [
+        ("/vehicle/pose", "foxglove.PoseInFrame", m.pose_in_frame(t, "map", (1, 2, 3), q)),
+        ("/plan/path", "foxglove.PosesInFrame", m.planned_path(t, traj)),
+        ("/tf", "foxglove.FrameTransform", m.frame_transform(t, "map", "base_link", (1, 2, 3), q)),
+        ("/tf", "foxglove.FrameTransform", m.ned_in_map(t)),
+        ("/plan/scene", "foxglove.SceneUpdate", m.plan_scene(t, traj, mission)),
+        ("/events", "foxglove.Log", m.log(t, "warning", "tracking error 0.4 m", name="gcs.fly")),
+        ("/home", "foxglove.LocationFix", m.location_fix(t, "map", 47.3977, 8.5456, 488.0)),
+        ("/mavlink/in", "gcs.MavlinkMessage", m.mavlink_record("in", _mavlink_heartbeat())),
+        ("/plan/trajectory", "gcs.Trajectory", traj.to_dict()),
+        ("/setpoint", "gcs.Setpoint", {
+            "timestamp": stamp(t), "mode": "attitude", "t_traj_s": 1.25, "pos_ned_m": [1.0, 2.0, -3.0],
+            "vel_ned_mps": [0.1, 0.2, 0.0], "acc_ned_mps2": [0.0, 0.0, 0.1], "yaw_rad": 0.3,
+            "yaw_rate_radps": 0.0, "q_wxyz": list(q), "body_rate_radps": [0.0, 0.1, 0.0], "thrust_norm": 0.41,
+        }),
+        ("/telemetry", "gcs.Telemetry", {
+            "timestamp": stamp(t), "pos_ned_m": [1.0, 2.0, -3.0], "vel_ned_mps": [0.0, 0.0, 0.0],
+            "q_wxyz": list(q), "body_rate_radps": [0.0, 0.0, 0.0], "mode": "OFFBOARD", "armed": True,
+        }),
+        ("/estimate", "gcs.StateEstimate", {
+            "timestamp": stamp(t), "pos_ned_m": [1.0, 2.0, -3.0], "vel_ned_mps": [0.0, 0.0, 0.0],
+            "q_wxyz": list(q), "body_rate_radps": [0.0, 0.0, 0.0], "cov_diag": [0.01] * 6,
+        }),
+        ("/tracking_error", "gcs.TrackingError", {
+            "timestamp": stamp(t), "pos_error_m": [0.1, 0.0, 0.0], "norm_m": 0.1,
+            "vel_error_mps": [0.0, 0.0, 0.0],
+        }),
+        ("/sim/truth", "gcs.GroundTruth", {
+            "timestamp": stamp(t), "pos_m": [1.0, 2.0, 3.0], "vel_mps": [0.0, 0.0, 0.0], "q_wxyz": list(q),
+            "body_rate_radps": [0.0, 0.0, 0.0], "rotor_speed_radps": [620.0] * 4, "frame": "enu",
+        }),
+    ]  # fmt: skip
+
+
+def test_every_message_kind_round_trips_and_validates(tmp_path: Path) -> None:
+    path = tmp_path / "all.mcap"
+    clock = ManualClock()
+    kinds = _every_kind(clock.now_ns())
+    with Recorder(path, clock=clock) as rec:
+        for topic, schema, msg in kinds:
+            clock.advance(0.01)
+            rec.write(topic, schema, msg)
+    back = list(iter_records(path))
+    assert [(r.topic, r.schema) for r in back] == [(t, s) for t, s, _ in kinds]
+    for r, (_, _, msg) in zip(back, kinds, strict=True):
+        assert r.decoded() == json.loads(json.dumps(msg))
+    assert {s for _, s, _ in kinds} <= set(known_schemas())
+    result = check(path)
+    assert result.ok, result.problems
+    assert result.messages == len(kinds)
+
+
+def test_check_reports_a_message_that_breaks_its_schema(tmp_path: Path) -> None:
+    path = tmp_path / "bad.mcap"
+    t = time.time_ns()
+    bad = m.pose_in_frame(t, "map", (0, 0, 0), (1, 0, 0, 0))
+    bad["pose"]["orientation"] = {"x": 0.0, "y": 0.0, "z": 0.0, "w": "one"}
+    with Recorder(path, clock=WallClock()) as rec:
+        rec.write("/vehicle/pose", "foxglove.PoseInFrame", bad, t)
+    result = check(path)
+    assert not result.ok
+    assert any("pose/orientation/w" in p for p in result.problems), result.problems
+
+
+def test_log_times_are_unix_epoch_and_match_the_in_message_stamps(tmp_path: Path) -> None:
+    path = tmp_path / "t.mcap"
+    before = time.time_ns()
+    clock = ScaledClock(speed=50.0)
+    with Recorder(path, clock=clock) as rec:
+        for _ in range(5):
+            t = clock.now_ns()
+            rec.write(
+                "/vehicle/pose", "foxglove.PoseInFrame", m.pose_in_frame(t, "map", (0, 0, 1), (1, 0, 0, 0)), t
+            )
+    after = time.time_ns()
+    records = list(iter_records(path))
+    for r in records:
+        # A 50x simulated clock starts at the wall time: dates are real, not 1970.
+        assert before <= r.log_time_ns <= before + 50 * (after - before)
+        ts = r.decoded()["timestamp"]
+        assert ts["sec"] * 1_000_000_000 + ts["nsec"] == r.log_time_ns
+    assert inspect(path).start_ns >= before
+
+
+def test_raw_mavlink_bytes_replay_to_the_same_message(tmp_path: Path) -> None:
+    path = tmp_path / "mav.mcap"
+    msg = _mavlink_heartbeat()
+    with Recorder(path, clock=WallClock()) as rec:
+        rec.write("/mavlink/in", "gcs.MavlinkMessage", m.mavlink_record("in", msg))
+    (rec_back,) = list(iter_records(path))
+    raw = base64.b64decode(rec_back.decoded()["raw_b64"])
+    parser = mavlink2.MAVLink(None)
+    parsed = parser.parse_char(raw)
+    assert parsed is not None
+    assert parsed.get_type() == "HEARTBEAT"
+    assert parsed.custom_mode == 6 << 16
+    assert rec_back.decoded()["fields"]["base_mode"] == 1 | 128
+
+
+def test_unwritable_path_is_a_recorder_error(tmp_path: Path) -> None:
+    with pytest.raises(RecorderError, match="cannot write the flight log"):
+        Recorder(tmp_path / "missing" / "x.mcap", clock=WallClock())
+
+
+def test_repair_of_a_finished_file_keeps_every_message(tmp_path: Path) -> None:
+    path, fixed = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    with Recorder(path, clock=WallClock()) as rec:
+        for i in range(300):
+            rec.write("/events", "foxglove.Log", m.log(time.time_ns(), "info", f"event {i}"))
+    result = repair(path, fixed)
+    assert result.messages == 300
+    assert check(fixed).ok
+    assert [r.decoded()["message"] for r in iter_records(fixed)] == [f"event {i}" for i in range(300)]
+
+
+def test_export_flattens_nested_fields(tmp_path: Path) -> None:
+    path, out = tmp_path / "p.mcap", tmp_path / "p.csv"
+    with Recorder(path, clock=WallClock()) as rec:
+        for k in range(3):
+            t = time.time_ns()
+            rec.write(
+                "/vehicle/pose", "foxglove.PoseInFrame", m.pose_in_frame(t, "map", (k, 0, 1), (1, 0, 0, 0)), t
+            )
+    assert export_csv(path, "/vehicle/pose", out) == 3
+    lines = out.read_text().splitlines()
+    header = lines[0].split(",")
+    assert header[0] == "log_time_ns"
+    assert "pose.position.x" in header
+    xs = [float(line.split(",")[header.index("pose.position.x")]) for line in lines[1:]]
+    assert xs == [0.0, 1.0, 2.0]
+    assert flatten({"a": [1, {"b": 2}]}) == {"a.0": 1, "a.1.b": 2}
+
+
+def test_scene_has_the_path_waypoints_and_corridors() -> None:
+    mission = load_mission(REPO / "missions" / "warehouse.yaml")
+    traj = plan_mission(mission)
+    scene = m.plan_scene(0, traj, mission)
+    ids = [e["id"] for e in scene["entities"]]
+    assert ids == ["plan/path", "plan/waypoints", "plan/corridors"]
+    cubes = scene["entities"][2]["cubes"]
+    assert len(cubes) == 5
+    # The tube of the first (8 m, x-aligned) segment: 8 + 2·0.3 long, 0.6 wide, centred on the segment.
+    assert cubes[0]["size"] == pytest.approx({"x": 8.6, "y": 0.6, "z": 0.6})
+    assert cubes[0]["pose"]["position"] == pytest.approx({"x": 4.0, "y": 0.0, "z": 1.2})
+    assert np.isclose(cubes[0]["color"]["a"], 0.15)
