@@ -118,9 +118,8 @@ def main() -> None:
         sync_us, _ = run_synchronous(sync_path, cycles, record)
         size = rec_path.stat().st_size
     need = LOOP_RATE_HZ * MESSAGES_PER_CYCLE
-    print(
-        "| messages | caller µs/msg (queued) | synchronous µs/msg | ratio | pipeline msg/s | needed | bytes/msg |"
-    )
+    header = "| messages | caller µs/msg (queued) | synchronous µs/msg | ratio | pipeline msg/s | needed |"
+    print(header + " bytes/msg |")
     print("|---:|---:|---:|---:|---:|---:|---:|")
     ratio = sync_us / caller_us
     print(
