@@ -7,6 +7,7 @@ Exit codes: 0 success; 1 I/O or other gcs error; 2 invalid input (mission, argum
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Sequence
 
@@ -28,9 +29,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _exit_on_sigterm(signum: int, frame: object) -> None:
+    # A normal exit unwinds every `with` block: recorders finish their files with summary and index.
+    raise SystemExit(128 + signum)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
     try:
         code: int = args.run(args)
     except MissionError as exc:
