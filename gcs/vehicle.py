@@ -18,7 +18,7 @@ import numpy as np
 import yaml
 
 from gcs.errors import Location, MissionError, MissionIssue
-from gcs.mission.loader import _Reader
+from gcs.mission.loader import _Reader, read_source
 from gcs.planning.polynomial import FloatArray
 
 DEFAULT_RESOURCE = "data/vehicles/default.yaml"
@@ -202,14 +202,7 @@ def load_vehicle(path: str | Path) -> Vehicle:
 
     Raises :class:`~gcs.errors.MissionError` listing every problem found, each located.
     """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MissionError([_issue(str(path), 0, 0, "", "file not found")]) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionError([_issue(str(path), 0, 0, "", f"cannot read file: {exc}")]) from None
-    return parse_vehicle(text, source=str(path))
+    return parse_vehicle(read_source(path), source=str(path))
 
 
 def default_vehicle() -> Vehicle:

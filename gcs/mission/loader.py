@@ -81,14 +81,17 @@ def load_mission(path: str | Path) -> Mission:
 
     Raises :class:`~gcs.errors.MissionError` listing every problem found, each located.
     """
-    path = Path(path)
+    return parse_mission(read_source(path), source=str(path))
+
+
+def read_source(path: str | Path) -> str:
+    """The text of a YAML input file; a missing or unreadable file is a located :class:`MissionError`."""
     try:
-        text = path.read_text(encoding="utf-8")
+        return Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         raise MissionError([_issue_at(str(path), 0, 0, "", "file not found")]) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise MissionError([_issue_at(str(path), 0, 0, "", f"cannot read file: {exc}")]) from None
-    return parse_mission(text, source=str(path))
 
 
 def parse_mission(text: str, *, source: str = "<string>") -> Mission:
