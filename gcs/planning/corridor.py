@@ -1,23 +1,25 @@
 """Corridor-constrained and guided minimum-derivative trajectories (paper §4.3–4.4).
 
-Every segment with a corridor or a guide is cut into ``samples`` pieces at virtual waypoints (the paper's
-sampling points). The unknowns are the Hermite data of every knot — position and derivatives
-``0..h-1`` at virtual waypoints, derivatives ``1..h-1`` at real ones — with ``h = r`` (``h = max(r, 3)``
-when guiding, so velocity and acceleration stay continuous for every β). In these unknowns:
+Every guided segment is cut into ``pieces`` at virtual waypoints (the paper's virtual polynomials); corridor
+segments keep one polynomial and are constrained at ``samples`` points. The unknowns are the Hermite data of
+every knot — position and derivatives ``0..h-1`` at virtual waypoints, derivatives ``1..h-1`` at real ones —
+with ``h = r`` (``h = max(r, 3)`` when guiding, so velocity and acceleration stay continuous for every β).
+In these unknowns:
 
 - the minimum-derivative cost is the exact block-tridiagonal quadratic of :mod:`gcs.planning.minderiv`;
 - the guide adds ``β C_r T_i^(-2r) ∫_segment ‖p − ℓ‖² dt`` with ℓ the straight line through the
   segment's waypoints, linear in time (eqs. 51–52: ℓ takes the value λ at each virtual waypoint and has
   slope v); the factor makes β dimensionless: a deviation of one segment length held over the segment costs
   β times the segment's rest-to-rest derivative cost ``C_r D² / T^(2r-1)`` (C_r = 12, 720, 100800);
-- the corridor is a set of linear inequalities on positions at sample points (eq. 50 for a box; for a tube
-  an inscribed regular octagon around the segment, and bounds along it).
+- the corridor is a set of linear inequalities on positions at sample points (eq. 50 for a box; for a tube,
+  the set within its half-width of the segment, an inscribed octagon around it and bounds along it).
 
-Without inequalities the problem is a sparse SPD linear system (solved directly). With them it is a sparse
-QP solved by OSQP on a Jacobi-scaled problem (every variable O(1), so the ADMM converges; polishing on, status
-checked). Sampled constraints can be violated between samples, so after every solve the whole trajectory is
-checked in continuous time (:mod:`gcs.planning.extrema`); wherever it leaves the corridor by more than the
-tolerance, a constraint is added at the worst point of each offending piece and the QP is solved again.
+Without inequalities the problem is a sparse SPD linear system (solved directly). With them it is a sparse QP:
+OSQP on a Jacobi-scaled problem names the active set, and the Goldfarb–Idnani dual active-set method finishes
+it exactly (:func:`_active_set`). Sampled constraints can be violated between samples, so after every solve
+the whole trajectory is checked in continuous time (:func:`_verify`); wherever it leaves the corridor by more
+than the tolerance, a constraint is added at the worst point of each offending piece and the QP is solved
+again from the last working set. docs/planning.md explains why (ADMM alone is not accurate enough here).
 """
 
 from __future__ import annotations
@@ -507,7 +509,7 @@ def _axes(knots: FloatArray, lay: _Layout, a_inv: FloatArray) -> list[PiecewiseP
 class _Rows:
     """Corridor constraint rows ``lower ≤ normal · p(t) ≤ upper`` at local time ``s`` of piece ``piece``.
 
-    All arrays (R, ...); ``group`` identifies the sample point (rows of one point act on the same knots).
+    All arrays (R, ...).
     """
 
     piece: np.ndarray
@@ -515,10 +517,6 @@ class _Rows:
     normal: FloatArray  # (R, 3)
     lower: FloatArray
     upper: FloatArray
-
-    @property
-    def group(self) -> FloatArray:
-        return self.piece * 1.0e6 + np.round(self.s * 1.0e5)
 
     @property
     def size(self) -> int:
