@@ -1,0 +1,29 @@
+"""Typed errors of the MAVLink link."""
+
+from __future__ import annotations
+
+from gcs.errors import GcsError
+
+
+class LinkError(GcsError):
+    """The link cannot be opened or used (bad connection string, socket error)."""
+
+    exit_code = 4
+
+
+class LinkTimeout(LinkError):
+    """Nothing (or not the expected answer) arrived in time."""
+
+    exit_code = 5
+
+
+class CommandRejected(LinkError):
+    """The vehicle answered a command with a result other than ACCEPTED."""
+
+    exit_code = 6
+
+    def __init__(self, command: str, result: int, result_name: str) -> None:
+        self.command = command
+        self.result = result
+        self.result_name = result_name
+        super().__init__(f"{command} rejected by the vehicle: {result_name} ({result})")

@@ -1,0 +1,265 @@
+"""A MAVLink 2 session with one vehicle: heartbeats, commands with ACK and retries, modes, parameters.
+
+Built on pymavlink's generated ``common`` dialect directly (one codec object per session, no module-level
+dialect switching). Every message sent or received passes through ``tap(direction, msg)`` — the recorder's
+hook. Time comes from an injected clock; waits are bounded by deadlines on it.
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from gcs.clock import Clock
+from gcs.link import px4
+from gcs.link.errors import CommandRejected, LinkError, LinkTimeout
+from gcs.link.transport import Transport
+
+RESULT_NAMES = {v.name: k for k, v in mavlink.enums["MAV_RESULT"].items()}
+_RESULT_BY_VALUE = {k: v.name for k, v in mavlink.enums["MAV_RESULT"].items()}
+_SIGNING_EPOCH_S = 1420070400  # 2015-01-01, MAVLink 2 signing timestamps count 10 µs from here
+
+Tap = Callable[[str, Any], None]
+
+
+@dataclass
+class VehicleInfo:
+    """What the vehicle's heartbeats say."""
+
+    sysid: int
+    compid: int
+    autopilot: int
+    vehicle_type: int
+    base_mode: int = 0
+    custom_mode: int = 0
+    system_status: int = 0
+    last_heartbeat_s: float = 0.0
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def is_px4(self) -> bool:
+        return self.autopilot == mavlink.MAV_AUTOPILOT_PX4
+
+    @property
+    def is_ardupilot(self) -> bool:
+        return self.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+
+    @property
+    def mode(self) -> str:
+        return px4.name(self.custom_mode) if self.is_px4 else f"custom {self.custom_mode}"
+
+
+class MavlinkSession:
+    """One link to one vehicle (chosen by ``target_sysid``, or the first heartbeat that arrives)."""
+
+    def __init__(
+        self,
+        transport: Transport,
+        *,
+        clock: Clock,
+        sysid: int = 255,
+        compid: int = 190,
+        target_sysid: int | None = None,
+        tap: Tap | None = None,
+    ) -> None:
+        self.transport = transport
+        self.clock = clock
+        self.codec = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.codec.robust_parsing = True
+        self.target_sysid = target_sysid
+        self.vehicle: VehicleInfo | None = None
+        self.tap = tap
+        self.received = 0
+        self.bad_data = 0
+        self.ignored_other_systems = 0
+        self.statustext: deque[tuple[int, str]] = deque(maxlen=100)
+        self._inbox: deque[Any] = deque(maxlen=10000)
+        self.latest: dict[str, Any] = {}
+
+    # -- signing -----------------------------------------------------------------------------------
+    def setup_signing(self, key: bytes, *, link_id: int = 0) -> None:
+        """Sign everything sent with the 32-byte ``key``; incoming signed traffic is checked with it."""
+        if len(key) != 32:
+            raise LinkError("a MAVLink 2 signing key is 32 bytes")
+        s = self.codec.signing
+        s.secret_key = key
+        s.sign_outgoing = True
+        s.link_id = link_id
+        s.timestamp = int((time.time() - _SIGNING_EPOCH_S) * 100_000)
+
+    # -- raw I/O -----------------------------------------------------------------------------------
+    def send(self, msg: Any) -> None:
+        data = msg.pack(self.codec)
+        self.transport.send(bytes(data))
+        if self.tap is not None:
+            self.tap("out", msg)
+
+    def poll(self, timeout_s: float = 0.0) -> list[Any]:
+        """Read one datagram (waiting up to ``timeout_s``); returns the messages in it from our vehicle."""
+        data = self.transport.recv(timeout_s)
+        if not data:
+            return []
+        try:
+            msgs = self.codec.parse_buffer(data) or []
+        except mavlink.MAVError:
+            self.bad_data += 1
+            return []
+        out = []
+        now = self.clock.monotonic()
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                self.bad_data += 1
+                continue
+            self.received += 1
+            if self.tap is not None:
+                self.tap("in", msg)
+            src = msg.get_srcSystem()
+            first_heartbeat = (
+                msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1 and self.vehicle is None
+            )
+            if first_heartbeat and (self.target_sysid is None or src == self.target_sysid):
+                self.vehicle = VehicleInfo(src, msg.get_srcComponent(), msg.autopilot, msg.type)
+                self.target_sysid = src
+            if self.target_sysid is not None and src != self.target_sysid:
+                self.ignored_other_systems += 1
+                continue
+            if msg.get_type() == "HEARTBEAT" and self.vehicle is not None and msg.get_srcComponent() == 1:
+                v = self.vehicle
+                v.base_mode, v.custom_mode, v.system_status = (
+                    msg.base_mode,
+                    msg.custom_mode,
+                    msg.system_status,
+                )
+                v.last_heartbeat_s = now
+            elif msg.get_type() == "STATUSTEXT":
+                self.statustext.append((msg.severity, msg.text))
+            self.latest[msg.get_type()] = msg
+            self._inbox.append(msg)
+            out.append(msg)
+        return out
+
+    def _wait_for(self, match: Callable[[Any], bool], timeout_s: float) -> Any | None:
+        deadline = self.clock.monotonic() + timeout_s
+        while True:
+            while self._inbox:
+                msg = self._inbox.popleft()
+                if match(msg):
+                    return msg
+            remaining = deadline - self.clock.monotonic()
+            if remaining <= 0:
+                return None
+            self.poll(min(remaining, 0.05))
+
+    # -- discovery ---------------------------------------------------------------------------------
+    def wait_heartbeat(self, timeout_s: float = 10.0) -> VehicleInfo:
+        deadline = self.clock.monotonic() + timeout_s
+        while self.vehicle is None:
+            remaining = deadline - self.clock.monotonic()
+            if remaining <= 0:
+                which = f"sysid {self.target_sysid}" if self.target_sysid is not None else "any vehicle"
+                raise LinkTimeout(f"no heartbeat from {which} within {timeout_s:g} s")
+            self.poll(min(remaining, 0.1))
+        return self.vehicle
+
+    def _target(self) -> VehicleInfo:
+        if self.vehicle is None:
+            raise LinkError("no vehicle yet: wait for its heartbeat first")
+        return self.vehicle
+
+    # -- commands ----------------------------------------------------------------------------------
+    def command(
+        self, command: int, *params: float, retries: int = 3, timeout_s: float = 1.0, name: str | None = None
+    ) -> int:
+        """COMMAND_LONG with up to ``retries`` resends; returns MAV_RESULT_ACCEPTED or raises."""
+        v = self._target()
+        known = mavlink.enums["MAV_CMD"].get(command)
+        label = name or (known.name if known is not None else str(command))
+        p = list(params) + [0.0] * (7 - len(params))
+        for attempt in range(retries + 1):
+            self.send(mavlink.MAVLink_command_long_message(v.sysid, v.compid, command, attempt, *p[:7]))
+            ack = self._wait_for(
+                lambda m: m.get_type() == "COMMAND_ACK" and m.command == command and m.result != 5, timeout_s
+            )
+            if ack is None:
+                continue
+            if ack.result != mavlink.MAV_RESULT_ACCEPTED:
+                raise CommandRejected(label, int(ack.result), _RESULT_BY_VALUE.get(int(ack.result), "?"))
+            return int(ack.result)
+        raise LinkTimeout(f"{label}: no COMMAND_ACK after {retries + 1} tries of {timeout_s:g} s")
+
+    def _confirm(self, check: Callable[[VehicleInfo], bool], what: str, timeout_s: float) -> None:
+        """Wait for a heartbeat showing ``check`` — a mode or arming state is confirmed by it, not the ACK."""
+        deadline = self.clock.monotonic() + timeout_s
+        v = self._target()
+        while not check(v):
+            remaining = deadline - self.clock.monotonic()
+            if remaining <= 0:
+                raise LinkTimeout(
+                    f"the vehicle did not show {what} within {timeout_s:g} s (it reports {v.mode})"
+                )
+            self.poll(min(remaining, 0.05))
+
+    def set_mode_px4(self, main: int, sub: int = 0, *, timeout_s: float = 3.0) -> None:
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        self.command(
+            mavlink.MAV_CMD_DO_SET_MODE,
+            base,
+            main,
+            sub,
+            name=f"set mode {px4.name(px4.custom_mode(main, sub))}",
+        )
+        want = px4.custom_mode(main, sub)
+        self._confirm(lambda v: v.custom_mode == want, px4.name(want), timeout_s)
+
+    def arm(self, *, force: bool = False, timeout_s: float = 3.0) -> None:
+        self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196 if force else 0, name="arm")
+        self._confirm(lambda v: v.armed, "armed", timeout_s)
+
+    def disarm(self, *, force: bool = False, timeout_s: float = 3.0) -> None:
+        self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196 if force else 0, name="disarm")
+        self._confirm(lambda v: not v.armed, "disarmed", timeout_s)
+
+    # -- parameters --------------------------------------------------------------------------------
+    def read_param(self, param_id: str, *, retries: int = 3, timeout_s: float = 1.0) -> float:
+        """A parameter's value; PX4's INT32 parameters (bytes of the int in the float field) are decoded."""
+        v = self._target()
+        for _ in range(retries + 1):
+            self.send(mavlink.MAVLink_param_request_read_message(v.sysid, v.compid, param_id.encode(), -1))
+            msg = self._wait_for(
+                lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == param_id, timeout_s
+            )
+            if msg is not None:
+                return decode_param(msg.param_value, msg.param_type)
+        raise LinkTimeout(f"parameter {param_id}: no PARAM_VALUE after {retries + 1} tries")
+
+
+_INT_PARAM_TYPES = (
+    mavlink.MAV_PARAM_TYPE_INT32,
+    mavlink.MAV_PARAM_TYPE_UINT32,
+    mavlink.MAV_PARAM_TYPE_INT16,
+    mavlink.MAV_PARAM_TYPE_UINT16,
+    mavlink.MAV_PARAM_TYPE_INT8,
+    mavlink.MAV_PARAM_TYPE_UINT8,
+)
+
+
+def decode_param(value: float, param_type: int) -> float:
+    """PX4 sends integer parameters byte-wise inside the float field (MAV_PARAM_TYPE_INT32 and smaller)."""
+    if param_type in _INT_PARAM_TYPES:
+        fmt = "<I" if param_type == mavlink.MAV_PARAM_TYPE_UINT32 else "<i"
+        return float(struct.unpack(fmt, struct.pack("<f", value))[0])
+    return float(value)
+
+
+def encode_int_param(value: int) -> float:
+    """The float whose bytes are ``value`` as int32 (what PX4 puts in PARAM_VALUE / PARAM_SET)."""
+    return float(struct.unpack("<f", struct.pack("<i", int(value)))[0])
