@@ -1,0 +1,145 @@
+"""Setpoints for offboard flight: the trajectory's flatness feed-forward, corrected by an outer loop.
+
+Two modes (MAVLink, NED/FRD):
+- **attitude** — SET_ATTITUDE_TARGET: quaternion, body-rate feed-forward and normalised thrust. The
+  reference acceleration is corrected by a PD on the position/velocity error of the filtered telemetry,
+  ``a = a_ref + Kp (p_ref − p̂) + Kd (v_ref − v̂)``, and differential flatness (gcs.flatness) turns the
+  corrected acceleration, with the reference jerk, snap and yaw, into attitude, rates and thrust. Thrust in
+  newtons becomes 0..1 through the vehicle's thrust model (``thrust_n / max_thrust_n``).
+- **position** — SET_POSITION_TARGET_LOCAL_NED: position, velocity and acceleration feed-forward, yaw and
+  yaw rate (the vehicle's own position controller closes the loop).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from gcs.flatness import FlatOutputs, flat_state, quaternion_wxyz
+from gcs.frames import body_to_frd, rotation_to_ned_frd, vec_to_ned, yaw_rate_to_ned, yaw_to_ned
+from gcs.planning.trajectory import Trajectory
+from gcs.vehicle import Vehicle
+
+FloatArray = np.ndarray
+
+# SET_POSITION_TARGET_LOCAL_NED type_mask: use position, velocity, acceleration, yaw and yaw rate (bit 512,
+# "force", must stay clear: PX4 rejects it).
+POSITION_MASK_ALL = 0
+# SET_ATTITUDE_TARGET type_mask: use body rates, thrust and attitude (no bit set).
+ATTITUDE_MASK_ALL = 0
+
+
+@dataclass(frozen=True)
+class OuterLoopGains:
+    """PD on position and velocity error, per axis (1/s², 1/s); defaults suit the bundled vehicle."""
+
+    kp: float = 4.0
+    kd: float = 3.0
+    max_correction_mps2: float = 5.0
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """One setpoint, in MAVLink frames: world NED, body FRD, quaternion w, x, y, z (FRD → NED)."""
+
+    t_traj_s: float
+    pos_ned_m: FloatArray
+    vel_ned_mps: FloatArray
+    acc_ned_mps2: FloatArray
+    yaw_rad: float
+    yaw_rate_radps: float
+    q_wxyz: FloatArray
+    body_rate_radps: FloatArray
+    thrust_norm: float
+    thrust_n: float
+
+    def record(self, stamp: dict[str, int], mode: str) -> dict[str, object]:
+        """The ``gcs.Setpoint`` message of the recorder."""
+        return {
+            "timestamp": stamp,
+            "mode": mode,
+            "t_traj_s": self.t_traj_s,
+            "pos_ned_m": self.pos_ned_m.tolist(),
+            "vel_ned_mps": self.vel_ned_mps.tolist(),
+            "acc_ned_mps2": self.acc_ned_mps2.tolist(),
+            "yaw_rad": self.yaw_rad,
+            "yaw_rate_radps": self.yaw_rate_radps,
+            "q_wxyz": self.q_wxyz.tolist(),
+            "body_rate_radps": self.body_rate_radps.tolist(),
+            "thrust_norm": self.thrust_norm,
+        }
+
+
+class SetpointGenerator:
+    """Setpoints along ``traj`` for ``vehicle`` (its mass, drag and thrust limits enter the flatness)."""
+
+    def __init__(self, traj: Trajectory, vehicle: Vehicle, gains: OuterLoopGains | None = None) -> None:
+        self.traj = traj
+        self.vehicle = vehicle
+        self.gains = gains or OuterLoopGains()
+        self.frame = traj.frame
+
+    def _flat(self, t: float) -> FlatOutputs:
+        tt = np.clip(np.array([t]), self.traj.start_time, self.traj.end_time)
+        return FlatOutputs.from_trajectory(self.traj, tt)
+
+    def setpoint(
+        self, t: float, est_pos_ned_m: FloatArray | None = None, est_vel_ned_mps: FloatArray | None = None
+    ) -> Setpoint:
+        """The setpoint at trajectory time ``t``; with an estimate, the acceleration is PD-corrected."""
+        flat = self._flat(t)
+        p_ref = vec_to_ned(flat.pos_m[0], self.frame)
+        v_ref = vec_to_ned(flat.vel_mps[0], self.frame)
+        a_ref = vec_to_ned(flat.acc_mps2[0], self.frame)
+        a_cmd = a_ref
+        if est_pos_ned_m is not None and est_vel_ned_mps is not None:
+            g = self.gains
+            corr = g.kp * (p_ref - est_pos_ned_m) + g.kd * (v_ref - est_vel_ned_mps)
+            norm = float(np.linalg.norm(corr))
+            if norm > g.max_correction_mps2:
+                corr = corr * (g.max_correction_mps2 / norm)
+            a_cmd = a_ref + corr
+            # Flatness in the mission frame: convert the correction back (ENU↔NED is its own inverse).
+            flat = replace(flat, acc_mps2=vec_to_ned(a_cmd, self.frame)[None, :])
+        state = flat_state(flat, self.vehicle, gyroscopic=False)
+        r_ned_frd = rotation_to_ned_frd(state.rotation, self.frame)
+        q = quaternion_wxyz(r_ned_frd)[0]
+        rates = body_to_frd(state.body_rate_radps[0], self.frame)
+        thrust_n = float(state.thrust_n[0])
+        thrust_norm = float(np.clip(thrust_n / self.vehicle.max_thrust_n, 0.0, 1.0))
+        return Setpoint(
+            t_traj_s=float(t),
+            pos_ned_m=p_ref,
+            vel_ned_mps=v_ref,
+            acc_ned_mps2=a_cmd,
+            yaw_rad=float(yaw_to_ned(flat.yaw_rad[0], self.frame)),
+            yaw_rate_radps=float(yaw_rate_to_ned(flat.yaw_rate_radps[0], self.frame)),
+            q_wxyz=q,
+            body_rate_radps=rates,
+            thrust_norm=thrust_norm,
+            thrust_n=thrust_n,
+        )
+
+
+def attitude_target_message(
+    sp: Setpoint, time_boot_ms: int, target_system: int, target_component: int
+) -> object:
+    """SET_ATTITUDE_TARGET (82) with attitude, body-rate feed-forward and normalised thrust."""
+    return mavlink.MAVLink_set_attitude_target_message(
+        time_boot_ms & 0xFFFFFFFF, target_system, target_component, ATTITUDE_MASK_ALL,
+        [float(x) for x in sp.q_wxyz], *(float(x) for x in sp.body_rate_radps), sp.thrust_norm,
+    )  # fmt: skip
+
+
+def position_target_message(
+    sp: Setpoint, time_boot_ms: int, target_system: int, target_component: int
+) -> object:
+    """SET_POSITION_TARGET_LOCAL_NED (84) with position, velocity and acceleration, yaw and yaw rate."""
+    p, v, a = sp.pos_ned_m, sp.vel_ned_mps, sp.acc_ned_mps2
+    return mavlink.MAVLink_set_position_target_local_ned_message(
+        time_boot_ms & 0xFFFFFFFF, target_system, target_component, mavlink.MAV_FRAME_LOCAL_NED,
+        POSITION_MASK_ALL, *(float(x) for x in p), *(float(x) for x in v), *(float(x) for x in a),
+        sp.yaw_rad, sp.yaw_rate_radps,
+    )  # fmt: skip
