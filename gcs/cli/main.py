@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from gcs import __version__
-from gcs.cli import figures, log, plan
+from gcs.cli import figures, log, plan, sim
 from gcs.errors import GcsError, MissionError
 
 
@@ -26,6 +26,7 @@ def build_parser() -> argparse.ArgumentParser:
     plan.add_parser(sub)
     figures.add_parser(sub)
     log.add_parser(sub)
+    sim.add_parser(sub)
     return parser
 
 

@@ -1,0 +1,156 @@
+"""``gcs sim``: run the bundled vehicle (the paper's quadrotor) behind a PX4-SITL-like MAVLink endpoint."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import stat
+import sys
+from pathlib import Path
+from typing import Any
+
+from gcs.errors import GcsError
+
+
+class SigningKeyError(GcsError):
+    exit_code = 2
+
+
+def read_signing_key(path: Path) -> bytes:
+    """The 32-byte MAVLink 2 secret from a file of 64 hex characters, refused if others can read it."""
+    try:
+        mode = path.stat().st_mode
+        text = path.read_text(encoding="ascii").strip()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SigningKeyError(f"{path}: cannot read the signing key: {exc}") from None
+    if mode & (stat.S_IRWXG | stat.S_IRWXO):
+        raise SigningKeyError(f"{path}: the signing key is readable by others (mode {stat.filemode(mode)}); "
+                              f"run: chmod 600 {path}")  # fmt: skip
+    try:
+        key = bytes.fromhex(text)
+    except ValueError:
+        key = b""
+    if len(key) != 32:
+        raise SigningKeyError(f"{path}: expected the 32-byte key as 64 hex characters")
+    return key
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sim", help="run the bundled simulated vehicle (PX4-like MAVLink over UDP)",
+                       description=__doc__)  # fmt: skip
+    p.add_argument(
+        "--instance", type=int, default=0, help="shifts ports and sysid like PX4 multi-instance SITL"
+    )
+    p.add_argument("--speed", type=float, default=1.0, help="simulated time runs SPEED times real time")
+    p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
+    p.add_argument("--bind", default="127.0.0.1", help="address to bind (default loopback only)")
+    p.add_argument(
+        "--signing-key", type=Path, help="file with the 32-byte MAVLink 2 key as 64 hex characters"
+    )
+    p.add_argument("--require-signing", action="store_true", help="reject unsigned commands and setpoints")
+    p.add_argument("--vehicle", type=Path, help="vehicle file (default: the packaged 0.468 kg quadrotor)")
+    p.add_argument("--seed", type=int, default=0, help="seed of sensor noise and wind")
+    p.add_argument(
+        "--record", type=Path, help="write ground truth, estimate and all MAVLink to this MCAP file"
+    )
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from sim.runner import SimConfig
+    from sim.runner import run as run_sim
+
+    if not (args.speed > 0 and math.isfinite(args.speed)):
+        sys.stderr.write(f"gcs sim: --speed must be a positive number, got {args.speed}\n")
+        return 2
+    key = read_signing_key(args.signing_key) if args.signing_key else None
+    if args.require_signing and key is None:
+        sys.stderr.write("gcs sim: --require-signing needs --signing-key\n")
+        return 2
+    config = SimConfig(
+        instance=args.instance,
+        bind=args.bind,
+        duration_s=args.duration,
+        signing_key=key,
+        require_signing=args.require_signing,
+        vehicle_file=str(args.vehicle) if args.vehicle else None,
+        seed=args.seed,
+    )
+    if args.record is None:
+        run_sim(config, clock_or_speed=args.speed)
+        return 0
+    from gcs.clock import ScaledClock
+    from gcs.recorder import Recorder
+
+    clock = ScaledClock(args.speed)
+    with Recorder(args.record, clock=clock, metadata={"source": "gcs sim", "speed": str(args.speed)}) as rec:
+        hooks = _RecordingHooks(rec, clock.now_ns())
+        run_sim(config, clock_or_speed=args.speed, on_mavlink=hooks.mavlink, on_truth=hooks.truth,
+                on_ready=hooks.ready)  # fmt: skip
+    return 0
+
+
+class _RecordingHooks:
+    """Turns the simulator's callbacks into recorder messages (sim imports nothing from gcs)."""
+
+    def __init__(self, rec: Any, start_ns: int) -> None:
+        from pymavlink.dialects.v20 import common as mavlink
+
+        self.rec = rec
+        self.start_ns = start_ns
+        self.sim: Any = None
+        self.last_truth_s = 0.0
+        self.codec = mavlink.MAVLink(None)
+        self.codec.robust_parsing = True
+
+    def ready(self, sim: Any) -> None:
+        self.sim = sim
+
+    def _now_ns(self) -> int:
+        # Simulated time, anchored at the wall-clock start: the log shows the vehicle's own timeline even
+        # when the simulation cannot keep up with the requested speed.
+        return self.start_ns + round(self.last_truth_s * 1e9)
+
+    def mavlink(self, direction: str, link: str, raw: bytes) -> None:
+        from gcs.recorder import messages as m
+
+        for msg in self.codec.parse_buffer(raw) or []:
+            if msg.get_type() == "BAD_DATA":
+                continue
+            # The vehicle's view: what it received is "in", what it sent is "out".
+            record = m.mavlink_record("in" if direction == "rx" else "out", msg)
+            topic = "/sim/mavlink/in" if direction == "rx" else "/sim/mavlink/out"
+            self.rec.write(topic, "gcs.MavlinkMessage", record, self._now_ns())
+        del link
+
+    def truth(self, truth: Any) -> None:
+        from gcs.clock import stamp
+        from gcs.recorder import messages as m
+
+        self.last_truth_s = float(truth.t_s)
+        t_ns = self.start_ns + round(truth.t_s * 1e9)
+        msg = {
+            "timestamp": stamp(t_ns),
+            "pos_m": [float(x) for x in truth.pos_ned_m],
+            "vel_mps": [float(x) for x in truth.vel_ned_mps],
+            "q_wxyz": [float(x) for x in truth.q_wxyz],
+            "body_rate_radps": [float(x) for x in truth.omega_frd_radps],
+            "rotor_speed_radps": [float(x) for x in truth.rotor_speed_radps],
+            "frame": "ned",
+        }
+        self.rec.write("/sim/truth", "gcs.GroundTruth", msg, t_ns)
+        self.rec.write("/sim/truth/pose", "foxglove.PoseInFrame",
+                       m.pose_in_frame(t_ns, m.NED_FRAME, truth.pos_ned_m, truth.q_wxyz), t_ns)  # fmt: skip
+        if self.sim is not None:
+            est = self.sim.vehicle.estimate
+            self.rec.write("/sim/estimate", "gcs.StateEstimate", {
+                "timestamp": stamp(t_ns),
+                "pos_ned_m": [float(x) for x in est.pos_ned_m],
+                "vel_ned_mps": [float(x) for x in est.vel_ned_mps],
+                "q_wxyz": [float(x) for x in est.q_wxyz],
+                "body_rate_radps": [float(x) for x in est.omega_frd_radps],
+                "cov_diag": [float(x) for x in est.cov_diag],
+            }, t_ns)  # fmt: skip
+        if not hasattr(self, "_tf_done"):
+            self.rec.write("/tf", "foxglove.FrameTransform", m.ned_in_map(t_ns), t_ns)
+            self._tf_done = True
