@@ -196,6 +196,19 @@ class MavlinkSession:
             return int(ack.result)
         raise LinkTimeout(f"{label}: no COMMAND_ACK after {retries + 1} tries of {timeout_s:g} s")
 
+    def send_command(self, command: int, *params: float, confirmation: int = 0) -> None:
+        """COMMAND_LONG without waiting (for callers that must keep streaming); see :meth:`ack_for`."""
+        v = self._target()
+        p = list(params) + [0.0] * (7 - len(params))
+        self.send(mavlink.MAVLink_command_long_message(v.sysid, v.compid, command, confirmation, *p[:7]))
+
+    def ack_for(self, command: int) -> int | None:
+        """The result of the latest COMMAND_ACK for ``command`` seen by :meth:`poll`, or None."""
+        ack = self.latest.get("COMMAND_ACK")
+        if ack is not None and ack.command == command and ack.result != mavlink.MAV_RESULT_IN_PROGRESS:
+            return int(ack.result)
+        return None
+
     def _confirm(self, check: Callable[[VehicleInfo], bool], what: str, timeout_s: float) -> None:
         """Wait for a heartbeat showing ``check`` — a mode or arming state is confirmed by it, not the ACK."""
         deadline = self.clock.monotonic() + timeout_s

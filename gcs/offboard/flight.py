@@ -1,0 +1,375 @@
+"""The flight executor: preflight → arm → take off → transfer → pre-stream → OFFBOARD → stream → land.
+
+It composes the plan (gcs.planning), the setpoints (flatness feed-forward plus an outer loop on the filtered
+telemetry) and the link (gcs.link). The mission frame's origin is the vehicle's LOCAL_POSITION_NED origin.
+Abort rules, each with its own exit code: tracking error beyond ``max_error_m`` (hold, then land),
+heartbeat lost for more than ``heartbeat_timeout_s``, the vehicle leaving OFFBOARD (failsafe or pilot: stop
+streaming and do not fight it), Ctrl-C (hold, then land).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gcs.clock import Clock, stamp
+from gcs.errors import GcsError
+from gcs.frames import vec_from_ned
+from gcs.link import MavlinkSession, px4
+from gcs.offboard.estimator import TelemetryFilter
+from gcs.offboard.setpoints import (
+    OuterLoopGains,
+    Setpoint,
+    SetpointGenerator,
+    attitude_target_message,
+    position_target_message,
+)
+from gcs.planning import Waypoints, plan_waypoints
+from gcs.planning.trajectory import Trajectory
+from gcs.vehicle import Vehicle
+
+EXIT_TRACKING = 10
+EXIT_LINK_LOST = 11
+EXIT_LEFT_OFFBOARD = 12
+EXIT_PREFLIGHT = 13
+EXIT_INTERRUPTED = 130
+
+
+class FlightAborted(GcsError):
+    """The flight ended early; ``exit_code`` says why (see the module constants)."""
+
+    def __init__(self, message: str, exit_code: int, summary: FlightSummary | None = None) -> None:
+        super().__init__(message)
+        self.exit_code = exit_code
+        self.summary = summary
+
+
+@dataclass(frozen=True)
+class FlightOptions:
+    mode: str = "attitude"  # "attitude" | "position"
+    rate_hz: float = 100.0
+    prestream_s: float = 1.0
+    max_error_m: float = 1.0
+    heartbeat_timeout_s: float = 3.0
+    hold_final_s: float = 1.0
+    land: bool = True
+    takeoff_timeout_s: float = 60.0
+    land_timeout_s: float = 90.0
+    transfer_speed_mps: float = 1.0
+    gains: OuterLoopGains = field(default_factory=OuterLoopGains)
+
+
+@dataclass
+class FlightSummary:
+    result: str = "not flown"
+    rms_error_m: float = math.nan
+    max_error_m: float = math.nan
+    duration_s: float = 0.0
+    rate_hz: float = 0.0
+    period_p99_ms: float = 0.0
+    period_p50_ms: float = 0.0
+    setpoints: int = 0
+    modes: list[str] = field(default_factory=list)
+    log: str | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "result": self.result,
+            "rms_error_m": self.rms_error_m,
+            "max_error_m": self.max_error_m,
+            "duration_s": self.duration_s,
+            "rate_hz": self.rate_hz,
+            "period_p99_ms": self.period_p99_ms,
+            "period_p50_ms": self.period_p50_ms,
+            "setpoints": self.setpoints,
+            "modes": self.modes,
+            "log": self.log,
+        }
+
+
+Status = Callable[[str], None]
+
+
+class Flight:
+    """One flight of ``traj`` (mission frame) with ``session``'s vehicle."""
+
+    def __init__(
+        self,
+        session: MavlinkSession,
+        traj: Trajectory,
+        vehicle: Vehicle,
+        options: FlightOptions,
+        clock: Clock,
+        *,
+        record: Callable[[str, str, dict[str, Any]], None] | None = None,
+        status: Status | None = None,
+    ) -> None:
+        self.s = session
+        self.traj = traj
+        self.vehicle = vehicle
+        self.o = options
+        self.clock = clock
+        self.record = record or (lambda topic, schema, msg: None)
+        self.status = status or (lambda line: None)
+        self.filter = TelemetryFilter()
+        self.offset_s = -math.inf  # vehicle time − our clock, the least-delayed sample's
+        self.summary = FlightSummary()
+        self.errors: list[float] = []
+        self.ticks: list[float] = []
+        self._boot0 = clock.monotonic()
+
+    # -- telemetry ---------------------------------------------------------------------------------
+    def _drain(self, wait_s: float = 0.0) -> None:
+        for i in range(200):  # bounded: at most 200 datagrams per call
+            msgs = self.s.poll(wait_s if i == 0 else 0.0)
+            if not msgs and i > 0:
+                return
+            for msg in msgs:
+                self._on_message(msg)
+
+    def _on_message(self, msg: Any) -> None:
+        kind = msg.get_type()
+        now = self.clock.monotonic()
+        if kind == "LOCAL_POSITION_NED":
+            t_v = msg.time_boot_ms / 1000.0
+            self.offset_s = max(self.offset_s, t_v - now)
+            pos = np.array([msg.x, msg.y, msg.z])
+            vel = np.array([msg.vx, msg.vy, msg.vz])
+            self.filter.update(t_v, pos, vel)
+            telemetry = {
+                "timestamp": stamp(self.clock.now_ns()),
+                "pos_ned_m": pos.tolist(),
+                "vel_ned_mps": vel.tolist(),
+                "q_wxyz": self._q().tolist(),
+                "body_rate_radps": [0.0, 0.0, 0.0],
+                "mode": self.mode,
+                "armed": self.armed,
+            }
+            self.record("/telemetry", "gcs.Telemetry", telemetry)
+        elif (
+            kind == "HEARTBEAT"
+            and self.s.vehicle is not None
+            and (not self.summary.modes or self.summary.modes[-1] != self.mode)
+        ):
+            self.summary.modes.append(self.mode)
+
+    def _q(self) -> np.ndarray:
+        att = self.s.latest.get("ATTITUDE_QUATERNION")
+        return np.array([att.q1, att.q2, att.q3, att.q4]) if att is not None else np.array([1.0, 0, 0, 0])
+
+    @property
+    def mode(self) -> str:
+        return self.s.vehicle.mode if self.s.vehicle is not None else "?"
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.s.vehicle is not None and self.s.vehicle.armed)
+
+    def estimate_now(self) -> tuple[np.ndarray, np.ndarray]:
+        """Position and velocity (NED) predicted to this instant in the vehicle's time."""
+        return self.filter.predict_to(self.clock.monotonic() + self.offset_s)
+
+    def _check_link(self) -> None:
+        v = self.s.vehicle
+        if v is None or self.clock.monotonic() - v.last_heartbeat_s > self.o.heartbeat_timeout_s:
+            raise FlightAborted(
+                f"heartbeat lost for more than {self.o.heartbeat_timeout_s:g} s", EXIT_LINK_LOST
+            )
+
+    def _wait(self, cond: Callable[[], bool], timeout_s: float, what: str) -> None:
+        deadline = self.clock.monotonic() + timeout_s
+        while not cond():
+            if self.clock.monotonic() > deadline:
+                raise FlightAborted(f"{what}: not reached within {timeout_s:g} s", EXIT_PREFLIGHT)
+            self._drain(0.05)
+            self._check_link()
+
+    # -- streaming ---------------------------------------------------------------------------------
+    def _send(self, sp: Setpoint) -> None:
+        v = self.s.vehicle
+        assert v is not None
+        boot_ms = int((self.clock.monotonic() - self._boot0) * 1000)
+        if self.o.mode == "position":
+            msg = position_target_message(sp, boot_ms, v.sysid, v.compid)
+        else:
+            msg = attitude_target_message(sp, boot_ms, v.sysid, v.compid)
+        self.s.send(msg)
+        self.summary.setpoints += 1
+        self.record("/setpoint", "gcs.Setpoint", sp.record(stamp(self.clock.now_ns()), self.o.mode))
+
+    def _stream(
+        self,
+        gen: SetpointGenerator,
+        duration_s: float,
+        *,
+        require_offboard: bool,
+        track: bool,
+        until: Callable[[float], bool] | None = None,
+    ) -> None:
+        """Stream ``gen`` for ``duration_s`` (trajectory time from 0) at the rate, on an absolute schedule.
+
+        ``until(t)``, when given, is polled every tick and ends the stream when true (used to switch modes
+        without a gap in the setpoints: PX4 leaves OFFBOARD when they stop).
+        """
+        period = 1.0 / self.o.rate_hz
+        t0 = self.clock.monotonic()
+        k = 0
+        while True:
+            now = self.clock.monotonic()
+            t = now - t0
+            if until is not None and until(t):
+                return
+            if t > duration_s:
+                if until is None:
+                    return
+                raise FlightAborted(f"timed out after {duration_s:g} s while streaming", EXIT_PREFLIGHT)
+            self._drain(0.0)
+            self._check_link()
+            if require_offboard and self.mode != "OFFBOARD":
+                raise FlightAborted(f"the vehicle left OFFBOARD (now {self.mode}); not fighting it",
+                                    EXIT_LEFT_OFFBOARD)  # fmt: skip
+            pos, vel = self.estimate_now()
+            sp = gen.setpoint(min(t, duration_s), pos, vel)
+            self._send(sp)
+            self.ticks.append(self.clock.monotonic())
+            if track:
+                err = pos - sp.pos_ned_m
+                norm = float(np.linalg.norm(err))
+                self.errors.append(norm)
+                self.record("/tracking_error", "gcs.TrackingError", {
+                    "timestamp": stamp(self.clock.now_ns()), "pos_error_m": err.tolist(), "norm_m": norm,
+                    "vel_error_mps": (vel - sp.vel_ned_mps).tolist(),
+                })  # fmt: skip
+                if norm > self.o.max_error_m:
+                    raise FlightAborted(f"tracking error {norm:.2f} m at t={t:.2f} s is beyond "
+                                        f"{self.o.max_error_m:g} m", EXIT_TRACKING)  # fmt: skip
+                if k % max(1, int(self.o.rate_hz / 5)) == 0:
+                    frac = min(t / max(duration_s, 1e-9), 1.0)
+                    bar = "#" * int(20 * frac) + "-" * (20 - int(20 * frac))
+                    self.status(f"t={t:6.2f}s [{bar}] err {norm:5.3f} m  mode {self.mode}")
+            k += 1
+            self.clock.sleep_until(t0 + k * period)
+
+    # -- the flight --------------------------------------------------------------------------------
+    def transfer_to_start(self, pos_ned: np.ndarray) -> Trajectory | None:
+        """A rest-to-rest min-snap segment from the current hover point to the trajectory's start."""
+        start = self.traj.position(self.traj.start_time)
+        here = vec_from_ned(pos_ned, self.traj.frame)
+        dist = float(np.linalg.norm(start - here))
+        if dist < 0.05:
+            return None
+        yaw0 = float(self.traj.yaw(self.traj.start_time))
+        duration = max(2.0, 2.0 * dist / self.o.transfer_speed_mps)
+        wp = Waypoints(
+            times=np.array([0.0, duration]),
+            pos=np.vstack([here, start]),
+            yaw=np.array([yaw0, yaw0]),
+            stops=np.zeros(2, dtype=bool),
+        )
+        return plan_waypoints(wp, method="min_snap", yaw_method="min_jerk", frame=self.traj.frame)
+
+    def run(self) -> FlightSummary:
+        self.s.wait_heartbeat(timeout_s=10.0)
+        v = self.s.vehicle
+        assert v is not None
+        if not v.is_px4:
+            raise FlightAborted("this flight needs a PX4-style vehicle (OFFBOARD mode); the heartbeat says "
+                                f"autopilot {v.autopilot}", EXIT_PREFLIGHT)  # fmt: skip
+        self._wait(lambda: self.filter.updates > 3, 10.0, "a position estimate (LOCAL_POSITION_NED)")
+        self.s.arm()
+        self.s.command(22, *([math.nan] * 6), math.nan, name="takeoff")
+        self._wait(self._took_off, self.o.takeoff_timeout_s, "takeoff")
+        pos, _ = self.estimate_now()
+        transfer = self.transfer_to_start(pos)
+        first = transfer if transfer is not None else self.traj
+        hold_start = _Frozen(SetpointGenerator(first, self.vehicle, self.o.gains))
+        self._stream(hold_start, self.o.prestream_s, require_offboard=False, track=False)
+        self._switch_to_offboard(hold_start)
+        started = self.clock.monotonic()
+        if transfer is not None:
+            self._stream(SetpointGenerator(transfer, self.vehicle, self.o.gains), transfer.duration,
+                         require_offboard=True, track=False)  # fmt: skip
+        self.errors.clear()
+        self.ticks.clear()
+        main = SetpointGenerator(self.traj, self.vehicle, self.o.gains)
+        self._stream(main, self.traj.duration, require_offboard=True, track=True)
+        self._finish_stats()
+        self._stream(main, self.o.hold_final_s, require_offboard=True, track=False)  # t clipped: final frame
+        self.summary.duration_s = self.clock.monotonic() - started
+        self.summary.result = "completed"
+        self.land_or_hold()
+        return self.summary
+
+    def _switch_to_offboard(self, gen: SetpointGenerator, timeout_s: float = 5.0) -> None:
+        """DO_SET_MODE OFFBOARD while the setpoints keep streaming; confirmed by the heartbeat."""
+        from pymavlink.dialects.v20 import common as mavlink
+
+        self.s.latest.pop("COMMAND_ACK", None)
+        cmd = mavlink.MAV_CMD_DO_SET_MODE
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        sent_at = [-1.0]
+
+        def done(t: float) -> bool:
+            result = self.s.ack_for(cmd)
+            if result is not None and result != mavlink.MAV_RESULT_ACCEPTED:
+                raise FlightAborted(f"OFFBOARD refused by the vehicle (MAV_RESULT {result})", EXIT_PREFLIGHT)
+            if self.mode == "OFFBOARD":
+                return True
+            if result is None and (sent_at[0] < 0 or t - sent_at[0] > 0.5):  # (re)send until answered
+                self.s.send_command(cmd, base, px4.OFFBOARD[0], px4.OFFBOARD[1])
+                sent_at[0] = t
+            return False
+
+        self._stream(gen, timeout_s, require_offboard=False, track=False, until=done)
+
+    def _took_off(self) -> bool:
+        pos, vel = self.estimate_now()
+        return self.mode == "HOLD" and -pos[2] > 0.5 and abs(vel[2]) < 0.2
+
+    def _finish_stats(self) -> None:
+        if self.errors:
+            e = np.asarray(self.errors)
+            self.summary.rms_error_m = float(np.sqrt(np.mean(e**2)))
+            self.summary.max_error_m = float(np.max(e))
+        if len(self.ticks) > 2:
+            t = np.asarray(self.ticks)
+            periods = np.diff(t)
+            err = np.abs(periods - 1.0 / self.o.rate_hz) * 1e3
+            self.summary.rate_hz = float((t.size - 1) / (t[-1] - t[0]))
+            self.summary.period_p50_ms = float(np.percentile(err, 50))
+            self.summary.period_p99_ms = float(np.percentile(err, 99))
+
+    def land_or_hold(self) -> None:
+        if not self.o.land:
+            self.s.set_mode_px4(*px4.HOLD)
+            return
+        self.s.command(21, 0, 0, 0, math.nan, math.nan, math.nan, math.nan, name="land")
+        self._wait(lambda: not self.armed, self.o.land_timeout_s, "landing and disarm")
+
+    def abort(self, reason: FlightAborted) -> None:
+        """After an abort: for tracking and Ctrl-C, hold then land; for the others, leave the vehicle be."""
+        self._finish_stats()
+        self.summary.result = f"aborted: {reason}"
+        if reason.exit_code in (EXIT_TRACKING, EXIT_INTERRUPTED):
+            try:
+                self.s.set_mode_px4(*px4.HOLD)
+                if self.o.land:
+                    self.land_or_hold()
+            except GcsError:
+                pass
+
+
+class _Frozen(SetpointGenerator):
+    """The setpoint at trajectory time 0 of ``gen``, whatever the time asked (pre-streaming, mode switch)."""
+
+    def __init__(self, gen: SetpointGenerator) -> None:
+        super().__init__(gen.traj, gen.vehicle, gen.gains)
+
+    def setpoint(
+        self, t: float, est_pos_ned_m: np.ndarray | None = None, est_vel_ned_mps: np.ndarray | None = None
+    ) -> Setpoint:
+        return super().setpoint(self.traj.start_time, est_pos_ned_m, est_vel_ned_mps)
