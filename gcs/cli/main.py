@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from gcs import __version__
-from gcs.cli import figures, log, plan, sim
+from gcs.cli import figures, fly, log, plan, sim
 from gcs.errors import GcsError, MissionError
 
 
@@ -24,6 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"gcs {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     plan.add_parser(sub)
+    fly.add_parser(sub)
     figures.add_parser(sub)
     log.add_parser(sub)
     sim.add_parser(sub)

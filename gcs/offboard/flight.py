@@ -150,6 +150,11 @@ class Flight:
                 "armed": self.armed,
             }
             self.record("/telemetry", "gcs.Telemetry", telemetry)
+            self.record("/vehicle/pose", "foxglove.PoseInFrame", {
+                "timestamp": telemetry["timestamp"], "frame_id": "map_ned",
+                "pose": {"position": {"x": float(pos[0]), "y": float(pos[1]), "z": float(pos[2])},
+                         "orientation": dict(zip("wxyz", (float(q) for q in self._q()), strict=True))},
+            })  # fmt: skip
         elif (
             kind == "HEARTBEAT"
             and self.s.vehicle is not None

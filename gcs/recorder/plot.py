@@ -18,17 +18,24 @@ def plot_log(path: str | Path) -> Figure:
     poses: dict[str, list[tuple[float, float, float, float]]] = {}
     errors: list[tuple[float, float]] = []
     setpoints: list[float] = []
+    commanded: list[tuple[float, float, float, float]] = []
+    frames: dict[str, str] = {}
     t0: int | None = None
     for rec in iter_records(path):
         t0 = rec.log_time_ns if t0 is None else min(t0, rec.log_time_ns)
         if rec.schema == "gcs.Trajectory" and traj is None:
             traj = Trajectory.from_dict(rec.decoded())
         elif rec.schema == "foxglove.PoseInFrame":
-            p = rec.decoded()["pose"]["position"]
+            msg = rec.decoded()
+            p = msg["pose"]["position"]
             poses.setdefault(rec.topic, []).append((rec.log_time_ns, p["x"], p["y"], p["z"]))
+            frames[rec.topic] = msg["frame_id"]
+        elif rec.schema == "gcs.Setpoint":
+            sp = rec.decoded()["pos_ned_m"]
+            commanded.append((rec.log_time_ns, *sp))
         elif rec.schema == "gcs.TrackingError":
             errors.append((rec.log_time_ns, rec.decoded()["norm_m"]))
-        elif rec.schema == "gcs.Setpoint":
+        if rec.schema == "gcs.Setpoint":
             setpoints.append(rec.log_time_ns)
     if traj is None and not poses:
         raise LogError(f"{path}: nothing to plot (no gcs.Trajectory and no foxglove.PoseInFrame messages)")
@@ -43,10 +50,25 @@ def plot_log(path: str | Path) -> Figure:
         ax3.plot(p[:, 0], p[:, 1], p[:, 2], color="tab:blue", lw=1.4, label="planned")
         wp = traj.position(traj.waypoint_times)
         ax3.scatter(wp[:, 0], wp[:, 1], wp[:, 2], color="k", s=16, label="waypoints")
-        for k, name in enumerate("xyz"):
-            axes_t[k].plot(t, p[:, k], color="tab:blue", lw=1.2, label=f"planned {name}")
+        if not commanded:  # a plan only: its own time axis; a flight shows what was commanded, when
+            for k, name in enumerate("xyz"):
+                axes_t[k].plot(t, p[:, k], color="tab:blue", lw=1.2, label=f"planned {name}")
+    mission_frame = traj.frame if traj is not None else "enu"
+
+    def to_mission(arr: np.ndarray, frame_id: str) -> np.ndarray:
+        """NED poses (``map_ned``) shown in an ENU mission's frame: x = east, y = north, z = up."""
+        if frame_id == "map_ned" and mission_frame == "enu":
+            arr = arr.copy()
+            arr[:, 1], arr[:, 2], arr[:, 3] = arr[:, 2].copy(), arr[:, 1].copy(), -arr[:, 3]
+        return arr
+
+    if commanded:
+        arr = to_mission(np.array(commanded, dtype=float), "map_ned")
+        tt = (arr[:, 0] - start) / 1e9
+        for k in range(3):
+            axes_t[k].plot(tt, arr[:, k + 1], color="tab:green", lw=1.0, label="commanded")
     for topic, rows in poses.items():
-        arr = np.array(rows, dtype=float)
+        arr = to_mission(np.array(rows, dtype=float), frames.get(topic, ""))
         tt = (arr[:, 0] - start) / 1e9
         ax3.plot(arr[:, 1], arr[:, 2], arr[:, 3], lw=1.0, label=topic)
         for k in range(3):
