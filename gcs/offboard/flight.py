@@ -291,16 +291,16 @@ class Flight:
         pos, _ = self.estimate_now()
         transfer = self.transfer_to_start(pos)
         first = transfer if transfer is not None else self.traj
-        hold_start = _Frozen(SetpointGenerator(first, self.vehicle, self.o.gains))
+        hold_start = _Frozen(self._generator(first))
         self._stream(hold_start, self.o.prestream_s, require_offboard=False, track=False)
         self._switch_to_offboard(hold_start)
         started = self.clock.monotonic()
         if transfer is not None:
-            self._stream(SetpointGenerator(transfer, self.vehicle, self.o.gains), transfer.duration,
+            self._stream(self._generator(transfer), transfer.duration,
                          require_offboard=True, track=False)  # fmt: skip
         self.errors.clear()
         self.ticks.clear()
-        main = SetpointGenerator(self.traj, self.vehicle, self.o.gains)
+        main = self._generator(self.traj)
         self._stream(main, self.traj.duration, require_offboard=True, track=True)
         self._finish_stats()
         self._stream(main, self.o.hold_final_s, require_offboard=True, track=False)  # t clipped: final frame
@@ -308,6 +308,9 @@ class Flight:
         self.summary.result = "completed"
         self.land_or_hold()
         return self.summary
+
+    def _generator(self, traj: Trajectory) -> SetpointGenerator:
+        return SetpointGenerator(traj, self.vehicle, self.o.gains, attitude=self.o.mode == "attitude")
 
     def _switch_to_offboard(self, gen: SetpointGenerator, timeout_s: float = 5.0) -> None:
         """DO_SET_MODE OFFBOARD while the setpoints keep streaming; confirmed by the heartbeat."""
@@ -372,7 +375,7 @@ class _Frozen(SetpointGenerator):
     """The setpoint at trajectory time 0 of ``gen``, whatever the time asked (pre-streaming, mode switch)."""
 
     def __init__(self, gen: SetpointGenerator) -> None:
-        super().__init__(gen.traj, gen.vehicle, gen.gains)
+        super().__init__(gen.traj, gen.vehicle, gen.gains, attitude=gen.attitude)
 
     def setpoint(
         self, t: float, est_pos_ned_m: np.ndarray | None = None, est_vel_ned_mps: np.ndarray | None = None

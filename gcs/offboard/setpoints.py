@@ -75,11 +75,19 @@ class Setpoint:
 class SetpointGenerator:
     """Setpoints along ``traj`` for ``vehicle`` (its mass, drag and thrust limits enter the flatness)."""
 
-    def __init__(self, traj: Trajectory, vehicle: Vehicle, gains: OuterLoopGains | None = None) -> None:
+    def __init__(
+        self,
+        traj: Trajectory,
+        vehicle: Vehicle,
+        gains: OuterLoopGains | None = None,
+        *,
+        attitude: bool = True,
+    ) -> None:
         self.traj = traj
         self.vehicle = vehicle
         self.gains = gains or OuterLoopGains()
         self.frame = traj.frame
+        self.attitude = attitude  # False: position targets only; flatness (attitude, thrust) is skipped
 
     def _flat(self, t: float) -> FlatOutputs:
         tt = np.clip(np.array([t]), self.traj.start_time, self.traj.end_time)
@@ -103,6 +111,14 @@ class SetpointGenerator:
             a_cmd = a_ref + corr
             # Flatness in the mission frame: convert the correction back (ENU↔NED is its own inverse).
             flat = replace(flat, acc_mps2=vec_to_ned(a_cmd, self.frame)[None, :])
+        if not self.attitude:
+            return Setpoint(
+                t_traj_s=float(t), pos_ned_m=p_ref, vel_ned_mps=v_ref, acc_ned_mps2=a_cmd,
+                yaw_rad=float(yaw_to_ned(flat.yaw_rad[0], self.frame)),
+                yaw_rate_radps=float(yaw_rate_to_ned(flat.yaw_rate_radps[0], self.frame)),
+                q_wxyz=np.array([1.0, 0.0, 0.0, 0.0]), body_rate_radps=np.zeros(3),
+                thrust_norm=0.0, thrust_n=0.0,
+            )  # fmt: skip
         state = flat_state(flat, self.vehicle, gyroscopic=False)
         r_ned_frd = rotation_to_ned_frd(state.rotation, self.frame)
         q = quaternion_wxyz(r_ned_frd)[0]
