@@ -1,0 +1,20 @@
+# gcs vehicle file: one flat mapping, SI units, read by gcs (gcs.vehicle.load_vehicle) and by the
+# bundled simulator (plain yaml.safe_load). Format: docs/flatness.md.
+#
+# The widely used 0.468 kg plus-configuration quadrotor: mass, arm, b, d, inertia, rotor inertia and linear
+# drag as in Luukkonen (2011), "Modelling and control of quadcopter". Rotor 1 front (+x),
+# 2 right, 3 rear, 4 left; 1 and 3 spin counter-clockwise seen from above, 2 and 4 clockwise (paper eq. 7).
+# Write exponents with a decimal point (2.98e-6, not 3e-6): YAML 1.1 readers take "3e-6" for a string.
+name: default
+mass_kg: 0.468                                  # m, kg
+inertia_kgm2: [4.856e-3, 4.856e-3, 8.801e-3]    # [Ix, Iy, Iz], kg·m², principal, body x forward, z along thrust
+arm_length_m: 0.225                             # l, m, rotor axis to centre of mass
+thrust_factor: 2.98e-6                          # b, N·s²/rad²: rotor thrust b·Ω²
+drag_factor: 1.14e-7                            # d, N·m·s²/rad²: rotor reaction torque d·Ω²
+rotor_inertia_kgm2: 3.357e-5                    # I_r, kg·m², one rotor about its axis (gyroscopic term, eq. 9)
+rotor_speed_min_radps: 100.0                    # Ω_min, rad/s: idle; min thrust 4·b·Ω_min² = 0.12 N
+rotor_speed_max_radps: 1000.0                   # Ω_max, rad/s: max thrust 4·b·Ω_max² = 11.9 N, thrust/weight 2.6
+motor_time_constant_s: 0.02                     # first-order lag commanded → actual rotor speed, s
+linear_drag_coeff: 0.25                         # k, N·s/m: isotropic air drag −k·v, world frame
+gravity_mps2: 9.81                              # g, m/s²
+# Hover: every rotor at sqrt(m·g / 4b) = 620.6 rad/s.

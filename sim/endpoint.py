@@ -1,0 +1,655 @@
+"""A PX4-SITL-like MAVLink 2 endpoint over UDP: ports, telemetry, commands, parameters, signing.
+
+The endpoint owns two UDP links like PX4 SITL: the API link sends from ``14580 + i`` to
+``127.0.0.1:14540 + i`` (MAVSDK, ``gcs fly``), the GCS link from ``18570 + i`` to ``127.0.0.1:14550 + i``
+(QGroundControl, MAVProxy); instance ``i`` is system id ``1 + i``. Each link replies to the address its
+last datagram came from, as PX4 does. Time is always passed in (simulated seconds); only the signing
+timestamp needs real time, through the injected ``wall_time``. Nothing a peer sends may raise: malformed
+datagrams are dropped and counted in :class:`Counters`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import select
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from sim import autopilot as ap
+from sim import mavlink as mh
+from sim.interfaces import AttitudeTarget, Estimate, PositionTarget, TruthState
+
+API_REMOTE_PORT = 14540
+API_LOCAL_PORT = 14580
+GCS_REMOTE_PORT = 14550
+GCS_LOCAL_PORT = 18570
+COMPID = mavlink2.MAV_COMP_ID_AUTOPILOT1
+
+# Unsigned messages PX4 still accepts when signing is required.
+UNSIGNED_ALLOWED = frozenset(
+    {
+        mavlink2.MAVLINK_MSG_ID_RADIO_STATUS,
+        mavlink2.MAVLINK_MSG_ID_ADSB_VEHICLE,
+        mavlink2.MAVLINK_MSG_ID_COLLISION,
+    }
+)
+
+CAPABILITIES = (
+    mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+)
+
+M = mavlink2
+# Default stream rates (Hz) on every link, as PX4's onboard/normal profiles roughly send them.
+DEFAULT_RATES_HZ: dict[int, float] = {
+    M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    M.MAVLINK_MSG_ID_ATTITUDE: 50.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    M.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
+    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 10.0,
+    M.MAVLINK_MSG_ID_HOME_POSITION: 0.0,  # on request
+}
+EARTH_RADIUS_M = 6_378_137.0
+
+
+@dataclass(frozen=True)
+class EndpointConfig:
+    """Where the endpoint listens and whom it talks to; home for GLOBAL_POSITION_INT / HOME_POSITION."""
+
+    instance: int = 0
+    bind: str = "127.0.0.1"
+    remote_host: str = "127.0.0.1"
+    signing_key: bytes | None = None
+    require_signing: bool = False
+    home_lat_deg: float = 47.397742  # PX4 SITL's default home (Zurich)
+    home_lon_deg: float = 8.545594
+    home_alt_m: float = 488.0
+    links: tuple[str, ...] = ("api", "gcs")
+
+    @property
+    def sysid(self) -> int:
+        return 1 + self.instance
+
+    def ports(self, link: str) -> tuple[int, int]:
+        """(local port, default remote port) of a link."""
+        i = self.instance
+        if link == "api":
+            return API_LOCAL_PORT + i, API_REMOTE_PORT + i
+        if link == "gcs":
+            return GCS_LOCAL_PORT + i, GCS_REMOTE_PORT + i
+        raise ValueError(f"unknown link {link!r} (api | gcs)")
+
+
+@dataclass
+class Counters:
+    """What the endpoint saw and did (read by tests and the status line)."""
+
+    rx_datagrams: int = 0
+    rx_messages: int = 0  # decoded and accepted for handling
+    rx_malformed: int = 0  # garbage, truncated, bad CRC, bad length
+    rx_unknown: int = 0  # valid frame of a message id not in the dialect
+    rx_other_target: int = 0  # addressed to another system or component
+    rx_unsigned_rejected: int = 0
+    rx_bad_signature: int = 0
+    rx_replay: int = 0
+    rx_errors: int = 0  # handler failures (a bug, never a crash)
+    tx_messages: int = 0
+    tx_errors: int = 0
+    commands: int = 0
+    setpoints_accepted: int = 0
+    setpoints_rejected: int = 0
+    by_type: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def rx_signing_rejected(self) -> int:
+        return self.rx_unsigned_rejected + self.rx_bad_signature + self.rx_replay
+
+
+MavlinkHook = Callable[[str, str, bytes], None]  # (direction "rx" | "tx", link name, raw frame)
+
+
+class _Link:
+    def __init__(self, name: str, cfg: EndpointConfig, signing_ts: Callable[[], int]) -> None:
+        self.name = name
+        local, remote = cfg.ports(name)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind((cfg.bind, local))
+        except OSError:
+            self.sock.close()
+            raise
+        self.sock.setblocking(False)
+        self.remote: tuple[str, int] = (cfg.remote_host, remote)
+        self.mav = mh.new_mav(cfg.sysid, COMPID)
+        if cfg.signing_key is not None:
+            self.mav.signing.secret_key = cfg.signing_key
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.link_id = {"api": 0, "gcs": 1}.get(name, 2)
+            self.mav.signing.timestamp = signing_ts()
+        self.intervals_s: dict[int, float] = {
+            mid: (1.0 / hz if hz > 0 else 0.0) for mid, hz in DEFAULT_RATES_HZ.items()
+        }
+        self.next_due: dict[int, float] = {}
+
+
+class Endpoint:
+    """The vehicle's MAVLink side. Call :meth:`poll` to receive and :meth:`tick` to send telemetry."""
+
+    def __init__(
+        self,
+        autopilot: ap.Autopilot,
+        config: EndpointConfig | None = None,
+        *,
+        wall_time: Callable[[], float] = time.time,
+        on_mavlink: MavlinkHook | None = None,
+    ) -> None:
+        self.autopilot = autopilot
+        self.config = config or EndpointConfig()
+        self.counters = Counters()
+        self.on_mavlink = on_mavlink
+        self._wall_time = wall_time
+        self._rx_mav = mh.new_mav(self.config.sysid, COMPID)
+        key = self.config.signing_key
+        if key is not None and len(key) != 32:
+            raise ValueError("signing key must be 32 bytes")
+        self._checker = mh.SignatureChecker(key) if key is not None else None
+        autopilot.home_alt_m = self.config.home_alt_m
+        self.links: dict[str, _Link] = {}
+        try:
+            for name in self.config.links:
+                self.links[name] = _Link(name, self.config, self._signing_ts)
+        except OSError:
+            self.close()
+            raise
+        self.t_s = 0.0
+        self.truth: TruthState | None = None
+        self.estimate: Estimate | None = None
+        self._closed = False
+
+    # ----- lifecycle ----------------------------------------------------------------------------------------
+    def close(self) -> None:
+        for link in self.links.values():
+            with contextlib.suppress(OSError):
+                link.sock.close()
+        self._closed = True
+
+    def __enter__(self) -> Endpoint:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _signing_ts(self) -> int:
+        return mh.signing_timestamp(self._wall_time())
+
+    @property
+    def time_boot_ms(self) -> int:
+        return int(self.t_s * 1000) & 0xFFFFFFFF
+
+    # ----- receiving ----------------------------------------------------------------------------------------
+    def poll(self, timeout_s: float = 0.0, *, max_datagrams: int = 1000) -> int:
+        """Receive and handle what is waiting (waiting at most ``timeout_s`` real seconds for the first
+        datagram); returns the number of datagrams read."""
+        socks = [link.sock for link in self.links.values()]
+        if not socks or self._closed:
+            return 0
+        try:
+            ready, _, _ = select.select(socks, [], [], max(0.0, timeout_s))
+        except (OSError, ValueError):
+            return 0
+        n = 0
+        for link in self.links.values():
+            if link.sock not in ready:
+                continue
+            while n < max_datagrams:
+                try:
+                    data, addr = link.sock.recvfrom(65536)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except OSError:  # e.g. ICMP port unreachable surfacing on Linux
+                    break
+                n += 1
+                self.handle_datagram(link.name, data, addr)
+        return n
+
+    def handle_datagram(self, link_name: str, data: bytes, addr: tuple[str, int]) -> None:
+        """Handle one datagram as if it arrived on ``link_name`` from ``addr``."""
+        link = self.links[link_name]
+        c = self.counters
+        c.rx_datagrams += 1
+        any_good = False
+        for frame in mh.split_frames(data):
+            if frame is None:
+                c.rx_malformed += 1
+                continue
+            msg = self._decode(frame)
+            if msg is None:
+                continue
+            any_good = True
+            if self.on_mavlink is not None:
+                self.on_mavlink("rx", link_name, frame)
+            try:
+                self._dispatch(link, msg, addr)
+            except Exception:  # a peer must never crash the vehicle
+                c.rx_errors += 1
+        if any_good:
+            link.remote = addr
+
+    def _decode(self, frame: bytes) -> Any:
+        c = self.counters
+        try:
+            msg = self._rx_mav.decode(bytearray(frame))
+        except Exception:
+            c.rx_malformed += 1
+            return None
+        if isinstance(msg, mavlink2.MAVLink_unknown):
+            c.rx_unknown += 1
+            return None
+        if isinstance(msg, mavlink2.MAVLink_bad_data):
+            c.rx_malformed += 1
+            return None
+        if self._checker is not None:
+            signed = frame[0] == mh.MAGIC_V2 and bool(frame[2] & mh.IFLAG_SIGNED)
+            if signed or self.config.require_signing:
+                reason = self._checker.check(frame, self._signing_ts())
+                if reason == "unsigned":
+                    if msg.get_msgId() not in UNSIGNED_ALLOWED:
+                        c.rx_unsigned_rejected += 1
+                        return None
+                elif reason == "replay":
+                    c.rx_replay += 1
+                    return None
+                elif reason is not None:
+                    c.rx_bad_signature += 1
+                    return None
+        c.rx_messages += 1
+        name = msg.get_type()
+        c.by_type[name] = c.by_type.get(name, 0) + 1
+        return msg
+
+    def _for_us(self, msg: Any, *, component: bool = True) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        ok = ts in (0, self.config.sysid) and (not component or tc in (0, COMPID))
+        if not ok:
+            self.counters.rx_other_target += 1
+        return ok
+
+    def _dispatch(self, link: _Link, msg: Any, addr: tuple[str, int]) -> None:
+        mid = msg.get_msgId()
+        if mid in (M.MAVLINK_MSG_ID_COMMAND_LONG, M.MAVLINK_MSG_ID_COMMAND_INT):
+            if self._for_us(msg):
+                self._command(link, msg, addr)
+        elif mid == M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED:
+            if self._for_us(msg, component=False):
+                est = self.estimate
+                pos = est.pos_ned_m if est is not None else np.zeros(3)
+                yaw = ap.yaw_of(est.q_wxyz) if est is not None else 0.0
+                self._setpoint(mh.position_target(msg, pos, yaw))
+        elif mid == M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET:
+            if self._for_us(msg, component=False):
+                self._setpoint(mh.attitude_target(msg))
+        elif mid == M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST:
+            if self._for_us(msg):
+                for i in range(len(self.autopilot.params)):
+                    self._send_param(link, i, addr)
+        elif mid == M.MAVLINK_MSG_ID_PARAM_REQUEST_READ:
+            if self._for_us(msg):
+                self._param_read(link, msg, addr)
+        elif mid == M.MAVLINK_MSG_ID_PARAM_SET:
+            if self._for_us(msg):
+                self._param_set(link, msg, addr)
+        elif mid == M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST:
+            if self._for_us(msg):
+                mtype = getattr(msg, "mission_type", 0)
+                self._send(
+                    link,
+                    link.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0, mtype),
+                    addr,
+                )
+        elif mid == M.MAVLINK_MSG_ID_PING:
+            if msg.target_system == 0 and msg.target_component == 0:
+                reply = link.mav.ping_encode(
+                    msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()
+                )
+                self._send(link, reply, addr)
+        elif mid == M.MAVLINK_MSG_ID_TIMESYNC and msg.tc1 == 0:
+            self._send(link, link.mav.timesync_encode(round(self.t_s * 1e9), msg.ts1), addr)
+
+    def _setpoint(self, target: PositionTarget | AttitudeTarget | str) -> None:
+        if isinstance(target, str):
+            self.counters.setpoints_rejected += 1
+            return
+        self.counters.setpoints_accepted += 1
+        self.autopilot.offboard_setpoint(target, self.t_s)
+
+    # ----- commands -----------------------------------------------------------------------------------------
+    def _command(self, link: _Link, msg: Any, addr: tuple[str, int]) -> None:
+        self.counters.commands += 1
+        cmd = int(msg.command)
+        if msg.get_msgId() == M.MAVLINK_MSG_ID_COMMAND_INT:
+            params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
+        else:
+            params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+        after: Callable[[], None] | None = None
+        if cmd == M.MAV_CMD_REQUEST_MESSAGE:
+            result, after = self._request_message(link, params, addr)
+        elif cmd == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            result, after = ap.ACCEPTED, lambda: self._send(link, self._autopilot_version(link), addr)
+        elif cmd == M.MAV_CMD_GET_HOME_POSITION:
+            result, after = ap.ACCEPTED, lambda: self._send(link, self._home_position(link), addr)
+        elif cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            result = self._set_interval(link, params)
+        else:
+            result = self.autopilot.command(cmd, params, self.t_s)
+        ack = link.mav.command_ack_encode(cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+        self._send(link, ack, addr)
+        if after is not None:
+            after()
+        self.send_events()
+
+    def _request_message(
+        self, link: _Link, params: tuple[float, ...], addr: tuple[str, int]
+    ) -> tuple[int, Callable[[], None] | None]:
+        if not math.isfinite(params[0]):
+            return ap.DENIED, None
+        mid = round(params[0])
+        if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return ap.ACCEPTED, lambda: self._send(link, self._autopilot_version(link), addr)
+        if mid == M.MAVLINK_MSG_ID_HOME_POSITION:
+            return ap.ACCEPTED, lambda: self._send(link, self._home_position(link), addr)
+        if mid in DEFAULT_RATES_HZ:
+            return ap.ACCEPTED, lambda: self._send_stream(link, mid, addr)
+        return ap.UNSUPPORTED, None
+
+    def _set_interval(self, link: _Link, params: tuple[float, ...]) -> int:
+        if not (math.isfinite(params[0]) and math.isfinite(params[1])):
+            return ap.DENIED
+        mid, us = round(params[0]), params[1]
+        if mid not in DEFAULT_RATES_HZ:
+            return ap.UNSUPPORTED
+        if us < 0:
+            link.intervals_s[mid] = 0.0
+        elif us == 0:
+            hz = DEFAULT_RATES_HZ[mid]
+            link.intervals_s[mid] = 1.0 / hz if hz > 0 else 0.0
+        else:
+            link.intervals_s[mid] = max(us * 1e-6, 0.001)
+        link.next_due.pop(mid, None)
+        return ap.ACCEPTED
+
+    # ----- parameters ---------------------------------------------------------------------------------------
+    def _send_param(self, link: _Link, index: int, addr: tuple[str, int] | None = None) -> None:
+        names = list(self.autopilot.params)
+        name = names[index]
+        p = self.autopilot.params[name]
+        value, ptype = mh.encode_param_value(p.value, p.kind)
+        msg = link.mav.param_value_encode(name.encode(), value, ptype, len(names), index)
+        self._send(link, msg, addr)
+
+    def _param_read(self, link: _Link, msg: Any, addr: tuple[str, int]) -> None:
+        names = list(self.autopilot.params)
+        name = mh.param_id_str(msg.param_id)
+        if msg.param_index >= 0:
+            if msg.param_index < len(names):
+                self._send_param(link, msg.param_index, addr)
+        elif name in self.autopilot.params:
+            self._send_param(link, names.index(name), addr)
+
+    def _param_set(self, link: _Link, msg: Any, addr: tuple[str, int]) -> None:
+        name = mh.param_id_str(msg.param_id)
+        p = self.autopilot.params.get(name)
+        if p is None:
+            self.autopilot.event(ap.WARNING, f"Param {name} unknown")
+            self.send_events()
+            return
+        value = mh.decode_param_value(msg.param_value, msg.param_type)
+        if math.isfinite(value):
+            p.value = float(round(value)) if p.kind == ap.INT32 else float(np.float32(value))
+        # PX4 answers a PARAM_SET with the (new) value on every link
+        index = list(self.autopilot.params).index(name)
+        for other in self.links.values():
+            self._send_param(other, index, addr if other is link else None)
+
+    # ----- sending ------------------------------------------------------------------------------------------
+    def _send(self, link: _Link, msg: Any, addr: tuple[str, int] | None = None) -> None:
+        if self._closed:
+            return
+        if link.mav.signing.sign_outgoing:
+            link.mav.signing.timestamp = max(link.mav.signing.timestamp, self._signing_ts())
+        try:
+            data = msg.pack(link.mav)
+            link.mav.seq = (link.mav.seq + 1) % 256
+            link.sock.sendto(data, addr or link.remote)
+        except OSError:
+            self.counters.tx_errors += 1
+            return
+        self.counters.tx_messages += 1
+        if self.on_mavlink is not None:
+            self.on_mavlink("tx", link.name, data)
+
+    def send_events(self) -> None:
+        """STATUSTEXT for every queued autopilot event, on every link."""
+        for severity, text in self.autopilot.events():
+            for link in self.links.values():
+                self._send(link, link.mav.statustext_encode(severity, text.encode()[:50]))
+
+    def tick(self, t_s: float, truth: TruthState | None = None, estimate: Estimate | None = None) -> None:
+        """Advance to simulated time ``t_s``: send every stream that is due and the queued events."""
+        self.t_s = t_s
+        if truth is not None:
+            self.truth = truth
+        if estimate is not None:
+            self.estimate = estimate
+        self.send_events()
+        for link in self.links.values():
+            for mid, interval in link.intervals_s.items():
+                if interval <= 0:
+                    continue
+                due = link.next_due.get(mid)
+                if due is None or t_s >= due:
+                    self._send_stream(link, mid)
+                    nxt = (due if due is not None else t_s) + interval
+                    link.next_due[mid] = nxt if nxt > t_s else t_s + interval
+
+    def _send_stream(self, link: _Link, mid: int, addr: tuple[str, int] | None = None) -> None:
+        msg = self._stream_message(link, mid)
+        if msg is not None:
+            self._send(link, msg, addr)
+
+    def heartbeat(self, link: _Link) -> Any:
+        a = self.autopilot
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if a.armed:
+            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        if a.failsafe:
+            status = M.MAV_STATE_CRITICAL
+        elif a.armed:
+            status = M.MAV_STATE_ACTIVE
+        else:
+            status = M.MAV_STATE_STANDBY
+        return link.mav.heartbeat_encode(
+            M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base, a.custom_mode, status
+        )
+
+    def _stream_message(self, link: _Link, mid: int) -> Any:
+        mav = link.mav
+        if mid == M.MAVLINK_MSG_ID_HEARTBEAT:
+            return self.heartbeat(link)
+        a = self.autopilot
+        if mid == M.MAVLINK_MSG_ID_SYS_STATUS:
+            sensors = (
+                M.MAV_SYS_STATUS_SENSOR_3D_GYRO
+                | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                | M.MAV_SYS_STATUS_SENSOR_GPS
+                | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+                | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+                | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+                | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+                | M.MAV_SYS_STATUS_SENSOR_BATTERY
+                | M.MAV_SYS_STATUS_PREARM_CHECK
+            )
+            health = sensors & ~M.MAV_SYS_STATUS_PREARM_CHECK
+            if not a.arming_problems():
+                health |= M.MAV_SYS_STATUS_PREARM_CHECK
+            if self.estimate is None or not self.estimate.pos_valid:
+                health &= ~M.MAV_SYS_STATUS_SENSOR_GPS
+            return mav.sys_status_encode(sensors, sensors, health, 0, 16200, -1, 100, 0, 0, 0, 0, 0, 0)
+        if mid == M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            return mav.extended_sys_state_encode(M.MAV_VTOL_STATE_UNDEFINED, a.landed_state)
+        if mid == M.MAVLINK_MSG_ID_BATTERY_STATUS:
+            cells = [4050] * 4 + [65535] * 6
+            return mav.battery_status_encode(
+                0, M.MAV_BATTERY_FUNCTION_ALL, M.MAV_BATTERY_TYPE_LIPO, 2500, cells, -1, -1, -1, 100
+            )
+        if mid == M.MAVLINK_MSG_ID_HOME_POSITION:
+            return self._home_position(link)
+        if mid == M.MAVLINK_MSG_ID_ATTITUDE_TARGET:
+            return self._attitude_target(link)
+        if mid == M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
+            return self._position_target(link)
+        est = self.estimate
+        if est is None:
+            return None
+        tb = self.time_boot_ms
+        q = [float(c) for c in est.q_wxyz]
+        w = [float(c) for c in est.omega_frd_radps]
+        if mid == M.MAVLINK_MSG_ID_ATTITUDE:
+            roll, pitch, yaw = _euler(est.q_wxyz)
+            return mav.attitude_encode(tb, roll, pitch, yaw, *w)
+        if mid == M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+            return mav.attitude_quaternion_encode(tb, *q, *w)
+        p = [float(c) for c in est.pos_ned_m]
+        v = [float(c) for c in est.vel_ned_mps]
+        if mid == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            return mav.local_position_ned_encode(tb, *p, *v)
+        if mid == M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            lat, lon = self._geodetic(p[0], p[1])
+            alt = self.config.home_alt_m - p[2]
+            hdg = round(math.degrees(ap.yaw_of(est.q_wxyz)) % 360.0 * 100) % 36000
+            return mav.global_position_int_encode(
+                tb,
+                round(lat * 1e7),
+                round(lon * 1e7),
+                round(alt * 1000),
+                round(-p[2] * 1000),
+                _i16(v[0] * 100),
+                _i16(v[1] * 100),
+                _i16(v[2] * 100),
+                hdg,
+            )
+        return None
+
+    def _geodetic(self, north_m: float, east_m: float) -> tuple[float, float]:
+        lat0 = self.config.home_lat_deg
+        lat = lat0 + math.degrees(north_m / EARTH_RADIUS_M)
+        lon = self.config.home_lon_deg + math.degrees(
+            east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0)))
+        )
+        return lat, lon
+
+    def _home_position(self, link: _Link) -> Any:
+        c = self.config
+        return link.mav.home_position_encode(
+            round(c.home_lat_deg * 1e7),
+            round(c.home_lon_deg * 1e7),
+            round(c.home_alt_m * 1000),
+            0.0,
+            0.0,
+            0.0,
+            [1.0, 0.0, 0.0, 0.0],
+            0.0,
+            0.0,
+            0.0,
+            round(self.t_s * 1e6),
+        )
+
+    def _autopilot_version(self, link: _Link) -> Any:
+        version = 1 << 24 | 15 << 16 | 0 << 8 | 255  # v1.15.0, FIRMWARE_VERSION_TYPE_OFFICIAL
+        uid = 0x5153494D00000000 + self.config.sysid  # "SIM" + sysid
+        return link.mav.autopilot_version_encode(
+            CAPABILITIES, version, version, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, uid
+        )
+
+    def _attitude_target(self, link: _Link) -> Any:
+        t = self.autopilot.last_target
+        if not isinstance(t, AttitudeTarget):
+            return None
+        mask = 0
+        q = [1.0, 0.0, 0.0, 0.0]
+        if t.q_wxyz is None:
+            mask |= mh.ATT_IGNORE_ATTITUDE
+        else:
+            q = [float(c) for c in t.q_wxyz]
+        rates = [0.0, 0.0, 0.0]
+        if t.body_rate_frd_radps is None:
+            mask |= mh.ATT_IGNORE_ROLL_RATE | mh.ATT_IGNORE_PITCH_RATE | mh.ATT_IGNORE_YAW_RATE
+        else:
+            rates = [float(c) for c in t.body_rate_frd_radps]
+        thrust = 0.0
+        if t.thrust_norm is None:
+            mask |= mh.ATT_IGNORE_THRUST
+        else:
+            thrust = float(t.thrust_norm)
+        return link.mav.attitude_target_encode(self.time_boot_ms, mask, q, *rates, thrust)
+
+    def _position_target(self, link: _Link) -> Any:
+        t = self.autopilot.last_target
+        if not isinstance(t, PositionTarget):
+            return None
+        mask = 0
+        vals: list[float] = []
+        groups = [
+            (t.pos_ned_m, (mh.POS_IGNORE_X, mh.POS_IGNORE_Y, mh.POS_IGNORE_Z)),
+            (t.vel_ned_mps, (mh.POS_IGNORE_VX, mh.POS_IGNORE_VY, mh.POS_IGNORE_VZ)),
+            (t.acc_ned_mps2, (mh.POS_IGNORE_AX, mh.POS_IGNORE_AY, mh.POS_IGNORE_AZ)),
+        ]
+        for vec, bits in groups:
+            for k in range(3):
+                x = math.nan if vec is None else float(vec[k])
+                if math.isnan(x):
+                    mask |= bits[k]
+                    x = 0.0
+                vals.append(x)
+        yaw, yaw_rate = 0.0, 0.0
+        if t.yaw_rad is None:
+            mask |= mh.POS_IGNORE_YAW
+        else:
+            yaw = t.yaw_rad
+        if t.yaw_rate_radps is None:
+            mask |= mh.POS_IGNORE_YAW_RATE
+        else:
+            yaw_rate = t.yaw_rate_radps
+        return link.mav.position_target_local_ned_encode(
+            self.time_boot_ms, mh.FRAME_LOCAL_NED, mask, *vals, yaw, yaw_rate
+        )
+
+
+def _i16(x: float) -> int:
+    return max(-32768, min(32767, round(x)))
+
+
+def _euler(q_wxyz: Any) -> tuple[float, float, float]:
+    """(roll, pitch, yaw) rad, ZYX, of a body FRD → NED quaternion."""
+    w, x, y, z = (float(c) for c in q_wxyz)
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return roll, pitch, yaw

@@ -1,0 +1,59 @@
+"""`gcs fly` against the bundled vehicle: real subprocesses, real UDP on loopback, real logs read back."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gcs.recorder import check, inspect
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def gcs(*args: str | Path, timeout: float = 240) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "gcs.cli.main", *map(str, args)], capture_output=True,
+                          text=True, timeout=timeout, cwd=REPO, check=False)  # fmt: skip
+
+
+@pytest.mark.parametrize(("mode", "instance"), [("attitude", 21)])
+def test_fly_the_square_with_the_bundled_vehicle(tmp_path: Path, mode: str, instance: int) -> None:
+    log = tmp_path / "flight.mcap"
+    res = gcs("fly", REPO / "missions" / "square.yaml", "--mode", mode, "--sim-speed", "3", "--instance",
+              str(instance), "--log", log, "--json")  # fmt: skip
+    assert res.returncode == 0, res.stderr + res.stdout
+    summary = json.loads(res.stdout)
+    assert summary["result"] == "completed"
+    modes = summary["modes"]
+    assert modes.index("AUTO.TAKEOFF") < modes.index("OFFBOARD") < modes.index("AUTO.LAND")
+    # Figures measured on this 2-core machine with the suite's other load: RMS 3–11 cm, max 9–28 cm.
+    assert summary["rms_error_m"] < 0.2
+    assert summary["max_error_m"] < 0.5
+    assert summary["setpoints"] > 1000
+    for path in (log, log.with_name("flight-vehicle.mcap")):
+        info = inspect(path)
+        assert info.finished
+        assert check(path).ok
+    topics = {c.topic for c in inspect(log).channels}
+    assert {
+        "/setpoint",
+        "/telemetry",
+        "/tracking_error",
+        "/mavlink/in",
+        "/mavlink/out",
+        "/plan/trajectory",
+    } <= topics
+
+
+def test_infeasible_mission_is_refused_before_connecting(tmp_path: Path) -> None:
+    mission = tmp_path / "m.yaml"
+    mission.write_text(
+        (REPO / "missions" / "square.yaml").read_text().replace("method: min_snap", "method: linear")
+    )
+    res = gcs("fly", mission, "--log", tmp_path / "x.mcap", timeout=60)
+    assert res.returncode == 3
+    assert "not flyable" in res.stderr
+    assert not (tmp_path / "x.mcap").exists()
