@@ -218,8 +218,10 @@ class Autopilot:
             problems.append("vehicle not landed")
         if self.failsafe:
             problems.append(f"failsafe active ({self.failsafe_reason})")
-        if self._est is not None and self._geofence_breach(self._est.pos_ned_m):
+        if self._est is not None and self.geofence_breached(self._est.pos_ned_m):
             problems.append("outside geofence")
+        if self.mode is Mode.OFFBOARD and not self.offboard_signal_fresh():
+            problems.append("offboard mode without setpoint stream")
         return problems
 
     @property
@@ -242,7 +244,10 @@ class Autopilot:
         p = tuple(params) + (0.0,) * (7 - len(params))
         self.t_s = max(self.t_s, t_s)
         if command_id == CMD_COMPONENT_ARM_DISARM:
-            force = round(p[1]) == FORCE_MAGIC
+            # unused params may be NaN (MAVSDK sends NaN for every param it does not use)
+            force = math.isfinite(p[1]) and round(p[1]) == FORCE_MAGIC
+            if not math.isfinite(p[0]):
+                return DENIED
             return self.arm(force=force) if p[0] >= 0.5 else self.disarm(force=force)
         if command_id == CMD_DO_SET_MODE:
             if not math.isfinite(p[1]) or not math.isfinite(p[2]):
@@ -362,7 +367,7 @@ class Autopilot:
         if (
             self.p("GF_ACTION") != 0
             and not (self.failsafe and self.mode is Mode.LAND)
-            and self._geofence_breach(est.pos_ned_m)
+            and self.geofence_breached(est.pos_ned_m)
         ):
             self._start_failsafe("geofence breach", Mode.LAND)
         # auto-disarm
@@ -415,7 +420,8 @@ class Autopilot:
         self.failsafe_reason = ""
         self._fs_hold_until = None
 
-    def _geofence_breach(self, p: Vec) -> bool:
+    def geofence_breached(self, p: Vec) -> bool:
+        """Whether ``p`` (NED, m) is outside the geofence (False when no fence is set)."""
         r = self.p("GF_MAX_HOR_DIST")
         if r > 0 and math.hypot(float(p[0]), float(p[1])) > r:
             return True
@@ -444,7 +450,7 @@ class Autopilot:
 
     def _target(self, t_s: float, est: Estimate) -> Target:
         if self.mode is Mode.OFFBOARD and self._offboard_target is not None:
-            return self._offboard_target
+            return _without_nan(self._offboard_target, est)
         hold = self._hold_pos if self._hold_pos is not None else np.array(est.pos_ned_m, dtype=float)
         if self.mode is Mode.TAKEOFF:
             climbed = self.p("MPC_TKO_SPEED") * (t_s - self._mode_t0)
@@ -468,3 +474,28 @@ class Autopilot:
                 yaw_rad=self._hold_yaw,
             )
         return PositionTarget(pos_ned_m=hold.copy(), vel_ned_mps=np.zeros(3), yaw_rad=self._hold_yaw)
+
+
+def _without_nan(target: Target, est: Estimate) -> Target:
+    """A position target with single axes ignored (NaN, as MAVLink type_masks leave them) made whole for the
+    controller: a NaN position axis tracks the current estimate (so that axis is flown by its velocity or
+    acceleration), NaN velocity and acceleration axes are zero."""
+    if not isinstance(target, PositionTarget):
+        return target
+    vecs = (target.pos_ned_m, target.vel_ned_mps, target.acc_ned_mps2)
+    if not any(v is not None and bool(np.isnan(v).any()) for v in vecs):
+        return target
+    pos, vel, acc = vecs
+    if pos is not None:
+        pos = np.where(np.isnan(pos), est.pos_ned_m, pos)
+    if vel is not None:
+        vel = np.nan_to_num(vel)
+    if acc is not None:
+        acc = np.nan_to_num(acc)
+    return PositionTarget(
+        pos_ned_m=pos,
+        vel_ned_mps=vel,
+        acc_ned_mps2=acc,
+        yaw_rad=target.yaw_rad,
+        yaw_rate_radps=target.yaw_rate_radps,
+    )

@@ -83,6 +83,14 @@ def attitude_from_thrust_axis(
     return (xx, xy, xz), (yx, yy, yz), (zx, zy, zz)
 
 
+def _floats(v: Any) -> list[float] | None:
+    """A 3-vector as plain floats (``tolist`` is the fast way out of numpy)."""
+    if v is None:
+        return None
+    out = v.tolist() if hasattr(v, "tolist") else list(v)
+    return [float(x) for x in out]
+
+
 class Controller:
     """Position/attitude controller and mixer; ``update`` returns rotor speed commands or ``None`` (off).
 
@@ -108,7 +116,7 @@ class Controller:
         self._tan_tilt = math.tan(g.max_tilt_rad)
         self._min_r22 = 0.5 * math.cos(g.max_tilt_rad)
         self._target: PositionTarget | None = None
-        self._tvals: tuple[Any, Any, Any] = (None, None, None)
+        self._tvals: tuple[list[float] | None, ...] = (None, None, None)
         self.reset()
 
     def reset(self) -> None:
@@ -169,10 +177,7 @@ class Controller:
         g, p = self.g, self.p
         if t is not self._target:  # convert the target's arrays once, not every step
             self._target = t
-            self._tvals = tuple(
-                None if v is None else [float(x) for x in v]
-                for v in (t.pos_ned_m, t.vel_ned_mps, t.acc_ned_mps2)
-            )  # type: ignore[assignment]
+            self._tvals = (_floats(t.pos_ned_m), _floats(t.vel_ned_mps), _floats(t.acc_ned_mps2))
         pd, vel_d, acc_d = self._tvals
         a = [0.0, 0.0, 0.0] if acc_d is None else list(acc_d)
         kp, kd, ki, kv, cap = self._kp, self._kd, self._ki, self._kv, self._icap

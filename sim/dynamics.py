@@ -246,10 +246,11 @@ class Dynamics:
             landed=self.landed,
         )
 
-    def specific_force_frd(self) -> tuple[float, float, float]:
-        """What an ideal accelerometer reads, m/s² body FRD: (thrust + drag [+ ground reaction]) / m."""
+    def specific_force_frd(self, R: list[list[float]] | None = None) -> tuple[float, float, float]:
+        """What an ideal accelerometer reads, m/s² body FRD: (thrust + drag [+ ground reaction]) / m.
+
+        ``R``: the current rotation matrix, if the caller has it already."""
         s = self.s
-        qw, qx, qy, qz = s[6:10]
         if self.landed:  # the ground holds the weight: −g along world z, level body
             g = self.params.gravity_mps2
             return (0.0, 0.0, -g)
@@ -257,7 +258,8 @@ class Dynamics:
         a = self.air
         dx, dy, dz = -km * (s[3] - a[0]), -km * (s[4] - a[1]), -km * (s[5] - a[2])
         # world → body: Rᵀ·d
-        R = rotation_matrix((qw, qx, qy, qz))
+        if R is None:
+            R = rotation_matrix(s[6:10])
         return (
             R[0][0] * dx + R[1][0] * dy + R[2][0] * dz,
             R[0][1] * dx + R[1][1] * dy + R[2][1] * dz,

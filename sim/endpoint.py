@@ -14,6 +14,7 @@ import contextlib
 import math
 import select
 import socket
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -348,6 +349,20 @@ class Endpoint:
             params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
         else:
             params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+        try:
+            result, after = self._command_result(link, cmd, params, addr)
+        except Exception:  # a bug must still be answered: every command gets its ACK
+            self.counters.rx_errors += 1
+            result, after = ap.FAILED, None
+        ack = link.mav.command_ack_encode(cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+        self._send(link, ack, addr)
+        if after is not None:
+            after()
+        self.send_events()
+
+    def _command_result(
+        self, link: _Link, cmd: int, params: tuple[float, ...], addr: tuple[str, int]
+    ) -> tuple[int, Callable[[], None] | None]:
         after: Callable[[], None] | None = None
         if cmd == M.MAV_CMD_REQUEST_MESSAGE:
             result, after = self._request_message(link, params, addr)
@@ -359,11 +374,7 @@ class Endpoint:
             result = self._set_interval(link, params)
         else:
             result = self.autopilot.command(cmd, params, self.t_s)
-        ack = link.mav.command_ack_encode(cmd, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
-        self._send(link, ack, addr)
-        if after is not None:
-            after()
-        self.send_events()
+        return result, after
 
     def _request_message(
         self, link: _Link, params: tuple[float, ...], addr: tuple[str, int]
@@ -438,7 +449,7 @@ class Endpoint:
             data = msg.pack(link.mav)
             link.mav.seq = (link.mav.seq + 1) % 256
             link.sock.sendto(data, addr or link.remote)
-        except OSError:
+        except (OSError, struct.error):
             self.counters.tx_errors += 1
             return
         self.counters.tx_messages += 1
@@ -470,7 +481,11 @@ class Endpoint:
                     link.next_due[mid] = nxt if nxt > t_s else t_s + interval
 
     def _send_stream(self, link: _Link, mid: int, addr: tuple[str, int] | None = None) -> None:
-        msg = self._stream_message(link, mid)
+        try:
+            msg = self._stream_message(link, mid)
+        except (ValueError, OverflowError, TypeError, struct.error):  # e.g. a non-finite estimate
+            self.counters.tx_errors += 1
+            return
         if msg is not None:
             self._send(link, msg, addr)
 
@@ -498,6 +513,7 @@ class Endpoint:
             sensors = (
                 M.MAV_SYS_STATUS_SENSOR_3D_GYRO
                 | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                | M.MAV_SYS_STATUS_SENSOR_3D_MAG
                 | M.MAV_SYS_STATUS_SENSOR_GPS
                 | M.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
                 | M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
@@ -507,6 +523,9 @@ class Endpoint:
                 | M.MAV_SYS_STATUS_PREARM_CHECK
             )
             health = sensors & ~M.MAV_SYS_STATUS_PREARM_CHECK
+            est = self.estimate
+            if est is None or not a.geofence_breached(est.pos_ned_m):
+                health |= M.MAV_SYS_STATUS_GEOFENCE  # MAVProxy reads a missing health bit as a breach
             if not a.arming_problems():
                 health |= M.MAV_SYS_STATUS_PREARM_CHECK
             if self.estimate is None or not self.estimate.pos_valid:

@@ -181,8 +181,9 @@ class ControllerGains:
     """Gains of the paper's controller (eqs. 10-15), with the defaults used by every test and benchmark.
 
     Position loop (eqs. 10, 13, 14, per axis, NED): a = a_ff + kp·(p_d − p) + kd·(v_d − v) + ki·∫(p_d − p),
-    horizontal and vertical gains separate. ``kp_xy = 4 s⁻², kd_xy = 4 s⁻¹`` put both poles at −2 rad/s
-    (critical damping, no zero: the derivative acts on v_d − v with v_d = 0 for a position-only target).
+    horizontal and vertical gains separate. The defaults ``kp = 8 s⁻², kd = 5 s⁻¹, ki = 4 s⁻³`` place the
+    closed-loop poles of s³ + kd·s² + kp·s + ki at −1, −2, −2 rad/s (no slow integrator tail; the
+    derivative acts on v_d − v, with v_d = 0 for a position-only target, so there is no zero).
     ``kv_*`` is the velocity-only gain (target with velocity but no position). The integrator is clamped
     so |ki·∫e| <= ``i_limit_mps2`` and integrates only while |e| < ``i_band_m``, the velocity error is
     below ``i_vel_band_mps`` (near steady state) and the mixer is not saturated (anti-windup: a 1 m
@@ -196,12 +197,12 @@ class ControllerGains:
     part (not the feed-forward) of the commanded acceleration per axis.
     """
 
-    kp_xy: float = 4.0
-    kd_xy: float = 4.0
-    ki_xy: float = 1.0
-    kp_z: float = 6.0
+    kp_xy: float = 8.0
+    kd_xy: float = 5.0
+    ki_xy: float = 4.0
+    kp_z: float = 8.0
     kd_z: float = 5.0
-    ki_z: float = 1.0
+    ki_z: float = 4.0
     kv_xy: float = 3.0
     kv_z: float = 4.0
     i_limit_mps2: float = 3.0

@@ -245,6 +245,8 @@ def vehicle_params(config: SimConfig) -> dict[str, ap.Param]:
     if is_dataclass(gains):
         for f in fields(gains):
             name = ("CTL_" + f.name.upper())[:16]
+            if name in out:  # two fields cut to the same 16 characters: serve the first only
+                continue
             out[name] = ap.Param(float(getattr(gains, f.name)), ap.REAL32, f"controller gain {f.name}")
     return out
 

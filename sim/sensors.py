@@ -84,8 +84,12 @@ class Sensors:
         self._i = i + k
         return self._n, i
 
-    def imu(self, dyn: Dynamics, dt: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        """(gyro rad/s, accelerometer m/s²), body FRD; advances the bias random walks by ``dt``."""
+    def imu(
+        self, dyn: Dynamics, dt: float, R: list[list[float]] | None = None
+    ) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """(gyro rad/s, accelerometer m/s²), body FRD; advances the bias random walks by ``dt``.
+
+        ``R``: the true rotation matrix now, if the caller has it."""
         c = self.config
         n, i = self._normals(12)
         bg, ba = self.gyro_bias, self.accel_bias
@@ -96,7 +100,7 @@ class Sensors:
             ba[j] += ra * n[i + 9 + j]
         s = dyn.s
         sg, sa = c.gyro_sd_radps, c.accel_sd_mps2
-        f = dyn.specific_force_frd()
+        f = dyn.specific_force_frd(R)
         gyro = (s[10] + bg[0] + sg * n[i], s[11] + bg[1] + sg * n[i + 1], s[12] + bg[2] + sg * n[i + 2])
         acc = (f[0] + ba[0] + sa * n[i + 3], f[1] + ba[1] + sa * n[i + 4], f[2] + ba[2] + sa * n[i + 5])
         return gyro, acc

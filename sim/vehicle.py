@@ -1,15 +1,22 @@
 """The simulated vehicle: dynamics + sensors + estimator + controller, stepped at the physics rate.
 
-Every physics step (``dt``, default 1 ms), at time t: a position/velocity fix taken at t is fused when
+At every control tick t (see ``control_decimation``): a position/velocity fix taken at t is fused when
 one is due (``SensorConfig.pos_rate_hz``), the IMU is sampled, the controller computes rotor commands
 **from the estimate** at t (estimated position and velocity, AHRS attitude, gyro rates), the Kalman
-filter predicts to t + dt with the accelerometer reading, and the dynamics advance one RK4 step to
-t + dt. So ``estimate`` and ``truth`` always refer to the same instant. ``control_decimation = n``
-runs the IMU, prediction and controller every n-th step instead (commands held in between).
+filter predicts to the next tick with the accelerometer reading. Every physics step (``dt``, default
+1 ms) the dynamics advance one RK4 step with the last rotor commands.
+
+``control_decimation = n`` (default 2) runs the IMU, the prediction and the controller every n-th physics
+step, at 1/(n·dt) (default 500 Hz, like a PX4 rate loop), holding the rotor commands in between; the
+physics stays at 1/dt. The estimate then runs up to (n − 1)·dt ahead of the truth between control ticks;
+``estimate.t_s`` is the instant it refers to. With n = 1 (every step, 1 kHz) the estimate and the truth
+always refer to the same instant; tracking is about the same (3.4–3.9 cm RMS on the test trajectory,
+depending on the noise draw) and the vehicle runs 24× instead of 35× real time (``benchmarks/sim.py``).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -35,7 +42,7 @@ class SimVehicle:
         *,
         sensors: SensorConfig | None = None,
         estimator: EstimatorConfig | None = None,
-        control_decimation: int = 1,
+        control_decimation: int = 2,
     ) -> None:
         if control_decimation < 1:
             raise ValueError(f"control_decimation: must be >= 1, got {control_decimation}")
@@ -49,12 +56,14 @@ class SimVehicle:
         self.sensors = Sensors(self.sensor_config, rng)
         self.estimator = Estimator(self.sensor_config, ctrl_dt, estimator, params.gravity_mps2)
         self.controller = Controller(params, self.gains, dt=ctrl_dt)
-        fix_steps = round(1.0 / (self.sensor_config.pos_rate_hz * self.dt))
-        self._fix_steps = max(1, fix_steps)
+        # fixes arrive on control ticks: their period is rounded to whole ticks
+        ticks = max(1, round(1.0 / (self.sensor_config.pos_rate_hz * ctrl_dt)))
+        self._fix_steps = ticks * self.decimation
         self._ctrl_dt = ctrl_dt
         self._cmd: list[float] | None = None
         self._gyro: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._k = 0
+        self._kf_step = 0  # the physics step the filter's state refers to
         self._truth: TruthState | None = None
         self._estimate: Estimate | None = None
 
@@ -68,8 +77,6 @@ class SimVehicle:
     ) -> None:
         """Place the vehicle (level, at rest or ``hovering`` with rotors at hover speed); the estimator
         restarts at that state with its initial covariance."""
-        import math
-
         h = self.params.hover_rotor_speed_radps if hovering else 0.0
         q = (math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2))
         self.dynamics.reset(pos_ned_m, vel_ned_mps, q, (0.0, 0.0, 0.0), (h, h, h, h))
@@ -79,6 +86,7 @@ class SimVehicle:
         self.controller.reset()
         self._cmd = [h] * 4 if hovering else None
         self._k = 0
+        self._kf_step = 0
         self._truth = self._estimate = None
 
     @property
@@ -96,7 +104,8 @@ class SimVehicle:
     def estimate(self) -> Estimate:
         """The onboard estimate now (built once per step)."""
         if self._estimate is None:
-            self._estimate = self.estimator.estimate(self.t_s, self.dynamics.s[6:10], self._gyro)
+            t = self.dynamics.t0 + self._kf_step * self.dt
+            self._estimate = self.estimator.estimate(t, self.dynamics.s[6:10], self._gyro)
         return self._estimate
 
     @property
@@ -112,15 +121,17 @@ class SimVehicle:
             if k % self._fix_steps == 0:  # a fix taken now, fused into the estimate of now
                 p, v = self.sensors.position(dyn)
                 est.update(p, v)
-            gyro, acc = self.sensors.imu(dyn, self._ctrl_dt)
-            self._gyro = gyro
             q = dyn.s[6:10]
+            R = rotation_matrix(q)
+            gyro, acc = self.sensors.imu(dyn, self._ctrl_dt, R)
+            self._gyro = gyro
             if isinstance(target, MotorsOff):
                 self.controller.reset()
                 self._cmd = None
             else:
                 self._cmd = self.controller.update(target, est.pos, est.vel, q, gyro, landed=dyn.landed)
-            est.predict(acc, rotation_matrix(q))  # to the end of the step, where truth will be
+            est.predict(acc, R)  # to the next control tick
+            self._kf_step = k + self.decimation
         dyn.step(self._cmd)
         self._k = k + 1
         self._truth = self._estimate = None

@@ -8,6 +8,7 @@ bounded in count and real time, and every socket and thread is stopped at the en
 from __future__ import annotations
 
 import contextlib
+import itertools
 import math
 import os
 import socket
@@ -115,8 +116,15 @@ class Vehicle:
 
 @contextlib.contextmanager
 def vehicle(
-    instance: int, monkeypatch: pytest.MonkeyPatch, *, vehicle_kw: dict[str, Any] | None = None, **config: Any
+    instance: int,
+    monkeypatch: pytest.MonkeyPatch,
+    *,
+    vehicle_kw: dict[str, Any] | None = None,
+    physics: bool = False,
+    speed: float = SPEED,
+    **config: Any,
 ) -> Iterator[Vehicle]:
+    """The simulation on ``instance`` with the kinematic vehicle (or the physics one: ``physics``)."""
     monkeypatch.setenv("MAVLINK20", "1")  # the client speaks MAVLink 2 from its first packet
     cfg = SimConfig(instance=instance, status_interval_s=0.0, **config)
     stop = threading.Event()
@@ -131,9 +139,9 @@ def vehicle(
         try:
             run(
                 cfg,
-                clock_or_speed=SPEED,
+                clock_or_speed=speed,
                 stop_event=stop,
-                vehicle=KinematicVehicle(**(vehicle_kw or {})),
+                vehicle=None if physics else KinematicVehicle(**(vehicle_kw or {})),
                 on_ready=on_ready,
             )
         except BaseException as exc:  # surfaced by the test below
@@ -215,6 +223,18 @@ def test_discovery_heartbeat_from_compid_1_with_px4_modes(monkeypatch: pytest.Mo
             v.wait(name)
         v.conn.mav.mission_request_list_send(v.sysid, 1)
         assert v.wait("MISSION_COUNT").count == 0
+        # the GCS link (QGroundControl, MAVProxy) sends from 18570 + i to 14550 + i
+        gcs = mavutil.mavlink_connection("udpin:127.0.0.1:14557", source_system=255, dialect="common")
+        try:
+            hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=TIMEOUT_S)
+            assert hb is not None
+            assert (hb.get_srcSystem(), hb.get_srcComponent(), hb.custom_mode) == (8, 1, HOLD)
+            gcs.mav.command_long_send(8, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
+            ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=TIMEOUT_S)
+            assert ack is not None
+            assert ack.result == 0
+        finally:
+            gcs.close()
 
 
 def test_telemetry_rates_follow_simulated_time(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -300,6 +320,28 @@ def test_takeoff_then_land_disarms_on_touchdown(monkeypatch: pytest.MonkeyPatch)
         v.heartbeat(lambda m: not m.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED)
         v.wait("EXTENDED_SYS_STATE", lambda m: m.landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND)
         v.text("Disarmed")
+
+
+def test_physics_vehicle_takes_off_holds_and_lands(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The same commands with the real physics, controller and estimator (tolerances are the endpoint's,
+    not a measure of control quality)."""
+    pytest.importorskip("sim.vehicle")
+    with vehicle(18, monkeypatch, physics=True, speed=4.0) as v:
+        assert v.sim.vehicle_desc.startswith("SimVehicle")
+        v.wait(
+            "SYS_STATUS", lambda m: m.onboard_control_sensors_health & mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+        )
+        assert v.ack(400, 1) == 0
+        assert v.ack(22, 0, 0, 0, math.nan, math.nan, math.nan, math.nan) == 0
+        v.text("Takeoff complete", timeout=3 * TIMEOUT_S)
+        v.heartbeat(lambda m: m.custom_mode == HOLD)
+        zs = [m.z for m in v.drain(0.5) if m.get_type() == "LOCAL_POSITION_NED"]
+        assert zs
+        assert all(-3.0 < z < -2.0 for z in zs), zs  # holding about MIS_TAKEOFF_ALT = 2.5 m
+        assert v.ack(21) == 0
+        v.heartbeat(lambda m: not m.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED, timeout=3 * TIMEOUT_S)
+        assert v.sim.vehicle.truth.landed
+        assert "Disarmed (landed)" in v.texts
 
 
 def test_params_list_read_and_set_with_int32_bytewise(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -466,3 +508,67 @@ def test_cli_runs_for_a_duration_and_exits(tmp_path: Path) -> None:
         check=False,
     )
     assert bad.returncode == 2
+
+
+def test_cli_stops_cleanly_on_sigterm(monkeypatch: pytest.MonkeyPatch) -> None:
+    import signal
+    import subprocess
+    import sys
+
+    monkeypatch.setenv("MAVLINK20", "1")
+    repo = Path(__file__).resolve().parents[2]
+    conn = mavutil.mavlink_connection("udpin:127.0.0.1:14559", source_system=255, dialect="common")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sim", "--instance", "19", "--speed", "2", "--quiet"],
+        cwd=repo,
+        env={**os.environ, "PYTHONPATH": str(repo)},
+        stderr=subprocess.PIPE,
+    )
+    try:
+        hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=30)
+        assert hb is not None
+        assert hb.get_srcSystem() == 20
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+        if proc.stderr is not None:
+            proc.stderr.close()
+        conn.close()
+
+
+def test_run_with_injected_clocks_and_recording_hooks() -> None:
+    from gcs.clock import ManualClock, ScaledClock
+
+    frames: dict[str, int] = {"rx": 0, "tx": 0}
+    truths: list[float] = []
+
+    def on_mavlink(direction: str, link: str, frame: bytes) -> None:
+        assert link in ("api", "gcs")
+        assert frame[0] == mh.MAGIC_V2
+        frames[direction] += 1
+
+    # a manual clock: the loop advances it step by step (lockstep), exactly duration / dt steps
+    sim = run(
+        SimConfig(instance=22, duration_s=0.5, status_interval_s=0.0),
+        clock_or_speed=ManualClock(),
+        vehicle=KinematicVehicle(),
+        on_mavlink=on_mavlink,
+        on_truth=lambda truth: truths.append(truth.t_s),
+    )
+    assert sim.steps == 500
+    assert sim.t_s == pytest.approx(0.5)
+    assert frames["tx"] > 0
+    assert len(truths) == pytest.approx(25, abs=1)  # 50 Hz of simulated time
+    assert all(b > a for a, b in itertools.pairwise(truths))
+    # gcs's scaled clock: simulated time at 20x real time
+    t0 = time.monotonic()
+    sim = run(
+        SimConfig(instance=22, duration_s=2.0, status_interval_s=0.0),
+        clock_or_speed=ScaledClock(20.0),
+        vehicle=KinematicVehicle(),
+    )
+    assert sim.t_s == pytest.approx(2.0)
+    assert time.monotonic() - t0 >= 0.09  # paced, not flat out

@@ -383,3 +383,44 @@ def test_kinematic_vehicle_satisfies_the_contract() -> None:
         v.step(MotorsOff())
     assert v.t_s == pytest.approx(0.1)
     assert v.truth.landed
+
+
+def test_offboard_axes_ignored_singly_are_flown_by_velocity() -> None:
+    f = Flight()
+    _airborne(f)
+    z_climb = PositionTarget(
+        pos_ned_m=np.array([1.0, 0.0, math.nan]), vel_ned_mps=np.array([math.nan, math.nan, -0.5])
+    )
+    f.stream(z_climb, 0.2)
+    f.cmd(ap.CMD_DO_SET_MODE, 1, 6, 0)
+    z0 = f.vehicle.pos[2]
+    f.stream(z_climb, 2.0)
+    t = f.ap.last_target
+    assert isinstance(t, PositionTarget)
+    assert not np.isnan(t.pos_ned_m).any()
+    assert not np.isnan(t.vel_ned_mps).any()
+    assert f.vehicle.pos[0] == pytest.approx(1.0, abs=0.05)
+    assert f.vehicle.pos[2] - z0 == pytest.approx(-1.0, abs=0.15)  # climbing at 0.5 m/s
+
+
+def test_nan_in_unused_command_params_is_fine() -> None:
+    f = Flight()
+    nan = math.nan
+    assert f.cmd(ap.CMD_COMPONENT_ARM_DISARM, 1, nan, nan, nan, nan, nan, nan) == ap.ACCEPTED  # MAVSDK's arm
+    assert f.cmd(ap.CMD_COMPONENT_ARM_DISARM, nan) == ap.DENIED
+    assert f.cmd(ap.CMD_NAV_TAKEOFF, nan, nan, nan, nan, nan, nan, nan) == ap.ACCEPTED
+    assert f.cmd(ap.CMD_NAV_LAND, nan, nan, nan, nan, nan, nan, nan) == ap.ACCEPTED
+    assert f.cmd(ap.CMD_DO_SET_MODE, 1, 4, 3, nan, nan, nan, nan) == ap.ACCEPTED
+
+
+def test_offboard_while_disarmed_then_arm_needs_the_stream() -> None:
+    f = Flight()
+    f.stream(HOVER, 0.2)
+    assert f.cmd(ap.CMD_DO_SET_MODE, 1, 6, 0) == ap.ACCEPTED  # allowed disarmed, like PX4
+    f.run_for(1.5)
+    assert f.ap.mode is ap.Mode.OFFBOARD
+    assert f.cmd(ap.CMD_COMPONENT_ARM_DISARM, 1) == ap.TEMPORARILY_REJECTED
+    f.stream(HOVER, 0.1)
+    assert f.cmd(ap.CMD_COMPONENT_ARM_DISARM, 1) == ap.ACCEPTED
+    f.stream(HOVER, 3.0)
+    assert f.vehicle.pos[2] == pytest.approx(-2.0, abs=0.05)

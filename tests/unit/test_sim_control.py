@@ -121,7 +121,7 @@ def test_hover_with_noisy_sensors(params: VehicleParams) -> None:
 
 def test_position_step_response(params: VehicleParams) -> None:
     """1 m north step from hover: overshoot < 5 %, within 5 cm of the target from 3 s on, mean error over
-    the 8th second < 2.5 cm (the integrator's slow tail and sensor noise); lateral and vertical < 3 cm."""
+    the 8th second < 2.5 cm (sensor noise, estimator bias); lateral and vertical < 3 cm."""
     veh = _vehicle(params)
     veh.reset((0.0, 0.0, -2.0), 0.0, hovering=True)
     target = PositionTarget(pos_ned_m=np.array([1.0, 0.0, -2.0]), yaw_rad=0.0)
@@ -199,10 +199,12 @@ def _paper_trajectory() -> Trajectory:
     return plan_waypoints(wp, method="min_snap", yaw_method="min_snap", frame="ned")
 
 
-def test_tracks_min_snap_trajectory_with_feed_forward(params: VehicleParams) -> None:
-    """Position targets with velocity and acceleration feed-forward along the planned trajectory."""
+@pytest.mark.parametrize("decimation", [2, 1])
+def test_tracks_min_snap_trajectory_with_feed_forward(params: VehicleParams, decimation: int) -> None:
+    """Position targets with velocity and acceleration feed-forward along the planned trajectory, the
+    controller at 500 Hz (default) and at the 1 kHz physics rate."""
     traj = _paper_trajectory()
-    veh = _vehicle(params)
+    veh = _vehicle(params, control_decimation=decimation)
     dt = veh.dt
     t = np.arange(0.0, traj.duration + 1.0, dt)
     tc = np.minimum(t, traj.end_time)
@@ -220,7 +222,9 @@ def test_tracks_min_snap_trajectory_with_feed_forward(params: VehicleParams) -> 
     e = np.array(errs)
     rms, worst = float(np.sqrt(np.mean(e**2))), float(e.max())
     speed = np.linalg.norm(V, axis=1).max()
-    print(f"min-snap tracking (max {speed:.2f} m/s): RMS {rms * 100:.2f} cm, max {worst * 100:.2f} cm")
+    rate = 1 / (decimation * dt)
+    print(f"min-snap tracking, control at {rate:.0f} Hz (max {speed:.2f} m/s): RMS {rms * 100:.2f} cm, "
+          f"max {worst * 100:.2f} cm")  # fmt: skip
     assert rms < 0.1
     assert worst < 0.2
 
@@ -319,6 +323,21 @@ def test_estimator_converges_and_is_consistent(params: VehicleParams) -> None:
     assert np.all(z.mean(axis=0) < 2.0)
     assert np.mean(z > 9.0) < 0.01
     assert np.abs(veh.estimate.pos_ned_m - veh.truth.pos_ned_m).max() < 0.05
+
+
+def test_gnss_fixes_take_longer_to_validate(params: VehicleParams) -> None:
+    """With 0.5 m GNSS fixes at 10 Hz the position is valid (σ < 0.3 m) only after a few fixes."""
+    veh = _vehicle(params, sensors=SensorConfig.gnss())
+    veh.reset((0.0, 0.0, 0.0), 0.0)
+    valid_at = None
+    for _ in range(3000):
+        veh.step(MotorsOff())
+        if valid_at is None and veh.estimate.pos_valid:
+            valid_at = veh.t_s
+    print(f"GNSS: pos_valid after {valid_at} s")
+    assert valid_at is not None
+    assert 0.1 < valid_at < 2.0
+    assert np.abs(veh.estimate.pos_ned_m).max() < 1.0
 
 
 def test_estimator_alone_with_known_acceleration() -> None:
