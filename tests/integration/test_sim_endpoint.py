@@ -34,6 +34,26 @@ OFFBOARD = 0x00060000
 KEY = bytes(range(1, 33))
 
 
+def free_instance(preferred: int) -> int:
+    """The first instance from ``preferred`` whose four UDP ports are free on 127.0.0.1, so that a second
+    run of this suite (or a PX4 SITL) on the same machine does not make these tests fail."""
+    for i in range(preferred, preferred + 12):
+        ports = (14540 + i, 14550 + i, 14580 + i, 18570 + i)
+        socks: list[socket.socket] = []
+        try:
+            for port in ports:
+                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(sock)
+                sock.bind(("127.0.0.1", port))
+        except OSError:
+            continue
+        finally:
+            for sock in socks:
+                sock.close()
+        return i
+    raise AssertionError(f"no free instance in {preferred}..{preferred + 11}")
+
+
 class Vehicle:
     """A running simulation and a pymavlink client on its API link (``udpin:127.0.0.1:14540+i``)."""
 
@@ -126,6 +146,7 @@ def vehicle(
 ) -> Iterator[Vehicle]:
     """The simulation on ``instance`` with the kinematic vehicle (or the physics one: ``physics``)."""
     monkeypatch.setenv("MAVLINK20", "1")  # the client speaks MAVLink 2 from its first packet
+    instance = free_instance(instance)
     cfg = SimConfig(instance=instance, status_interval_s=0.0, **config)
     stop = threading.Event()
     ready = threading.Event()
@@ -171,7 +192,7 @@ def vehicle(
 def test_discovery_heartbeat_from_compid_1_with_px4_modes(monkeypatch: pytest.MonkeyPatch) -> None:
     with vehicle(7, monkeypatch) as v:
         hb = v.heartbeat()
-        assert (hb.get_srcSystem(), hb.get_srcComponent()) == (8, 1)
+        assert (hb.get_srcSystem(), hb.get_srcComponent()) == (v.sysid, 1)
         assert hb.type == mavlink2.MAV_TYPE_QUADROTOR
         assert hb.autopilot == mavlink2.MAV_AUTOPILOT_PX4
         assert hb.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -224,12 +245,14 @@ def test_discovery_heartbeat_from_compid_1_with_px4_modes(monkeypatch: pytest.Mo
         v.conn.mav.mission_request_list_send(v.sysid, 1)
         assert v.wait("MISSION_COUNT").count == 0
         # the GCS link (QGroundControl, MAVProxy) sends from 18570 + i to 14550 + i
-        gcs = mavutil.mavlink_connection("udpin:127.0.0.1:14557", source_system=255, dialect="common")
+        gcs = mavutil.mavlink_connection(
+            f"udpin:127.0.0.1:{14550 + v.instance}", source_system=255, dialect="common"
+        )
         try:
             hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=TIMEOUT_S)
             assert hb is not None
-            assert (hb.get_srcSystem(), hb.get_srcComponent(), hb.custom_mode) == (8, 1, HOLD)
-            gcs.mav.command_long_send(8, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
+            assert (hb.get_srcSystem(), hb.get_srcComponent(), hb.custom_mode) == (v.sysid, 1, HOLD)
+            gcs.mav.command_long_send(v.sysid, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
             ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=TIMEOUT_S)
             assert ack is not None
             assert ack.result == 0
@@ -458,9 +481,8 @@ def test_messages_for_another_system_are_ignored(monkeypatch: pytest.MonkeyPatch
         assert "COMMAND_ACK" not in v.last
         assert v.counters.rx_other_target >= 11
         assert not v.sim.autopilot.armed
-        assert (
-            v.ack(176, 1, 6, 0) == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
-        )  # those setpoints did not count
+        # those setpoints did not count: OFFBOARD still has no stream
+        assert v.ack(176, 1, 6, 0) == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
         assert v.ack(400, 1) == 0  # broadcast-free, addressed to us: fine
         v.command(400, 0, target=0)  # target_system 0 = broadcast
         assert v.wait("COMMAND_ACK").result == 0
@@ -474,13 +496,14 @@ def test_cli_runs_for_a_duration_and_exits(tmp_path: Path) -> None:
     key.write_text(KEY.hex() + "\n")
     repo = Path(__file__).resolve().parents[2]
     env = {**os.environ, "PYTHONPATH": str(repo)}
+    instance = free_instance(17)
     proc = subprocess.run(
         [
             sys.executable,
             "-m",
             "sim",
             "--instance",
-            "17",
+            str(instance),
             "--speed",
             "max",
             "--duration",
@@ -496,7 +519,7 @@ def test_cli_runs_for_a_duration_and_exits(tmp_path: Path) -> None:
         check=False,
     )
     assert proc.returncode == 0, proc.stderr
-    assert "sim#17" in proc.stderr
+    assert f"sim#{instance}" in proc.stderr
     assert "t=    2.00s" in proc.stderr
     bad = subprocess.run(
         [sys.executable, "-m", "sim", "--require-signing"],
@@ -517,9 +540,12 @@ def test_cli_stops_cleanly_on_sigterm(monkeypatch: pytest.MonkeyPatch) -> None:
 
     monkeypatch.setenv("MAVLINK20", "1")
     repo = Path(__file__).resolve().parents[2]
-    conn = mavutil.mavlink_connection("udpin:127.0.0.1:14559", source_system=255, dialect="common")
+    instance = free_instance(19)
+    conn = mavutil.mavlink_connection(
+        f"udpin:127.0.0.1:{14540 + instance}", source_system=255, dialect="common"
+    )
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sim", "--instance", "19", "--speed", "2", "--quiet"],
+        [sys.executable, "-m", "sim", "--instance", str(instance), "--speed", "2", "--quiet"],
         cwd=repo,
         env={**os.environ, "PYTHONPATH": str(repo)},
         stderr=subprocess.PIPE,
@@ -527,7 +553,7 @@ def test_cli_stops_cleanly_on_sigterm(monkeypatch: pytest.MonkeyPatch) -> None:
     try:
         hb = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=30)
         assert hb is not None
-        assert hb.get_srcSystem() == 20
+        assert hb.get_srcSystem() == 1 + instance
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=20) == 0
     finally:
@@ -542,6 +568,7 @@ def test_cli_stops_cleanly_on_sigterm(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_run_with_injected_clocks_and_recording_hooks() -> None:
     from gcs.clock import ManualClock, ScaledClock
 
+    instance = free_instance(22)
     frames: dict[str, int] = {"rx": 0, "tx": 0}
     truths: list[float] = []
 
@@ -552,7 +579,7 @@ def test_run_with_injected_clocks_and_recording_hooks() -> None:
 
     # a manual clock: the loop advances it step by step (lockstep), exactly duration / dt steps
     sim = run(
-        SimConfig(instance=22, duration_s=0.5, status_interval_s=0.0),
+        SimConfig(instance=instance, duration_s=0.5, status_interval_s=0.0),
         clock_or_speed=ManualClock(),
         vehicle=KinematicVehicle(),
         on_mavlink=on_mavlink,
@@ -566,7 +593,7 @@ def test_run_with_injected_clocks_and_recording_hooks() -> None:
     # gcs's scaled clock: simulated time at 20x real time
     t0 = time.monotonic()
     sim = run(
-        SimConfig(instance=22, duration_s=2.0, status_interval_s=0.0),
+        SimConfig(instance=instance, duration_s=2.0, status_interval_s=0.0),
         clock_or_speed=ScaledClock(20.0),
         vehicle=KinematicVehicle(),
     )
