@@ -76,8 +76,9 @@ def run(args: argparse.Namespace) -> int:
         vehicle_file=str(args.vehicle) if args.vehicle else None,
         seed=args.seed,
     )
+    status = sys.stderr if sys.stderr.isatty() else None  # a one-line status, refreshed, on a terminal
     if args.record is None:
-        run_sim(config, clock_or_speed=args.speed)
+        run_sim(config, clock_or_speed=args.speed, status=status)
         return 0
     from gcs.clock import ScaledClock
     from gcs.recorder import Recorder
@@ -86,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     with Recorder(args.record, clock=clock, metadata={"source": "gcs sim", "speed": str(args.speed)}) as rec:
         hooks = _RecordingHooks(rec, clock.now_ns())
         run_sim(config, clock_or_speed=args.speed, on_mavlink=hooks.mavlink, on_truth=hooks.truth,
-                on_ready=hooks.ready)  # fmt: skip
+                on_ready=hooks.ready, status=status)  # fmt: skip
     return 0
 
 
