@@ -37,6 +37,7 @@ EXIT_LINK_LOST = 11
 EXIT_LEFT_OFFBOARD = 12
 EXIT_PREFLIGHT = 13
 EXIT_INTERRUPTED = 130
+TELEMETRY_STALE_S = 0.5
 
 
 class FlightAborted(GcsError):
@@ -121,6 +122,7 @@ class Flight:
         self.errors: list[float] = []
         self.ticks: list[float] = []
         self._boot0 = clock.monotonic()
+        self.last_telemetry_s = -math.inf
 
     # -- telemetry ---------------------------------------------------------------------------------
     def _drain(self, wait_s: float = 0.0) -> None:
@@ -137,6 +139,7 @@ class Flight:
         if kind == "LOCAL_POSITION_NED":
             t_v = msg.time_boot_ms / 1000.0
             self.offset_s = max(self.offset_s, t_v - now)
+            self.last_telemetry_s = now
             pos = np.array([msg.x, msg.y, msg.z])
             vel = np.array([msg.vx, msg.vy, msg.vz])
             self.filter.update(t_v, pos, vel)
@@ -237,11 +240,14 @@ class Flight:
             if require_offboard and self.mode != "OFFBOARD":
                 raise FlightAborted(f"the vehicle left OFFBOARD (now {self.mode}); not fighting it",
                                     EXIT_LEFT_OFFBOARD)  # fmt: skip
+            # Without fresh telemetry the estimate is an extrapolation: fly the feed-forward alone and judge
+            # nothing until the link-loss rule decides (a frozen or vanished vehicle is not a tracking error).
+            fresh = self.clock.monotonic() - self.last_telemetry_s < TELEMETRY_STALE_S
             pos, vel = self.estimate_now()
-            sp = gen.setpoint(min(t, duration_s), pos, vel)
+            sp = gen.setpoint(min(t, duration_s), pos, vel) if fresh else gen.setpoint(min(t, duration_s))
             self._send(sp)
             self.ticks.append(self.clock.monotonic())
-            if track:
+            if track and fresh:
                 err = pos - sp.pos_ned_m
                 norm = float(np.linalg.norm(err))
                 self.errors.append(norm)
