@@ -58,3 +58,18 @@ def test_infeasible_mission_is_refused_before_connecting(tmp_path: Path) -> None
     assert res.returncode == 3
     assert "not flyable" in res.stderr
     assert not (tmp_path / "x.mcap").exists()
+
+
+def test_a_faster_than_real_time_flight_gives_the_real_time_result(tmp_path: Path) -> None:
+    # Trajectory time follows the (simulated) vehicle clock, so speed changes the wall time, not the flight.
+    results = {}
+    for speed, instance in (("1", 23), ("5", 24)):
+        res = gcs("fly", REPO / "missions" / "square.yaml", "--sim-speed", speed, "--instance", str(instance),
+                  "--log", tmp_path / f"s{speed}.mcap", "--json")  # fmt: skip
+        assert res.returncode == 0, res.stderr + res.stdout
+        results[speed] = json.loads(res.stdout)
+    one, five = results["1"], results["5"]
+    assert one["duration_s"] == pytest.approx(five["duration_s"], abs=0.1)  # vehicle time, not wall time
+    # Measured: RMS 0.9 cm at speed 1 and 1.5 cm at speed 5 (the GCS loop drops to ~65 Hz at 5x).
+    assert abs(one["rms_error_m"] - five["rms_error_m"]) <= 0.015
+    assert max(one["rms_error_m"], five["rms_error_m"]) <= 0.05
