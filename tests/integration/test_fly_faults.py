@@ -105,7 +105,11 @@ def test_killing_gcs_fly_makes_the_vehicle_fail_safe_and_land(tmp_path: Path) ->
     fly = _fly(instance, 1.0, log)
     try:
         assert watcher.wait(lambda: watcher.mode == "OFFBOARD", 60), watcher.history
-        time.sleep(2.0)  # fly a little of the trajectory: the log must have chunks worth recovering
+        # Fly until the log holds flushed setpoints (its writer flushes every second): something to recover.
+        deadline = time.monotonic() + 30
+        while sum(r.topic == "/setpoint" for r in iter_records(log)) < 50:
+            assert time.monotonic() < deadline, "no setpoints reached the log"
+            watcher.poll()
         fly.send_signal(signal.SIGKILL)
         fly.wait(timeout=10)
         killed_at = time.monotonic()
