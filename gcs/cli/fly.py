@@ -43,6 +43,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--log", type=Path, help="flight log (default flights/<time>-<mission>.mcap)")
     p.add_argument("--no-land", action="store_true", help="stay in HOLD at the end")
+    p.add_argument(
+        "--signing-key", type=Path, help="sign everything with this MAVLink 2 key (64 hex characters)"
+    )
+    p.add_argument("--require-signing", action="store_true",
+                   help="bundled vehicle: make it reject unsigned traffic (needs --signing-key)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(run=run)
 
@@ -61,6 +66,12 @@ def run(args: argparse.Namespace) -> int:
 
     if not (args.rate > 0 and args.sim_speed > 0 and math.isfinite(args.sim_speed)):
         sys.stderr.write("gcs fly: --rate and --sim-speed must be positive\n")
+        return 2
+    from gcs.cli.sim import read_signing_key
+
+    key = read_signing_key(args.signing_key) if args.signing_key else None
+    if args.require_signing and key is None:
+        sys.stderr.write("gcs fly: --require-signing needs --signing-key\n")
         return 2
     mission = load_mission(args.mission)
     vehicle = mission_vehicle(mission)
@@ -93,13 +104,17 @@ def run(args: argparse.Namespace) -> int:
 
         if bundled:
             vehicle_log = log_path.with_name(log_path.stem + "-vehicle.mcap")
+            sim_args = ["--signing-key", str(args.signing_key)] if key is not None else []
+            sim_args += ["--require-signing"] if args.require_signing else []
             sim_proc = subprocess.Popen(
                 [sys.executable, "-m", "gcs.cli.main", "sim", "--instance", str(args.instance), "--speed",
-                 str(args.sim_speed), "--record", str(vehicle_log)],
+                 str(args.sim_speed), "--record", str(vehicle_log), *sim_args],
                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             )  # fmt: skip
         transport = open_transport(parse_connection(connect))
         session = MavlinkSession(transport, clock=clock, target_sysid=args.sysid, tap=tap)
+        if key is not None:
+            session.setup_signing(key)
         options = FlightOptions(
             mode=args.mode, rate_hz=args.rate, max_error_m=max_error, land=not args.no_land
         )
