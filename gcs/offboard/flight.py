@@ -261,7 +261,9 @@ class Flight:
                 if k % max(1, int(self.o.rate_hz / 5)) == 0:
                     frac = min(t / max(duration_s, 1e-9), 1.0)
                     bar = "#" * int(20 * frac) + "-" * (20 - int(20 * frac))
-                    self.status(f"t={t:6.2f}s [{bar}] err {norm:5.3f} m  mode {self.mode}")
+                    recent = self.ticks[-50:]
+                    rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 2 else 0.0
+                    self.status(f"t={t:6.2f}s [{bar}] err {norm:5.3f} m  {rate:5.1f} Hz  mode {self.mode}")
             k += 1
             self.clock.sleep_until(t0 + k * period)
 

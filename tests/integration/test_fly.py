@@ -73,3 +73,14 @@ def test_a_faster_than_real_time_flight_gives_the_real_time_result(tmp_path: Pat
     # Measured: RMS 0.9 cm at speed 1 and 1.5 cm at speed 5 (the GCS loop drops to ~65 Hz at 5x).
     assert abs(one["rms_error_m"] - five["rms_error_m"]) <= 0.015
     assert max(one["rms_error_m"], five["rms_error_m"]) <= 0.05
+
+
+def test_fly_the_warehouse_corridor_mission(tmp_path: Path) -> None:
+    # Untimed, corridors, a stop, limits: measured RMS 0.7 cm, max 2.8 cm at speed 4.
+    res = gcs("fly", REPO / "missions" / "warehouse.yaml", "--sim-speed", "3", "--instance", "27",
+              "--log", tmp_path / "w.mcap", "--json")  # fmt: skip
+    assert res.returncode == 0, res.stderr + res.stdout
+    summary = json.loads(res.stdout)
+    assert summary["result"] == "completed"
+    assert summary["rms_error_m"] <= 0.05
+    assert summary["max_error_m"] <= 0.15
