@@ -19,10 +19,14 @@ def gcs(*args: str | Path, timeout: float = 240) -> subprocess.CompletedProcess[
                           text=True, timeout=timeout, cwd=REPO, check=False)  # fmt: skip
 
 
-@pytest.mark.parametrize(("mode", "instance"), [("attitude", 21), ("position", 22)])
-def test_fly_the_square_with_the_bundled_vehicle(tmp_path: Path, mode: str, instance: int) -> None:
+# Position targets leave the loop to the vehicle's controller, sensitive to setpoint timing: that case flies
+# in real time (speed 1; at 2x one CI run saw a 25 cm peak); the attitude case at 2x.
+@pytest.mark.parametrize(("mode", "instance", "speed"), [("attitude", 21, "2"), ("position", 22, "1")])
+def test_fly_the_square_with_the_bundled_vehicle(
+    tmp_path: Path, mode: str, instance: int, speed: str
+) -> None:
     log = tmp_path / "flight.mcap"
-    res = gcs("fly", REPO / "missions" / "square.yaml", "--mode", mode, "--sim-speed", "2", "--instance",
+    res = gcs("fly", REPO / "missions" / "square.yaml", "--mode", mode, "--sim-speed", speed, "--instance",
               str(instance), "--log", log, "--json")  # fmt: skip
     assert res.returncode == 0, res.stderr + res.stdout
     summary = json.loads(res.stdout)
@@ -31,8 +35,8 @@ def test_fly_the_square_with_the_bundled_vehicle(tmp_path: Path, mode: str, inst
     assert modes.index("AUTO.TAKEOFF") < modes.index("OFFBOARD") < modes.index("AUTO.LAND")
     # The bounds (peak speed 2.4 m/s here, sensor noise on). Measured on this machine at speeds
     # 1–3: attitude RMS 0.9–1.0 cm, max 1.7–4.4 cm; position RMS 2.2 cm, max 4.1–5.3 cm.
-    assert summary["rms_error_m"] <= 0.05
-    assert summary["max_error_m"] <= 0.15
+    assert summary["rms_error_m"] <= 0.05, summary
+    assert summary["max_error_m"] <= 0.15, summary
     assert summary["setpoints"] > 1000
     for path in (log, log.with_name("flight-vehicle.mcap")):
         info = inspect(path)
