@@ -18,7 +18,7 @@ import numpy as np
 import yaml
 
 from gcs.errors import Location, MissionError, MissionIssue
-from gcs.mission.loader import _Reader, read_source
+from gcs.mission.loader import _Reader, compose_located, read_source
 from gcs.planning.polynomial import FloatArray
 
 DEFAULT_RESOURCE = "data/vehicles/default.yaml"
@@ -213,16 +213,7 @@ def default_vehicle() -> Vehicle:
 
 def parse_vehicle(text: str, *, source: str = "<string>") -> Vehicle:
     """Validate vehicle YAML ``text``; ``source`` names it in messages."""
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line = mark.line + 1 if mark else 0
-        col = mark.column + 1 if mark else 0
-        what = exc.problem or exc.context or "invalid YAML"
-        raise MissionError([_issue(source, line, col, "", f"YAML syntax error: {what}")]) from None
-    except yaml.YAMLError as exc:
-        raise MissionError([_issue(source, 0, 0, "", f"YAML error: {exc}")]) from None
+    root = compose_located(text, source)
     reader = _Reader(source)
     vehicle = _read(reader, root, source)
     if reader.issues or vehicle is None:

@@ -84,6 +84,20 @@ def load_mission(path: str | Path) -> Mission:
     return parse_mission(read_source(path), source=str(path))
 
 
+def compose_located(text: str, source: str) -> yaml.Node | None:
+    """YAML node tree of ``text`` (nodes keep line and column); a syntax error is a located MissionError."""
+    try:
+        return yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark else 0
+        col = mark.column + 1 if mark else 0
+        what = exc.problem or exc.context or "invalid YAML"
+        raise MissionError([_issue_at(source, line, col, "", f"YAML syntax error: {what}")]) from None
+    except yaml.YAMLError as exc:
+        raise MissionError([_issue_at(source, 0, 0, "", f"YAML error: {exc}")]) from None
+
+
 def read_source(path: str | Path) -> str:
     """The text of a YAML input file; a missing or unreadable file is a located :class:`MissionError`."""
     try:
@@ -96,16 +110,7 @@ def read_source(path: str | Path) -> str:
 
 def parse_mission(text: str, *, source: str = "<string>") -> Mission:
     """Validate mission YAML ``text``; ``source`` names it in messages."""
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line = mark.line + 1 if mark else 0
-        col = mark.column + 1 if mark else 0
-        what = exc.problem or exc.context or "invalid YAML"
-        raise MissionError([_issue_at(source, line, col, "", f"YAML syntax error: {what}")]) from None
-    except yaml.YAMLError as exc:
-        raise MissionError([_issue_at(source, 0, 0, "", f"YAML error: {exc}")]) from None
+    root = compose_located(text, source)
     reader = _Reader(source)
     mission = reader.mission(root)
     if reader.issues or mission is None:
