@@ -28,6 +28,7 @@ from gcs.offboard.setpoints import (
     attitude_target_message,
     position_target_message,
 )
+from gcs.offboard.vclock import VehicleClock
 from gcs.planning import Waypoints, plan_waypoints
 from gcs.planning.trajectory import Trajectory
 from gcs.vehicle import Vehicle
@@ -117,7 +118,7 @@ class Flight:
         self.record = record or (lambda topic, schema, msg: None)
         self.status = status or (lambda line: None)
         self.filter = TelemetryFilter()
-        self.offset_s = -math.inf  # vehicle time − our clock, the least-delayed sample's
+        self.vclock = VehicleClock()  # trajectory time and the estimate follow the vehicle's clock
         self.summary = FlightSummary()
         self.errors: list[float] = []
         self.ticks: list[float] = []
@@ -136,9 +137,11 @@ class Flight:
     def _on_message(self, msg: Any) -> None:
         kind = msg.get_type()
         now = self.clock.monotonic()
+        v = self.s.vehicle
+        if v is not None and msg.get_srcSystem() == v.sysid and hasattr(msg, "time_boot_ms"):
+            self.vclock.observe(msg.time_boot_ms / 1000.0, now)
         if kind == "LOCAL_POSITION_NED":
             t_v = msg.time_boot_ms / 1000.0
-            self.offset_s = max(self.offset_s, t_v - now)
             self.last_telemetry_s = now
             pos = np.array([msg.x, msg.y, msg.z])
             vel = np.array([msg.vx, msg.vy, msg.vz])
@@ -179,7 +182,11 @@ class Flight:
 
     def estimate_now(self) -> tuple[np.ndarray, np.ndarray]:
         """Position and velocity (NED) predicted to this instant in the vehicle's time."""
-        return self.filter.predict_to(self.clock.monotonic() + self.offset_s)
+        return self.filter.predict_to(self.vehicle_time_s())
+
+    def vehicle_time_s(self) -> float:
+        """The vehicle's time now (seconds since its boot), estimated from its messages."""
+        return self.vclock.now(self.clock.monotonic())
 
     def _check_link(self) -> None:
         v = self.s.vehicle
@@ -220,22 +227,23 @@ class Flight:
     ) -> None:
         """Stream ``gen`` for ``duration_s`` (trajectory time from 0) at the rate, on an absolute schedule.
 
+        The ticks keep our clock's schedule; the trajectory time ``t`` is the vehicle's time since the start.
         ``until(t)``, when given, is polled every tick and ends the stream when true (used to switch modes
         without a gap in the setpoints: PX4 leaves OFFBOARD when they stop).
         """
         period = 1.0 / self.o.rate_hz
         t0 = self.clock.monotonic()
+        tv0 = self.vehicle_time_s()
         k = 0
         while True:
-            now = self.clock.monotonic()
-            t = now - t0
+            self._drain(0.0)
+            t = self.vehicle_time_s() - tv0
             if until is not None and until(t):
                 return
             if t > duration_s:
                 if until is None:
                     return
                 raise FlightAborted(f"timed out after {duration_s:g} s while streaming", EXIT_PREFLIGHT)
-            self._drain(0.0)
             self._check_link()
             if require_offboard and self.mode != "OFFBOARD":
                 raise FlightAborted(f"the vehicle left OFFBOARD (now {self.mode}); not fighting it",
