@@ -17,7 +17,7 @@ from typing import Any
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.clock import Clock
-from gcs.link import px4
+from gcs.link import ardupilot, px4
 from gcs.link.errors import CommandRejected, LinkError, LinkTimeout
 from gcs.link.transport import Transport
 
@@ -55,7 +55,11 @@ class VehicleInfo:
 
     @property
     def mode(self) -> str:
-        return px4.name(self.custom_mode) if self.is_px4 else f"custom {self.custom_mode}"
+        if self.is_px4:
+            return px4.name(self.custom_mode)
+        if self.is_ardupilot:
+            return ardupilot.name(self.custom_mode)
+        return f"custom {self.custom_mode}"
 
 
 class MavlinkSession:
@@ -233,6 +237,12 @@ class MavlinkSession:
         want = px4.custom_mode(main, sub)
         self._confirm(lambda v: v.custom_mode == want, px4.name(want), timeout_s)
 
+    def set_mode_ardupilot(self, mode: int, *, timeout_s: float = 3.0) -> None:
+        """DO_SET_MODE with ArduPilot's mode number in param 2; confirmed by the heartbeat."""
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        self.command(mavlink.MAV_CMD_DO_SET_MODE, base, mode, name=f"set mode {ardupilot.name(mode)}")
+        self._confirm(lambda v: v.custom_mode == mode, ardupilot.name(mode), timeout_s)
+
     def arm(self, *, force: bool = False, timeout_s: float = 3.0) -> None:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196 if force else 0, name="arm")
         self._confirm(lambda v: v.armed, "armed", timeout_s)
@@ -251,7 +261,8 @@ class MavlinkSession:
                 lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == param_id, timeout_s
             )
             if msg is not None:
-                return decode_param(msg.param_value, msg.param_type)
+                # ArduPilot sends integers as their float value; PX4 byte-wise (MAVLink's two conventions)
+                return decode_param(msg.param_value, msg.param_type, bytewise=not v.is_ardupilot)
         raise LinkTimeout(f"parameter {param_id}: no PARAM_VALUE after {retries + 1} tries")
 
 
@@ -265,9 +276,10 @@ _INT_PARAM_TYPES = (
 )
 
 
-def decode_param(value: float, param_type: int) -> float:
-    """PX4 sends integer parameters byte-wise inside the float field (MAV_PARAM_TYPE_INT32 and smaller)."""
-    if param_type in _INT_PARAM_TYPES:
+def decode_param(value: float, param_type: int, *, bytewise: bool = True) -> float:
+    """PX4 sends integer parameters byte-wise inside the float field (MAV_PARAM_TYPE_INT32 and smaller);
+    ArduPilot casts them to float (``bytewise=False``)."""
+    if bytewise and param_type in _INT_PARAM_TYPES:
         fmt = "<I" if param_type == mavlink.MAV_PARAM_TYPE_UINT32 else "<i"
         return float(struct.unpack(fmt, struct.pack("<f", value))[0])
     return float(value)

@@ -18,8 +18,9 @@ import numpy as np
 
 from gcs.clock import Clock, stamp
 from gcs.errors import GcsError
-from gcs.frames import vec_from_ned
-from gcs.link import MavlinkSession, px4
+from gcs.frames import vec_from_ned, vec_to_ned
+from gcs.link import MavlinkSession, ardupilot, px4
+from gcs.link.errors import LinkTimeout
 from gcs.offboard.estimator import TelemetryFilter
 from gcs.offboard.setpoints import (
     OuterLoopGains,
@@ -28,9 +29,11 @@ from gcs.offboard.setpoints import (
     attitude_target_message,
     position_target_message,
 )
+from gcs.offboard.thrust import ThrustModel
 from gcs.offboard.vclock import VehicleClock
 from gcs.planning import Waypoints, plan_waypoints
 from gcs.planning.trajectory import Trajectory
+from gcs.recorder import messages as m
 from gcs.vehicle import Vehicle
 
 EXIT_TRACKING = 10
@@ -77,6 +80,9 @@ class FlightSummary:
     setpoints: int = 0
     modes: list[str] = field(default_factory=list)
     log: str | None = None
+    autopilot: str = "?"
+    params: dict[str, float] = field(default_factory=dict)
+    thrust_model: str = ""
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -90,6 +96,9 @@ class FlightSummary:
             "setpoints": self.setpoints,
             "modes": self.modes,
             "log": self.log,
+            "autopilot": self.autopilot,
+            "params": self.params,
+            "thrust_model": self.thrust_model,
         }
 
 
@@ -119,6 +128,7 @@ class Flight:
         self.status = status or (lambda line: None)
         self.filter = TelemetryFilter()
         self.vclock = VehicleClock()  # trajectory time and the estimate follow the vehicle's clock
+        self.thrust_model = ThrustModel.from_vehicle(vehicle)  # until the autopilot's parameters say better
         self.summary = FlightSummary()
         self.errors: list[float] = []
         self.ticks: list[float] = []
@@ -245,9 +255,9 @@ class Flight:
                     return
                 raise FlightAborted(f"timed out after {duration_s:g} s while streaming", EXIT_PREFLIGHT)
             self._check_link()
-            if require_offboard and self.mode != "OFFBOARD":
-                raise FlightAborted(f"the vehicle left OFFBOARD (now {self.mode}); not fighting it",
-                                    EXIT_LEFT_OFFBOARD)  # fmt: skip
+            if require_offboard and self.mode != self.offboard_mode:
+                raise FlightAborted(f"the vehicle left {self.offboard_mode} (now {self.mode}); not "
+                                    "fighting it", EXIT_LEFT_OFFBOARD)  # fmt: skip
             # Without fresh telemetry the estimate is an extrapolation: fly the feed-forward alone and judge
             # nothing until the link-loss rule decides (a frozen or vanished vehicle is not a tracking error).
             fresh = self.clock.monotonic() - self.last_telemetry_s < TELEMETRY_STALE_S
@@ -293,23 +303,38 @@ class Flight:
         )
         return plan_waypoints(wp, method="min_snap", yaw_method="min_jerk", frame=self.traj.frame)
 
+    @property
+    def ardupilot(self) -> bool:
+        return bool(self.s.vehicle is not None and self.s.vehicle.is_ardupilot)
+
+    @property
+    def offboard_mode(self) -> str:
+        """The mode in which the vehicle follows our setpoints: PX4 OFFBOARD, ArduPilot GUIDED."""
+        return "GUIDED" if self.ardupilot else "OFFBOARD"
+
+    def event(self, level: str, text: str) -> None:
+        self.record("/events", "foxglove.Log", m.log(self.clock.now_ns(), level, text, "gcs.flight"))
+
     def run(self) -> FlightSummary:
         self.s.wait_heartbeat(timeout_s=10.0)
         v = self.s.vehicle
         assert v is not None
-        if not v.is_px4:
-            raise FlightAborted("this flight needs a PX4-style vehicle (OFFBOARD mode); the heartbeat says "
-                                f"autopilot {v.autopilot}", EXIT_PREFLIGHT)  # fmt: skip
+        self._check_autopilot()
         self._wait(lambda: self.filter.updates > 3, 10.0, "a position estimate (LOCAL_POSITION_NED)")
-        self.s.arm()
-        self.s.command(22, *([math.nan] * 6), math.nan, name="takeoff")
-        self._wait(self._took_off, self.o.takeoff_timeout_s, "takeoff")
+        self._read_params()
+        if self.ardupilot:
+            self._take_off_ardupilot()
+        else:
+            self.s.arm()
+            self.s.command(22, *([math.nan] * 6), math.nan, name="takeoff")  # PX4: MIS_TAKEOFF_ALT
+            self._wait(self._took_off, self.o.takeoff_timeout_s, "takeoff")
         pos, _ = self.estimate_now()
         transfer = self.transfer_to_start(pos)
         first = transfer if transfer is not None else self.traj
         hold_start = _Frozen(self._generator(first))
-        self._stream(hold_start, self.o.prestream_s, require_offboard=False, track=False)
-        self._switch_to_offboard(hold_start)
+        if not self.ardupilot:  # GUIDED follows targets at once; PX4 wants them streaming before OFFBOARD
+            self._stream(hold_start, self.o.prestream_s, require_offboard=False, track=False)
+            self._switch_to_offboard(hold_start)
         started = self.clock.monotonic()
         if transfer is not None:
             self._stream(self._generator(transfer), transfer.duration,
@@ -325,8 +350,75 @@ class Flight:
         self.land_or_hold()
         return self.summary
 
+    def _check_autopilot(self) -> None:
+        v = self.s.vehicle
+        assert v is not None
+        self.summary.autopilot = "PX4" if v.is_px4 else ("ArduPilot" if v.is_ardupilot else str(v.autopilot))
+        if v.is_ardupilot and self.o.mode != "position":
+            raise FlightAborted(
+                "ArduPilot vehicle: attitude targets are refused — ArduPilot reads SET_ATTITUDE_TARGET's "
+                "thrust as a climb rate (GUID_OPTIONS), not the normalised collective thrust gcs computes; "
+                "fly it with --mode position (GUIDED, position/velocity/acceleration targets)",
+                EXIT_PREFLIGHT,
+            )
+        if not (v.is_px4 or v.is_ardupilot):
+            raise FlightAborted("this flight needs a PX4 (OFFBOARD) or ArduPilot (GUIDED) vehicle; the "
+                                f"heartbeat says autopilot {v.autopilot}", EXIT_PREFLIGHT)  # fmt: skip
+
+    def _param(self, name: str) -> float | None:
+        try:
+            value = self.s.read_param(name, retries=2, timeout_s=0.5)
+        except LinkTimeout:
+            return None
+        self.summary.params[name] = value
+        return value
+
+    def _read_params(self) -> None:
+        """PX4: the offboard-loss timeout bounds our period; the hover thrust makes the thrust model."""
+        if self.ardupilot:
+            return  # position targets only: no thrust model; GUIDED holds the last target without a timeout
+        loss_s = self._param("COM_OF_LOSS_T")
+        if loss_s is None:
+            self.event("warning", "COM_OF_LOSS_T not readable: assuming PX4's default 1 s")
+            loss_s = 1.0
+        period_s = 1.0 / self.o.rate_hz
+        if period_s > loss_s / 4:
+            raise FlightAborted(f"--rate {self.o.rate_hz:g} Hz: the period {period_s:g} s is more than a "
+                                f"quarter of the offboard-loss timeout, COM_OF_LOSS_T = {loss_s:g} s; "
+                                "one lost datagram would put it in failsafe", EXIT_PREFLIGHT)  # fmt: skip
+        if self.o.mode == "attitude":
+            hover = self._param("MPC_THR_HOVER")
+            if hover is None:
+                self.event("warning", "MPC_THR_HOVER not readable: thrust model from the vehicle file")
+            else:
+                try:
+                    self.thrust_model = ThrustModel.from_hover(self.vehicle, hover)
+                except GcsError as exc:
+                    raise FlightAborted(str(exc), EXIT_PREFLIGHT) from exc
+            self.summary.thrust_model = (
+                f"{self.thrust_model.max_thrust_n:.3f} N at 1.0 ({self.thrust_model.source})"
+            )
+            self.event("info", f"thrust model: {self.summary.thrust_model}")
+
+    def _take_off_ardupilot(self) -> None:
+        """GUIDED, arm, MAV_CMD_NAV_TAKEOFF to the trajectory's start height (at least 1 m)."""
+        pos, _ = self.estimate_now()
+        start_ned = vec_to_ned(self.traj.position(self.traj.start_time), self.traj.frame)
+        alt_m = max(1.0, float(-(start_ned[2] - pos[2])))
+        self.s.set_mode_ardupilot(ardupilot.GUIDED)
+        self.s.arm()
+        self.s.command(22, 0, 0, 0, math.nan, math.nan, math.nan, alt_m, name="takeoff")
+        ground_z = float(pos[2])
+
+        def climbed() -> bool:
+            p, vel = self.estimate_now()
+            return self.mode == "GUIDED" and ground_z - p[2] > 0.9 * alt_m and abs(vel[2]) < 0.2
+
+        self._wait(climbed, self.o.takeoff_timeout_s, "takeoff")
+
     def _generator(self, traj: Trajectory) -> SetpointGenerator:
-        return SetpointGenerator(traj, self.vehicle, self.o.gains, attitude=self.o.mode == "attitude")
+        return SetpointGenerator(traj, self.vehicle, self.o.gains, attitude=self.o.mode == "attitude",
+                                 thrust_model=self.thrust_model)  # fmt: skip
 
     def _switch_to_offboard(self, gen: SetpointGenerator, timeout_s: float = 5.0) -> None:
         """DO_SET_MODE OFFBOARD while the setpoints keep streaming; confirmed by the heartbeat."""
@@ -367,11 +459,20 @@ class Flight:
             self.summary.period_p50_ms = float(np.percentile(err, 50))
             self.summary.period_p99_ms = float(np.percentile(err, 99))
 
+    def hold(self) -> None:
+        if self.ardupilot:
+            self.s.set_mode_ardupilot(ardupilot.LOITER)
+        else:
+            self.s.set_mode_px4(*px4.HOLD)
+
     def land_or_hold(self) -> None:
         if not self.o.land:
-            self.s.set_mode_px4(*px4.HOLD)
+            self.hold()
             return
-        self.s.command(21, 0, 0, 0, math.nan, math.nan, math.nan, math.nan, name="land")
+        if self.ardupilot:
+            self.s.set_mode_ardupilot(ardupilot.LAND)  # disarms on touchdown
+        else:
+            self.s.command(21, 0, 0, 0, math.nan, math.nan, math.nan, math.nan, name="land")
         self._wait(lambda: not self.armed, self.o.land_timeout_s, "landing and disarm")
 
     def abort(self, reason: FlightAborted) -> None:
@@ -380,7 +481,7 @@ class Flight:
         self.summary.result = f"aborted: {reason}"
         if reason.exit_code in (EXIT_TRACKING, EXIT_INTERRUPTED):
             try:
-                self.s.set_mode_px4(*px4.HOLD)
+                self.hold()
                 if self.o.land:
                     self.land_or_hold()
             except GcsError:
@@ -391,7 +492,9 @@ class _Frozen(SetpointGenerator):
     """The setpoint at trajectory time 0 of ``gen``, whatever the time asked (pre-streaming, mode switch)."""
 
     def __init__(self, gen: SetpointGenerator) -> None:
-        super().__init__(gen.traj, gen.vehicle, gen.gains, attitude=gen.attitude)
+        super().__init__(
+            gen.traj, gen.vehicle, gen.gains, attitude=gen.attitude, thrust_model=gen.thrust_model
+        )
 
     def setpoint(
         self, t: float, est_pos_ned_m: np.ndarray | None = None, est_vel_ned_mps: np.ndarray | None = None

@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.flatness import FlatOutputs, flat_state, quaternion_wxyz
 from gcs.frames import body_to_frd, rotation_to_ned_frd, vec_to_ned, yaw_rate_to_ned, yaw_to_ned
+from gcs.offboard.thrust import ThrustModel
 from gcs.planning.trajectory import Trajectory
 from gcs.vehicle import Vehicle
 
@@ -82,12 +83,14 @@ class SetpointGenerator:
         gains: OuterLoopGains | None = None,
         *,
         attitude: bool = True,
+        thrust_model: ThrustModel | None = None,
     ) -> None:
         self.traj = traj
         self.vehicle = vehicle
         self.gains = gains or OuterLoopGains()
         self.frame = traj.frame
         self.attitude = attitude  # False: position targets only; flatness (attitude, thrust) is skipped
+        self.thrust_model = thrust_model or ThrustModel.from_vehicle(vehicle)
 
     def _flat(self, t: float) -> FlatOutputs:
         tt = np.clip(np.array([t]), self.traj.start_time, self.traj.end_time)
@@ -124,7 +127,7 @@ class SetpointGenerator:
         q = quaternion_wxyz(r_ned_frd)[0]
         rates = body_to_frd(state.body_rate_radps[0], self.frame)
         thrust_n = float(state.thrust_n[0])
-        thrust_norm = float(np.clip(thrust_n / self.vehicle.max_thrust_n, 0.0, 1.0))
+        thrust_norm = self.thrust_model.normalise(thrust_n)
         return Setpoint(
             t_traj_s=float(t),
             pos_ned_m=p_ref,
