@@ -134,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
             flight.abort(reason)
             summary, code = flight.summary, reason.exit_code
         except FlightAborted as reason:
+            sys.stderr.write(("\n" if tty else "") + f"gcs fly: {reason}\n")  # past the live line
             flight.abort(reason)
             rec.write("/events", "foxglove.Log", m.log(clock.now_ns(), "error", str(reason), "gcs.fly"))
             summary, code = flight.summary, reason.exit_code

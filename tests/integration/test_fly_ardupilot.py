@@ -1,0 +1,196 @@
+"""`gcs fly` against an ArduCopter-speaking peer: GUIDED, position targets, takeoff altitude in param 7, LAND.
+
+No ArduPilot SITL is installable here (C++, not on PyPI or Debian), so the vehicle is a small scripted peer
+that speaks ArduCopter's side of the protocol over a real UDP socket — its heartbeat (autopilot 3, mode
+numbers in custom_mode), DO_SET_MODE with the mode in param 2, arming only in GUIDED/LOITER, NAV_TAKEOFF
+only in GUIDED, armed, with a positive param 7 — and a point mass that follows the position targets. It
+records everything it is sent, so the tests check what gcs did on the wire.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+REPO = Path(__file__).resolve().parents[2]
+GUIDED, LOITER, LAND, STABILIZE = 4, 5, 9, 0
+
+
+class ArduCopterPeer(threading.Thread):
+    def __init__(self, gcs_port: int, *, max_s: float = 120.0) -> None:
+        super().__init__(daemon=True)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.005)
+        self.gcs = ("127.0.0.1", gcs_port)
+        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.stop_event = threading.Event()
+        self.max_s = max_s
+        self.mode, self.armed = STABILIZE, False
+        self.pos = np.zeros(3)
+        self.vel = np.zeros(3)
+        self.target: np.ndarray | None = None
+        self.target_vel = np.zeros(3)
+        self.takeoff_alt: float | None = None
+        self.received: dict[str, int] = {}
+        self.modes_requested: list[int] = []
+        self.commands: list[tuple[int, list[float], int]] = []  # (command, params, result)
+        self.ever_armed = False
+
+    def send(self, msg: object) -> None:
+        self.sock.sendto(msg.pack(self.mav), self.gcs)  # type: ignore[attr-defined]
+
+    def ack(self, command: int, result: int) -> None:
+        self.send(mavlink.MAVLink_command_ack_message(command, result))
+
+    def on_command(self, m: object) -> None:
+        cmd = int(m.command)  # type: ignore[attr-defined]
+        p = [float(getattr(m, f"param{i}")) for i in range(1, 8)]
+        ok, failed, unsupported = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_FAILED, 3
+        if cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            self.modes_requested.append(int(p[1]))
+            result = ok if int(p[1]) in (GUIDED, LOITER, LAND, STABILIZE) else failed
+            if result == ok:
+                self.mode = int(p[1])
+        elif cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            if p[0] == 1:
+                result = ok if self.mode in (GUIDED, LOITER) and self.pos[2] > -0.05 else failed
+                self.armed = self.armed or result == ok
+                self.ever_armed = self.ever_armed or self.armed
+            else:
+                self.armed, result = False, ok
+        elif cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
+            good = self.mode == GUIDED and self.armed and p[6] > 0
+            result = ok if good else failed
+            if good:
+                self.takeoff_alt = p[6]
+                self.target = np.array([self.pos[0], self.pos[1], -p[6]])
+        else:
+            result = unsupported
+        self.commands.append((cmd, p, result))
+        self.ack(cmd, result)
+
+    def on_message(self, m: object) -> None:
+        kind = m.get_type()  # type: ignore[attr-defined]
+        self.received[kind] = self.received.get(kind, 0) + 1
+        if kind == "COMMAND_LONG" and m.target_system == 1:  # type: ignore[attr-defined]
+            self.on_command(m)
+        elif kind == "SET_POSITION_TARGET_LOCAL_NED" and self.mode == GUIDED and self.armed:
+            self.target = np.array([m.x, m.y, m.z])  # type: ignore[attr-defined]
+            self.target_vel = np.array([m.vx, m.vy, m.vz])  # type: ignore[attr-defined]
+
+    def step(self, dt: float) -> None:
+        if not self.armed:
+            self.vel[:] = 0
+            return
+        if self.mode == LAND:
+            self.vel = np.array([0.0, 0.0, 0.7])
+        elif self.mode == GUIDED and self.target is not None:
+            self.vel = self.target_vel + (self.target - self.pos) / 0.1  # first-order follower, 0.1 s
+            if self.takeoff_alt is not None and not self.target_vel.any():
+                self.vel = np.clip(self.vel, -1.5, 1.5)
+        else:
+            self.vel[:] = 0
+        self.pos = self.pos + self.vel * dt
+        if self.pos[2] >= 0:
+            self.pos[2] = 0.0
+            if self.mode == LAND:
+                self.armed = False
+
+    def run(self) -> None:
+        t0 = time.monotonic()
+        last, next_hb, next_pos = t0, t0, t0
+        while not self.stop_event.is_set() and time.monotonic() - t0 < self.max_s:
+            try:
+                data, _ = self.sock.recvfrom(4096)
+                for m in self.mav.parse_buffer(data) or []:
+                    self.on_message(m)
+            except (TimeoutError, mavlink.MAVError):
+                pass
+            now = time.monotonic()
+            self.step(now - last)
+            last = now
+            boot_ms = int((now - t0) * 1000)
+            if now >= next_hb:
+                next_hb = now + 0.5
+                base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
+                    mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0
+                )
+                self.send(mavlink.MAVLink_heartbeat_message(
+                    mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, base, self.mode,
+                    mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY, 3,
+                ))  # fmt: skip
+            if now >= next_pos:
+                next_pos = now + 1 / 30
+                self.send(mavlink.MAVLink_local_position_ned_message(boot_ms, *self.pos, *self.vel))
+        self.sock.close()
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _mission(tmp_path: Path) -> Path:
+    path = tmp_path / "short.yaml"
+    path.write_text(
+        "name: short\nplanner: {method: min_snap}\nwaypoints:\n"
+        "  - {x: 0, y: 0, z: 2.0, t: 0}\n  - {x: 2, y: 1, z: 2.0, yaw_deg: 45, t: 3}\n"
+        "  - {x: 3, y: 3, z: 2.5, t: 6}\n"
+    )
+    return path
+
+
+def _fly(tmp_path: Path, *extra: str) -> tuple[subprocess.CompletedProcess[str], ArduCopterPeer]:
+    port = _free_port()
+    peer = ArduCopterPeer(port)
+    peer.start()
+    try:
+        res = subprocess.run(
+            [sys.executable, "-m", "gcs.cli.main", "fly", str(_mission(tmp_path)), "--connect",
+             f"udpin:127.0.0.1:{port}", "--log", str(tmp_path / "ap.mcap"), "--json", *extra],
+            capture_output=True, text=True, timeout=120, cwd=REPO, check=False,
+        )  # fmt: skip
+    finally:
+        peer.stop_event.set()
+        peer.join(timeout=5)
+    return res, peer
+
+
+def test_ardupilot_flies_in_guided_with_position_targets(tmp_path: Path) -> None:
+    res, peer = _fly(tmp_path, "--mode", "position")
+    assert res.returncode == 0, res.stderr + res.stdout
+    summary = json.loads(res.stdout)
+    assert summary["result"] == "completed"
+    assert summary["autopilot"] == "ArduPilot"
+    assert summary["modes"].index("GUIDED") < summary["modes"].index("LAND")
+    # GUIDED first (ArduCopter arms and takes off in it), then LAND at the end; never PX4's OFFBOARD
+    assert peer.modes_requested[0] == GUIDED
+    assert peer.modes_requested[-1] == LAND
+    takeoffs = [p for c, p, r in peer.commands if c == mavlink.MAV_CMD_NAV_TAKEOFF and r == 0]
+    assert len(takeoffs) == 1
+    assert abs(takeoffs[0][6] - 2.0) < 0.05
+    assert peer.received.get("SET_POSITION_TARGET_LOCAL_NED", 0) > 500  # 6 s + hold at 100 Hz
+    assert peer.received.get("SET_ATTITUDE_TARGET", 0) == 0
+    assert peer.ever_armed
+    assert not peer.armed
+    assert summary["max_error_m"] < 0.5  # the point mass lags 0.1 s behind its targets
+
+
+def test_attitude_mode_is_refused_on_ardupilot_before_arming(tmp_path: Path) -> None:
+    res, peer = _fly(tmp_path, "--mode", "attitude")
+    assert res.returncode == 13, res.stderr + res.stdout
+    assert "ArduPilot" in res.stderr
+    assert "--mode position" in res.stderr
+    assert "Traceback" not in res.stderr
+    assert not peer.ever_armed
+    assert not [c for c, _, _ in peer.commands if c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]
