@@ -12,13 +12,13 @@ Two modes (MAVLink, NED/FRD):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from gcs.flatness import FlatOutputs, flat_state, quaternion_wxyz
 from gcs.frames import body_to_frd, rotation_to_ned_frd, vec_to_ned, yaw_rate_to_ned, yaw_to_ned
+from gcs.offboard.instant import InstantSampler, attitude, quaternion_wxyz
 from gcs.offboard.thrust import ThrustModel
 from gcs.planning.trajectory import Trajectory
 from gcs.vehicle import Vehicle
@@ -91,54 +91,49 @@ class SetpointGenerator:
         self.frame = traj.frame
         self.attitude = attitude  # False: position targets only; flatness (attitude, thrust) is skipped
         self.thrust_model = thrust_model or ThrustModel.from_vehicle(vehicle)
-
-    def _flat(self, t: float) -> FlatOutputs:
-        tt = np.clip(np.array([t]), self.traj.start_time, self.traj.end_time)
-        return FlatOutputs.from_trajectory(self.traj, tt)
+        self._sampler = InstantSampler(traj)
 
     def setpoint(
         self, t: float, est_pos_ned_m: FloatArray | None = None, est_vel_ned_mps: FloatArray | None = None
     ) -> Setpoint:
         """The setpoint at trajectory time ``t``; with an estimate, the acceleration is PD-corrected."""
-        flat = self._flat(t)
-        p_ref = vec_to_ned(flat.pos_m[0], self.frame)
-        v_ref = vec_to_ned(flat.vel_mps[0], self.frame)
-        a_ref = vec_to_ned(flat.acc_mps2[0], self.frame)
-        a_cmd = a_ref
+        ref = self._sampler.at(t)
+        p_ref = vec_to_ned(ref.pos_m, self.frame)
+        v_ref = vec_to_ned(ref.vel_mps, self.frame)
+        a_cmd = vec_to_ned(ref.acc_mps2, self.frame)
         if est_pos_ned_m is not None and est_vel_ned_mps is not None:
             g = self.gains
             corr = g.kp * (p_ref - est_pos_ned_m) + g.kd * (v_ref - est_vel_ned_mps)
             norm = float(np.linalg.norm(corr))
             if norm > g.max_correction_mps2:
                 corr = corr * (g.max_correction_mps2 / norm)
-            a_cmd = a_ref + corr
-            # Flatness in the mission frame: convert the correction back (ENU↔NED is its own inverse).
-            flat = replace(flat, acc_mps2=vec_to_ned(a_cmd, self.frame)[None, :])
+            a_cmd = a_cmd + corr
+        yaw_ned = float(yaw_to_ned(ref.yaw_rad, self.frame))
+        yaw_rate_ned = float(yaw_rate_to_ned(ref.yaw_rate_radps, self.frame))
         if not self.attitude:
             return Setpoint(
                 t_traj_s=float(t), pos_ned_m=p_ref, vel_ned_mps=v_ref, acc_ned_mps2=a_cmd,
-                yaw_rad=float(yaw_to_ned(flat.yaw_rad[0], self.frame)),
-                yaw_rate_radps=float(yaw_rate_to_ned(flat.yaw_rate_radps[0], self.frame)),
+                yaw_rad=yaw_ned, yaw_rate_radps=yaw_rate_ned,
                 q_wxyz=np.array([1.0, 0.0, 0.0, 0.0]), body_rate_radps=np.zeros(3),
                 thrust_norm=0.0, thrust_n=0.0,
             )  # fmt: skip
-        state = flat_state(flat, self.vehicle, gyroscopic=False)
-        r_ned_frd = rotation_to_ned_frd(state.rotation, self.frame)
-        q = quaternion_wxyz(r_ned_frd)[0]
-        rates = body_to_frd(state.body_rate_radps[0], self.frame)
-        thrust_n = float(state.thrust_n[0])
-        thrust_norm = self.thrust_model.normalise(thrust_n)
+        # Flatness in the mission frame: the corrected acceleration back in it (ENU↔NED is its own inverse).
+        a_frame = vec_to_ned(a_cmd, self.frame)
+        att = attitude(ref.vel_mps, (float(a_frame[0]), float(a_frame[1]), float(a_frame[2])), ref.jerk_mps3,
+                       ref.yaw_rad, ref.yaw_rate_radps, self.vehicle, self.frame)  # fmt: skip
+        r_ned_frd = rotation_to_ned_frd(np.array(att.rotation), self.frame)
+        q = np.array(quaternion_wxyz(r_ned_frd.tolist()))
         return Setpoint(
             t_traj_s=float(t),
             pos_ned_m=p_ref,
             vel_ned_mps=v_ref,
             acc_ned_mps2=a_cmd,
-            yaw_rad=float(yaw_to_ned(flat.yaw_rad[0], self.frame)),
-            yaw_rate_radps=float(yaw_rate_to_ned(flat.yaw_rate_radps[0], self.frame)),
+            yaw_rad=yaw_ned,
+            yaw_rate_radps=yaw_rate_ned,
             q_wxyz=q,
-            body_rate_radps=rates,
-            thrust_norm=thrust_norm,
-            thrust_n=thrust_n,
+            body_rate_radps=body_to_frd(np.array(att.body_rate_radps), self.frame),
+            thrust_norm=self.thrust_model.normalise(att.thrust_n),
+            thrust_n=att.thrust_n,
         )
 
 
