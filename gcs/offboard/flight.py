@@ -83,6 +83,8 @@ class FlightSummary:
     autopilot: str = "?"
     params: dict[str, float] = field(default_factory=dict)
     thrust_model: str = ""
+    realtime: str = "not asked"
+    ticks_skipped: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -99,6 +101,8 @@ class FlightSummary:
             "autopilot": self.autopilot,
             "params": self.params,
             "thrust_model": self.thrust_model,
+            "realtime": self.realtime,
+            "ticks_skipped": self.ticks_skipped,
         }
 
 
@@ -283,6 +287,11 @@ class Flight:
                     rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 2 else 0.0
                     self.status(f"t={t:6.2f}s [{bar}] err {norm:5.3f} m  {rate:5.1f} Hz  mode {self.mode}")
             k += 1
+            behind = self.clock.monotonic() - (t0 + k * period)
+            if behind > 0:  # late by more than a tick: skip the missed slots, never send a burst to catch up
+                missed = int(behind // period) + 1
+                k += missed
+                self.summary.ticks_skipped += missed
             self.clock.sleep_until(t0 + k * period)
 
     # -- the flight --------------------------------------------------------------------------------
