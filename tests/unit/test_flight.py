@@ -1,0 +1,121 @@
+"""The flight executor's preflight and streaming rules, against a scripted session (no sockets)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from gcs.clock import ManualClock
+from gcs.link.errors import LinkTimeout
+from gcs.link.session import VehicleInfo
+from gcs.offboard.flight import EXIT_PREFLIGHT, Flight, FlightAborted, FlightOptions
+from gcs.offboard.setpoints import SetpointGenerator
+from gcs.planning import Waypoints, plan_waypoints
+from gcs.vehicle import default_vehicle
+
+VEHICLE = default_vehicle()
+
+
+class ScriptedSession:
+    """What Flight needs of a MavlinkSession: parameters from a dict, sends recorded, a ManualClock."""
+
+    def __init__(self, clock: ManualClock, params: dict[str, float], *, send_cost_s: float = 0.0) -> None:
+        self.clock = clock
+        self.params = params
+        self.send_cost_s = send_cost_s
+        self.vehicle = VehicleInfo(sysid=1, compid=1, autopilot=mavlink.MAV_AUTOPILOT_PX4, vehicle_type=2)
+        self.latest: dict[str, Any] = {}
+        self.sent: list[tuple[float, Any]] = []
+        self.commands: list[tuple[int, tuple[float, ...]]] = []
+        self.ack: int | None = None
+
+    def poll(self, timeout_s: float = 0.0) -> list[Any]:
+        self.vehicle.last_heartbeat_s = self.clock.monotonic()
+        return []
+
+    def send(self, msg: Any) -> None:
+        self.sent.append((self.clock.monotonic(), msg))
+        self.clock.advance(self.send_cost_s)
+
+    def read_param(self, name: str, *, retries: int = 3, timeout_s: float = 1.0) -> float:
+        if name not in self.params:
+            raise LinkTimeout(f"parameter {name}: no PARAM_VALUE")
+        return self.params[name]
+
+    def send_command(self, command: int, *params: float, confirmation: int = 0) -> None:
+        self.commands.append((command, params))
+
+    def ack_for(self, command: int) -> int | None:
+        return self.ack if any(c == command for c, _ in self.commands) else None  # answers come after asking
+
+
+def _flight(params: dict[str, float], rate_hz: float = 100.0, send_cost_s: float = 0.0):  # type: ignore[no-untyped-def]
+    wp = Waypoints(times=np.array([0.0, 2.0]), pos=np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0]]),
+                   yaw=np.zeros(2), stops=np.zeros(2, dtype=bool))  # fmt: skip
+    traj = plan_waypoints(wp, method="min_snap", yaw_method="min_jerk", frame="enu")
+    clock = ManualClock()
+    session = ScriptedSession(clock, params, send_cost_s=send_cost_s)
+    events: list[dict[str, Any]] = []
+
+    def record(topic: str, schema: str, msg: dict[str, Any]) -> None:
+        if topic == "/events":
+            events.append(msg)
+
+    flight = Flight(session, traj, VEHICLE, FlightOptions(rate_hz=rate_hz), clock, record=record)  # type: ignore[arg-type]
+    flight.vclock.observe(0.0, 0.0)
+    flight.filter.update(0.0, np.array([0.0, -0.0, -2.0]), np.zeros(3))  # one position estimate, NED
+    return flight, session, events
+
+
+def test_a_period_too_long_for_the_offboard_loss_timeout_is_refused() -> None:
+    flight, _, _ = _flight({"COM_OF_LOSS_T": 0.02, "MPC_THR_HOVER": 0.5}, rate_hz=100.0)
+    with pytest.raises(FlightAborted, match="COM_OF_LOSS_T") as err:
+        flight._read_params()
+    assert err.value.exit_code == EXIT_PREFLIGHT
+
+
+def test_the_thrust_model_comes_from_the_hover_thrust_parameter() -> None:
+    flight, _, _ = _flight({"COM_OF_LOSS_T": 1.0, "MPC_THR_HOVER": 0.6})
+    flight._read_params()
+    assert flight.thrust_model.max_thrust_n == pytest.approx(VEHICLE.weight_n / 0.6)
+    assert flight.summary.params == {"COM_OF_LOSS_T": 1.0, "MPC_THR_HOVER": 0.6}
+    # and it reaches the setpoints: hovering at the start commands 0.6 (the trajectory starts at rest)
+    sp = flight._generator(flight.traj).setpoint(0.0)
+    assert sp.thrust_norm == pytest.approx(0.6, rel=1e-9)
+
+
+def test_missing_parameters_fall_back_with_warnings() -> None:
+    flight, _, events = _flight({})
+    flight._read_params()
+    assert flight.thrust_model.source == "vehicle file"
+    texts = [e["message"] for e in events]
+    assert any("COM_OF_LOSS_T not readable" in t for t in texts)
+    assert any("MPC_THR_HOVER not readable" in t for t in texts)
+
+
+def test_offboard_refused_by_the_vehicle_aborts_the_preflight() -> None:
+    flight, session, _ = _flight({})
+    session.ack = mavlink.MAV_RESULT_DENIED
+    gen = SetpointGenerator(flight.traj, VEHICLE)
+    with pytest.raises(FlightAborted, match="OFFBOARD refused") as err:
+        flight._switch_to_offboard(gen)
+    assert err.value.exit_code == EXIT_PREFLIGHT
+    assert session.commands[0][1][1:3] == (6, 0)  # PX4 main mode 6, OFFBOARD
+    assert session.sent, "setpoints kept streaming while the mode change was asked"
+
+
+def test_a_late_loop_skips_missed_slots_instead_of_bursting() -> None:
+    # Each send costs 2.5 periods: the loop must send at most one setpoint per tick it actually gets.
+    rate = 100.0
+    flight, session, _ = _flight({}, rate_hz=rate, send_cost_s=2.5 / rate)
+    gen = SetpointGenerator(flight.traj, VEHICLE)
+    flight._stream(gen, 1.0, require_offboard=False, track=False)
+    times = np.array([t for t, _ in session.sent])
+    gaps = np.diff(times)
+    assert gaps.min() >= 2.5 / rate - 1e-12  # no back-to-back catch-up sends
+    assert flight.summary.ticks_skipped >= 0.6 * rate * 1.0  # about two of every three slots skipped
+    assert len(times) <= math.ceil(1.0 / (2.5 / rate)) + 1
