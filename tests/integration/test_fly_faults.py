@@ -111,6 +111,7 @@ def test_killing_gcs_fly_makes_the_vehicle_fail_safe_and_land(tmp_path: Path) ->
             assert time.monotonic() < deadline, "no setpoints reached the log"
             watcher.poll()
         fly.send_signal(signal.SIGKILL)
+        killed_wall_ns = time.time_ns()  # the flight's clock at speed 1 is wall time (epoch-anchored)
         fly.wait(timeout=10)
         killed_at = time.monotonic()
         # COM_OF_LOSS_T = 1 s: the vehicle leaves OFFBOARD by itself, then holds and lands, then disarms.
@@ -128,6 +129,10 @@ def test_killing_gcs_fly_makes_the_vehicle_fail_safe_and_land(tmp_path: Path) ->
     assert result.messages > 100
     assert check(fixed).ok
     assert any(r.topic == "/setpoint" for r in iter_records(fixed))
+    # What the kill cost: the last second or so (the writer flushes a chunk every second).
+    last_ns = max(r.log_time_ns for r in iter_records(fixed))
+    lost_s = (killed_wall_ns - last_ns) / 1e9
+    assert -0.1 < lost_s < 1.5, lost_s
 
 
 def test_killing_the_vehicle_ends_gcs_fly_with_the_link_lost_code(tmp_path: Path) -> None:
