@@ -2,10 +2,12 @@
 
 The endpoint owns two UDP links like PX4 SITL: the API link sends from ``14580 + i`` to
 ``127.0.0.1:14540 + i`` (MAVSDK, ``gcs fly``), the GCS link from ``18570 + i`` to ``127.0.0.1:14550 + i``
-(QGroundControl, MAVProxy); instance ``i`` is system id ``1 + i``. Each link replies to the address its
-last datagram came from, as PX4 does. Time is always passed in (simulated seconds); only the signing
-timestamp needs real time, through the injected ``wall_time``. Nothing a peer sends may raise: malformed
-datagrams are dropped and counted in :class:`Counters`.
+(QGroundControl, MAVProxy); instance ``i`` is system id ``1 + i``. Each link answers its peer: the first
+address a valid frame came from, as PX4 does; another address takes over only once the peer has been
+silent for ``PEER_TIMEOUT_S`` (PX4 never changes it; this lets a restarted client back in). Time is
+always passed in (simulated seconds); only the signing timestamp needs real time, through the injected
+``wall_time``. Nothing a peer sends may raise: malformed datagrams are dropped and counted in
+:class:`Counters`, and any rejection is reported on the links (``rx ...`` STATUSTEXTs, at most 1 Hz).
 """
 
 from __future__ import annotations
@@ -32,6 +34,9 @@ API_LOCAL_PORT = 14580
 GCS_REMOTE_PORT = 14550
 GCS_LOCAL_PORT = 18570
 COMPID = mavlink2.MAV_COMP_ID_AUTOPILOT1
+MAX_DATAGRAM_READ = 1600 * 5  # PX4 SITL's receive buffer: the rest of a longer datagram is discarded
+PEER_TIMEOUT_S = 3.0  # simulated seconds a link's peer must be silent before another address replaces it
+REPORT_INTERVAL_S = 1.0  # at most one pair of "rx ..." counter STATUSTEXTs per simulated second
 
 # Unsigned messages PX4 still accepts when signing is required.
 UNSIGNED_ALLOWED = frozenset(
@@ -138,6 +143,7 @@ class _Link:
             raise
         self.sock.setblocking(False)
         self.remote: tuple[str, int] = (cfg.remote_host, remote)
+        self.remote_heard_s: float | None = None  # when the peer last sent a valid frame (None: never)
         self.mav = mh.new_mav(cfg.sysid, COMPID)
         if cfg.signing_key is not None:
             self.mav.signing.secret_key = cfg.signing_key
@@ -183,6 +189,8 @@ class Endpoint:
         self.truth: TruthState | None = None
         self.estimate: Estimate | None = None
         self._closed = False
+        self._reported: tuple[int, ...] = (0,) * 6
+        self._next_report_s = 0.0
 
     # ----- lifecycle ----------------------------------------------------------------------------------------
     def close(self) -> None:
@@ -221,7 +229,7 @@ class Endpoint:
                 continue
             while n < max_datagrams:
                 try:
-                    data, addr = link.sock.recvfrom(65536)
+                    data, addr = link.sock.recvfrom(MAX_DATAGRAM_READ)
                 except (BlockingIOError, InterruptedError):
                     break
                 except OSError:  # e.g. ICMP port unreachable surfacing on Linux
@@ -251,7 +259,10 @@ class Endpoint:
             except Exception:  # a peer must never crash the vehicle
                 c.rx_errors += 1
         if any_good:
-            link.remote = addr
+            heard = link.remote_heard_s
+            if addr == link.remote or heard is None or self.t_s - heard >= PEER_TIMEOUT_S:
+                link.remote = addr  # a stranger's valid frame never takes an active peer's telemetry
+                link.remote_heard_s = self.t_s
 
     def _decode(self, frame: bytes) -> Any:
         c = self.counters
@@ -456,6 +467,24 @@ class Endpoint:
         if self.on_mavlink is not None:
             self.on_mavlink("tx", link.name, data)
 
+    def _report_rejections(self) -> None:
+        """Two STATUSTEXTs with the receive counters when anything was rejected since the last report, so a
+        peer (and the vehicle's recording) sees rejected traffic: ``rx dg= ok= bad= unk=`` and
+        ``rx tgt= sig= sp= err=`` (datagrams, accepted, malformed, unknown id, other target, signing
+        rejected, setpoints rejected, handler errors)."""
+        c = self.counters
+        now = (c.rx_malformed, c.rx_unknown, c.rx_other_target, c.rx_signing_rejected,
+               c.setpoints_rejected, c.rx_errors)  # fmt: skip
+        if now == self._reported or self.t_s < self._next_report_s:
+            return
+        self._reported = now
+        self._next_report_s = self.t_s + REPORT_INTERVAL_S
+        self.autopilot.event(
+            ap.WARNING, f"rx dg={c.rx_datagrams} ok={c.rx_messages} bad={c.rx_malformed} unk={c.rx_unknown}"
+        )
+        self.autopilot.event(ap.WARNING, f"rx tgt={c.rx_other_target} sig={c.rx_signing_rejected} "
+                             f"sp={c.setpoints_rejected} err={c.rx_errors}")  # fmt: skip
+
     def send_events(self) -> None:
         """STATUSTEXT for every queued autopilot event, on every link."""
         for severity, text in self.autopilot.events():
@@ -469,6 +498,7 @@ class Endpoint:
             self.truth = truth
         if estimate is not None:
             self.estimate = estimate
+        self._report_rejections()
         self.send_events()
         for link in self.links.values():
             for mid, interval in link.intervals_s.items():

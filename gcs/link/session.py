@@ -7,10 +7,11 @@ hook. Time comes from an injected clock; waits are bounded by deadlines on it.
 
 from __future__ import annotations
 
+import hashlib
 import struct
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,8 +25,10 @@ from gcs.link.transport import Transport
 RESULT_NAMES = {v.name: k for k, v in mavlink.enums["MAV_RESULT"].items()}
 _RESULT_BY_VALUE = {k: v.name for k, v in mavlink.enums["MAV_RESULT"].items()}
 _SIGNING_EPOCH_S = 1420070400  # 2015-01-01, MAVLink 2 signing timestamps count 10 µs from here
+_MAGIC_V1, _MAGIC_V2, _IFLAG_SIGNED, _SIGNATURE_LEN = 0xFE, 0xFD, 0x01, 13
 
 Tap = Callable[[str, Any], None]
+MAX_DATAGRAMS_PER_POLL = 64  # bounds one poll's work under a flood (the kernel drops what is not read)
 
 
 @dataclass
@@ -77,14 +80,23 @@ class MavlinkSession:
     ) -> None:
         self.transport = transport
         self.clock = clock
-        self.codec = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.codec = _Codec(None, srcSystem=sysid, srcComponent=compid)
         self.codec.robust_parsing = True
+        # UDP: each datagram is parsed on its own (a stranger's truncated frame cannot swallow the next one)
+        self._datagrams = bool(getattr(transport, "datagrams", False))
         self.target_sysid = target_sysid
         self.vehicle: VehicleInfo | None = None
         self.tap = tap
-        self.received = 0
-        self.bad_data = 0
+        # What arrived and what was dropped (see counters()); only ``accepted`` messages reach the caller.
+        self.datagrams = 0
+        self.received = 0  # valid frames of the dialect, from anyone
+        self.accepted = 0
+        self.bad_data = 0  # garbage, truncated frames, bad CRC or length
+        self.bad_signature = 0  # with signing: unsigned, wrongly signed, replayed
+        self.unknown = 0  # valid frames of message ids the dialect does not have
+        self.ignored_before_vehicle = 0  # anything but a heartbeat choosing the vehicle, before one is chosen
         self.ignored_other_systems = 0
+        self.ignored_other_components = 0  # our vehicle's system id, not its autopilot
         self.statustext: deque[tuple[int, str]] = deque(maxlen=100)
         self._inbox: deque[Any] = deque(maxlen=10000)
         self.latest: dict[str, Any] = {}
@@ -107,22 +119,70 @@ class MavlinkSession:
         if self.tap is not None:
             self.tap("out", msg)
 
+    def counters(self) -> dict[str, int]:
+        """What the session received and what it dropped (the ``ignored_*`` ones never reach the flight)."""
+        names = ("datagrams", "received", "accepted", "bad_data", "bad_signature", "unknown",
+                 "ignored_before_vehicle", "ignored_other_systems", "ignored_other_components")  # fmt: skip
+        return {name: int(getattr(self, name)) for name in names}
+
+    def _decode(self, data: bytes) -> list[Any]:
+        """The valid messages of one datagram (or stream chunk); everything else is counted."""
+        if not self._datagrams:
+            try:
+                msgs = self.codec.parse_buffer(data) or []
+            except mavlink.MAVError:
+                self.bad_data += 1
+                return []
+        else:
+            msgs = []
+            for frame in split_frames(data):
+                if frame is None or (frame[0] == _MAGIC_V2 and frame[2] & ~_IFLAG_SIGNED):
+                    self.bad_data += 1
+                    continue
+                try:
+                    msgs.append(self.codec.decode(bytearray(frame)))
+                except mavlink.MAVError as exc:
+                    msgs.append(mavlink.MAVLink_bad_data(bytearray(frame), exc.message))
+                except Exception:  # nothing a peer sends may raise out of the session
+                    self.bad_data += 1
+        good = []
+        for msg in msgs:
+            if isinstance(msg, mavlink.MAVLink_bad_data):
+                if "signature" in str(getattr(msg, "reason", "")):
+                    self.bad_signature += 1
+                else:
+                    self.bad_data += 1
+            elif isinstance(msg, mavlink.MAVLink_unknown):
+                self.unknown += 1
+            else:
+                good.append(msg)
+        return good
+
     def poll(self, timeout_s: float = 0.0) -> list[Any]:
-        """Read one datagram (waiting up to ``timeout_s``); returns the messages in it from our vehicle."""
-        data = self.transport.recv(timeout_s)
-        if not data:
-            return []
-        try:
-            msgs = self.codec.parse_buffer(data) or []
-        except mavlink.MAVError:
-            self.bad_data += 1
-            return []
+        """Read datagrams (waiting up to ``timeout_s`` for the first) until one holds messages from our
+        vehicle, nothing more is waiting, or ``MAX_DATAGRAMS_PER_POLL`` were read; returns those messages.
+
+        So an empty answer means "nothing from the vehicle is waiting", not "a stranger's datagram came
+        first": traffic from others cannot hold our vehicle's telemetry back in the socket. Only our
+        vehicle's autopilot (its system and component id) is listened to: until a heartbeat has chosen it
+        nothing else passes, and afterwards other systems and components are counted and dropped. A UDP
+        link answers the sender of the last datagram that carried one of our vehicle's messages."""
+        wait_s = timeout_s
+        for _ in range(MAX_DATAGRAMS_PER_POLL):
+            data = self.transport.recv(wait_s)
+            if not data:
+                return []
+            wait_s = 0.0
+            out = self._handle(data)
+            if out:
+                return out
+        return []
+
+    def _handle(self, data: bytes) -> list[Any]:
+        self.datagrams += 1
         out = []
         now = self.clock.monotonic()
-        for msg in msgs:
-            if msg.get_type() == "BAD_DATA":
-                self.bad_data += 1
-                continue
+        for msg in self._decode(data):
             self.received += 1
             if self.tap is not None:
                 self.tap("in", msg)
@@ -135,6 +195,12 @@ class MavlinkSession:
                 self.target_sysid = src
             if self.target_sysid is not None and src != self.target_sysid:
                 self.ignored_other_systems += 1
+                continue
+            if self.vehicle is None:
+                self.ignored_before_vehicle += 1
+                continue
+            if msg.get_srcComponent() != self.vehicle.compid:
+                self.ignored_other_components += 1
                 continue
             if msg.get_type() == "HEARTBEAT" and self.vehicle is not None and msg.get_srcComponent() == 1:
                 v = self.vehicle
@@ -149,6 +215,11 @@ class MavlinkSession:
             self.latest[msg.get_type()] = msg
             self._inbox.append(msg)
             out.append(msg)
+        if out:
+            self.accepted += len(out)
+            confirm = getattr(self.transport, "confirm_peer", None)
+            if confirm is not None:
+                confirm()
         return out
 
     def _wait_for(self, match: Callable[[Any], bool], timeout_s: float) -> Any | None:
@@ -274,6 +345,56 @@ _INT_PARAM_TYPES = (
     mavlink.MAV_PARAM_TYPE_INT8,
     mavlink.MAV_PARAM_TYPE_UINT8,
 )
+
+
+class _Codec(mavlink.MAVLink):
+    """pymavlink's codec with the signature checked before a stream's timestamp is recorded.
+
+    pymavlink records a stream's timestamp first, so one forged frame with a far-future timestamp in our
+    vehicle's name would make every real frame after it a "replay": anyone could cut gcs off its vehicle.
+    Here only authentic frames move the timestamps (the same order as the bundled vehicle's checker)."""
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        key = self.signing.secret_key
+        if key is None or len(msgbuf) < 12 + _SIGNATURE_LEN:
+            return False
+        if hashlib.sha256(key + bytes(msgbuf[:-6])).digest()[:6] != bytes(msgbuf[-6:]):
+            return False
+        tlow, thigh = struct.unpack("<IH", bytes(msgbuf[-12:-6]))
+        timestamp = tlow | thigh << 32
+        stream = (msgbuf[-13], srcSystem, srcComponent)
+        last = self.signing.stream_timestamps.get(stream)
+        if last is not None and timestamp <= last:
+            return False  # a replay
+        if last is None and timestamp + 6_000_000 < self.signing.timestamp:
+            return False  # a new stream more than a minute old
+        self.signing.stream_timestamps[stream] = timestamp
+        self.signing.timestamp = max(self.signing.timestamp, timestamp)
+        return True
+
+
+def split_frames(data: bytes) -> Iterator[bytes | None]:
+    """Cut one UDP datagram into MAVLink 1/2 frames by their length fields; ``None`` for each stretch of
+    bytes that is not a frame (garbage, a truncated tail). Nothing is checked beyond the lengths."""
+    i, n = 0, len(data)
+    while i < n:
+        if data[i] not in (_MAGIC_V1, _MAGIC_V2):
+            nxt = [j for j in (data.find(b"\xfd", i + 1), data.find(b"\xfe", i + 1)) if j >= 0]
+            yield None
+            i = min(nxt) if nxt else n
+            continue
+        if i + 3 > n:
+            yield None
+            return
+        if data[i] == _MAGIC_V2:
+            length = 12 + data[i + 1] + (_SIGNATURE_LEN if data[i + 2] & _IFLAG_SIGNED else 0)
+        else:
+            length = 8 + data[i + 1]
+        if i + length > n:
+            yield None
+            return
+        yield data[i : i + length]
+        i += length
 
 
 def decode_param(value: float, param_type: int, *, bytewise: bool = True) -> float:

@@ -1,7 +1,8 @@
 """Byte transports under a MAVLink session, chosen from a connection string in one place.
 
-Connection strings as pymavlink users write them: ``udpin:HOST:PORT`` (listen; reply to whoever sent last —
-where a PX4 vehicle's API link sends, default ``udpin:0.0.0.0:14540``), ``udpout:HOST:PORT`` (send to a
+Connection strings as pymavlink users write them: ``udpin:HOST:PORT`` (listen; reply to the vehicle — the
+sender of the last datagram the session found its vehicle's messages in, never a stranger's — where a PX4
+vehicle's API link sends, default ``udpin:0.0.0.0:14540``), ``udpout:HOST:PORT`` (send to a
 fixed address), ``tcp:HOST:PORT``, and a serial device with its baud rate (``/dev/ttyACM0:57600``).
 Protocol code never opens sockets itself; tests inject any object with ``send``/``recv``/``close``.
 """
@@ -16,6 +17,7 @@ from typing import Protocol
 from gcs.link.errors import LinkError
 
 MAX_DATAGRAM = 65535
+MAX_UDP_READ = 8000  # bytes read of a datagram, the rest is discarded (PX4 SITL reads 5 × 1600 per datagram)
 
 
 class Transport(Protocol):
@@ -60,12 +62,16 @@ def parse_connection(text: str) -> ConnectionSpec:
 
 
 class UdpTransport:
-    """UDP: ``udpin`` binds and answers the last sender; ``udpout`` sends to a fixed peer."""
+    """UDP: ``udpin`` binds and answers its vehicle (see :meth:`confirm_peer`); ``udpout`` sends to a fixed
+    peer."""
+
+    datagrams = True  # each recv is one datagram: frames never continue into the next one
 
     def __init__(self, spec: ConnectionSpec) -> None:
         self.spec = spec
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.peer: tuple[str, int] | None = None
+        self.sender: tuple[str, int] | None = None  # where the last datagram came from
         try:
             if spec.kind == "udpin":
                 self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -91,18 +97,26 @@ class UdpTransport:
         if not ready:
             return None
         try:
-            data, addr = self.sock.recvfrom(MAX_DATAGRAM)
+            data, addr = self.sock.recvfrom(MAX_UDP_READ)
         except (BlockingIOError, ConnectionRefusedError):
             return None
-        if self.spec.kind == "udpin":
-            self.peer = addr
+        self.sender = addr
         return data
+
+    def confirm_peer(self) -> None:
+        """``udpin``: answer the sender of the last datagram from now on. The session calls this once that
+        datagram carried a valid message from the vehicle it flies, so whoever else sends to our port (any
+        datagram, another system, a flood) never redirects our commands and setpoints."""
+        if self.spec.kind == "udpin" and self.sender is not None:
+            self.peer = self.sender
 
     def close(self) -> None:
         self.sock.close()
 
 
 class TcpTransport:
+    datagrams = False  # a byte stream: frames may span reads
+
     def __init__(self, spec: ConnectionSpec, timeout_s: float = 5.0) -> None:
         self.spec = spec
         try:

@@ -11,6 +11,7 @@ the next ``write`` or ``close`` as :class:`RecorderError`.
 from __future__ import annotations
 
 import json
+import os
 import queue
 import threading
 import time
@@ -33,6 +34,48 @@ class RecorderError(GcsError):
     """The flight log cannot be written (path, permissions, disk)."""
 
     exit_code = 1
+
+
+PROBE_BYTES = 64 * 1024  # written (and removed) in the log's folder before a flight
+
+
+def check_log_path(path: str | Path, *, need_bytes: int = 0) -> None:
+    """Refuse a flight log path before anything flies (:class:`RecorderError`), leaving nothing behind.
+
+    Refused: a folder, something that is not a regular file (``/dev/full``, a pipe), a missing folder or
+    one that is a file (``notes.txt/flight.mcap``), a folder where a file cannot be created and written
+    (permissions, a read-only or special file system: ``PROBE_BYTES`` are written, synced and removed, so
+    this holds for root too), and a file system with less than ``need_bytes`` free for unprivileged users.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise RecorderError(f"{p}: is a folder; give the flight log a file name, e.g. {p / 'flight.mcap'}")
+    if p.exists() and not p.is_file():
+        raise RecorderError(f"{p}: is not a regular file (a device or a pipe); the flight log must be a file")
+    folder = p.parent
+    if not folder.exists():
+        raise RecorderError(f"{p}: folder {folder} does not exist")
+    if not folder.is_dir():
+        raise RecorderError(f"{p}: {folder} is not a folder")
+    probe = folder / f".{p.name}.{os.getpid()}.probe"
+    try:
+        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        try:
+            left = memoryview(b"\0" * PROBE_BYTES)
+            while left:  # a short write (a file size limit reached) is followed by the failing one
+                left = left[os.write(fd, left) :]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+            probe.unlink(missing_ok=True)
+    except OSError as exc:
+        raise RecorderError(f"{p}: cannot write in {folder}: {exc.strerror or exc}") from None
+    if need_bytes > 0:
+        st = os.statvfs(folder)
+        free = st.f_bavail * st.f_frsize
+        if free < need_bytes:
+            raise RecorderError(f"{p}: the file system of {folder} has {free / 1e6:.1f} MB free; this "
+                                f"flight's logs need about {need_bytes / 1e6:.1f} MB")  # fmt: skip
 
 
 def schema_text(name: str) -> bytes:
@@ -111,8 +154,13 @@ class Recorder:
         try:
             if self._error is None:
                 self._writer.finish()
+        except OSError as exc:  # the disk filled up with the summary and index
+            self._error = exc
         finally:
-            self._file.close()
+            try:
+                self._file.close()  # flushes what is buffered: may fail the same way
+            except OSError as exc:
+                self._error = self._error or exc
         if self._error is not None:
             raise RecorderError(f"{self.path}: the flight log failed: {self._error}")
 
