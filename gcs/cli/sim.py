@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import math
 import stat
 import sys
@@ -77,17 +78,25 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     status = sys.stderr if sys.stderr.isatty() else None  # a one-line status, refreshed, on a terminal
-    if args.record is None:
-        run_sim(config, clock_or_speed=args.speed, status=status)
-        return 0
-    from gcs.clock import ScaledClock
-    from gcs.recorder import Recorder
+    try:
+        if args.record is None:
+            run_sim(config, clock_or_speed=args.speed, status=status)
+            return 0
+        from gcs.clock import ScaledClock
+        from gcs.recorder import Recorder
 
-    clock = ScaledClock(args.speed)
-    with Recorder(args.record, clock=clock, metadata={"source": "gcs sim", "speed": str(args.speed)}) as rec:
-        hooks = _RecordingHooks(rec, clock.now_ns())
-        run_sim(config, clock_or_speed=args.speed, on_mavlink=hooks.mavlink, on_truth=hooks.truth,
-                on_ready=hooks.ready, status=status)  # fmt: skip
+        clock = ScaledClock(args.speed)
+        meta = {"source": "gcs sim", "speed": str(args.speed)}
+        with Recorder(args.record, clock=clock, metadata=meta) as rec:
+            hooks = _RecordingHooks(rec, clock.now_ns())
+            run_sim(config, clock_or_speed=args.speed, on_mavlink=hooks.mavlink, on_truth=hooks.truth,
+                    on_ready=hooks.ready, status=status)  # fmt: skip
+    except OSError as exc:
+        if exc.errno not in (errno.EADDRINUSE, errno.EADDRNOTAVAIL, errno.EACCES):
+            raise
+        sys.stderr.write(f"gcs sim: cannot bind {args.bind} for instance {args.instance}: {exc.strerror} "
+                         "(another vehicle on these ports? try --instance N)\n")  # fmt: skip
+        return 1
     return 0
 
 
@@ -103,6 +112,19 @@ class _RecordingHooks:
         self.last_truth_s = 0.0
         self.codec = mavlink.MAVLink(None)
         self.codec.robust_parsing = True
+        self.failed: Exception | None = None
+
+    def _write(self, topic: str, schema: str, msg: dict[str, Any], t_ns: int) -> None:
+        """A failed recording (disk full, ...) stops the recording, never the vehicle: it may be flying."""
+        from gcs.recorder import RecorderError
+
+        if self.failed is not None:
+            return
+        try:
+            self.rec.write(topic, schema, msg, t_ns)
+        except RecorderError as exc:
+            self.failed = exc
+            sys.stderr.write(f"gcs sim: recording stopped, the vehicle goes on: {exc}\n")
 
     def ready(self, sim: Any) -> None:
         self.sim = sim
@@ -121,7 +143,7 @@ class _RecordingHooks:
             # The vehicle's view: what it received is "in", what it sent is "out".
             record = m.mavlink_record("in" if direction == "rx" else "out", msg)
             topic = "/sim/mavlink/in" if direction == "rx" else "/sim/mavlink/out"
-            self.rec.write(topic, "gcs.MavlinkMessage", record, self._now_ns())
+            self._write(topic, "gcs.MavlinkMessage", record, self._now_ns())
         del link
 
     def truth(self, truth: Any) -> None:
@@ -139,12 +161,12 @@ class _RecordingHooks:
             "rotor_speed_radps": [float(x) for x in truth.rotor_speed_radps],
             "frame": "ned",
         }
-        self.rec.write("/sim/truth", "gcs.GroundTruth", msg, t_ns)
-        self.rec.write("/sim/truth/pose", "foxglove.PoseInFrame",
+        self._write("/sim/truth", "gcs.GroundTruth", msg, t_ns)
+        self._write("/sim/truth/pose", "foxglove.PoseInFrame",
                        m.pose_in_frame(t_ns, m.NED_FRAME, truth.pos_ned_m, truth.q_wxyz), t_ns)  # fmt: skip
         if self.sim is not None:
             est = self.sim.vehicle.estimate
-            self.rec.write("/sim/estimate", "gcs.StateEstimate", {
+            self._write("/sim/estimate", "gcs.StateEstimate", {
                 "timestamp": stamp(t_ns),
                 "pos_ned_m": [float(x) for x in est.pos_ned_m],
                 "vel_ned_mps": [float(x) for x in est.vel_ned_mps],
@@ -153,5 +175,5 @@ class _RecordingHooks:
                 "cov_diag": [float(x) for x in est.cov_diag],
             }, t_ns)  # fmt: skip
         if not hasattr(self, "_tf_done"):
-            self.rec.write("/tf", "foxglove.FrameTransform", m.ned_in_map(t_ns), t_ns)
+            self._write("/tf", "foxglove.FrameTransform", m.ned_in_map(t_ns), t_ns)
             self._tf_done = True

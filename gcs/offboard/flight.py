@@ -40,6 +40,7 @@ EXIT_TRACKING = 10
 EXIT_LINK_LOST = 11
 EXIT_LEFT_OFFBOARD = 12
 EXIT_PREFLIGHT = 13
+EXIT_LOG_FAILED = 14  # the flight log could not be written during the flight (disk full, ...)
 EXIT_INTERRUPTED = 130
 TELEMETRY_STALE_S = 0.5
 
@@ -485,10 +486,10 @@ class Flight:
         self._wait(lambda: not self.armed, self.o.land_timeout_s, "landing and disarm")
 
     def abort(self, reason: FlightAborted) -> None:
-        """After an abort: for tracking and Ctrl-C, hold then land; for the others, leave the vehicle be."""
+        """After an abort: tracking, Ctrl-C, a failed log: hold, then land; otherwise leave the vehicle be."""
         self._finish_stats()
         self.summary.result = f"aborted: {reason}"
-        if reason.exit_code in (EXIT_TRACKING, EXIT_INTERRUPTED):
+        if reason.exit_code in (EXIT_TRACKING, EXIT_INTERRUPTED, EXIT_LOG_FAILED):
             try:
                 self.hold()
                 if self.o.land:

@@ -63,3 +63,36 @@ def test_the_vehicle_binds_loopback_unless_told_otherwise(args: tuple[str, ...],
     finally:
         proc.terminate()
         proc.wait(timeout=15)
+
+
+def test_ports_in_use_are_a_message_not_a_traceback() -> None:
+    blocker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    blocker.bind(("127.0.0.1", 14580 + 34))  # the API link port of instance 34
+    try:
+        cmd = [sys.executable, "-m", "gcs.cli.main", "sim", "--instance", "34", "--duration", "1"]
+        res = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=60, check=False)
+    finally:
+        blocker.close()
+    assert res.returncode == 1
+    assert "cannot bind" in res.stderr
+    assert "--instance" in res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_a_failing_recording_stops_the_recording_not_the_vehicle(capsys: pytest.CaptureFixture[str]) -> None:
+    from gcs.cli.sim import _RecordingHooks
+    from gcs.recorder import RecorderError
+
+    class FullDisk:
+        writes = 0
+
+        def write(self, *args: object) -> None:
+            self.writes += 1
+            raise RecorderError("flight.mcap: No space left on device")
+
+    rec = FullDisk()
+    hooks = _RecordingHooks(rec, 0)
+    for _ in range(3):
+        hooks._write("/sim/truth", "gcs.GroundTruth", {}, 0)  # no exception reaches the simulation loop
+    assert rec.writes == 1  # tried once, then the recording is off
+    assert "recording stopped, the vehicle goes on" in capsys.readouterr().err
