@@ -250,8 +250,8 @@ class Flight:
         t0 = self.clock.monotonic()
         tv0 = self.vehicle_time_s()
         k = 0
+        self._drain(0.0)
         while True:
-            self._drain(0.0)
             t = self.vehicle_time_s() - tv0
             if until is not None and until(t):
                 return
@@ -287,12 +287,14 @@ class Flight:
                     recent = self.ticks[-50:]
                     rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 2 else 0.0
                     self.status(f"t={t:6.2f}s [{bar}] err {norm:5.3f} m  {rate:5.1f} Hz  mode {self.mode}")
+            # Telemetry after the send: the setpoint leaves at a steady instant after the wake-up, whatever
+            # arrived; the estimate is predicted to each send anyway.
+            self._drain(0.0)
             k += 1
-            behind = self.clock.monotonic() - (t0 + k * period)
-            if behind > 0:  # late by more than a tick: skip the missed slots, never send a burst to catch up
-                missed = int(behind // period) + 1
-                k += missed
-                self.summary.ticks_skipped += missed
+            now = self.clock.monotonic()
+            while t0 + (k + 1) * period <= now:  # slots wholly missed are skipped, never sent in a burst
+                k += 1
+                self.summary.ticks_skipped += 1
             self.clock.sleep_until(t0 + k * period)
 
     # -- the flight --------------------------------------------------------------------------------

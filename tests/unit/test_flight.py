@@ -119,3 +119,14 @@ def test_a_late_loop_skips_missed_slots_instead_of_bursting() -> None:
     assert gaps.min() >= 2.5 / rate - 1e-12  # no back-to-back catch-up sends
     assert flight.summary.ticks_skipped >= 0.6 * rate * 1.0  # about two of every three slots skipped
     assert len(times) <= math.ceil(1.0 / (2.5 / rate)) + 1
+    assert abs(len(times) + flight.summary.ticks_skipped - rate * 1.0) <= 2  # every slot sent or skipped
+
+
+def test_a_slightly_late_tick_is_sent_at_once_not_skipped() -> None:
+    # Each send costs 1.2 periods: every slot is late but none is wholly missed until the lag builds up.
+    rate = 100.0
+    flight, session, _ = _flight({}, rate_hz=rate, send_cost_s=1.2 / rate)
+    flight._stream(SetpointGenerator(flight.traj, VEHICLE), 0.5, require_offboard=False, track=False)
+    sends = len(session.sent)
+    assert abs(sends + flight.summary.ticks_skipped - rate * 0.5) <= 2
+    assert sends >= 0.5 * rate / 1.2 - 2  # as many as the send cost allows: late slots are not thrown away
