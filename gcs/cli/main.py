@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from gcs import __version__
-from gcs.cli import figures, fly, log, plan, sim
+from gcs.cli import figures, fly, log, plan, relay, sim
 from gcs.errors import GcsError, MissionError
 
 
@@ -28,6 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     figures.add_parser(sub)
     log.add_parser(sub)
     sim.add_parser(sub)
+    relay.add_parser(sub)
     return parser
 
 
