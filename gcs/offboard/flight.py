@@ -10,17 +10,19 @@ streaming and do not fight it), Ctrl-C (hold, then land).
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.clock import Clock, stamp
 from gcs.errors import GcsError
 from gcs.frames import vec_from_ned, vec_to_ned
 from gcs.link import MavlinkSession, ardupilot, px4
-from gcs.link.errors import LinkTimeout
+from gcs.link.errors import CommandRejected, LinkTimeout
 from gcs.offboard.estimator import TelemetryFilter
 from gcs.offboard.setpoints import (
     OuterLoopGains,
@@ -43,6 +45,9 @@ EXIT_PREFLIGHT = 13
 EXIT_LOG_FAILED = 14  # the flight log could not be written during the flight (disk full, ...)
 EXIT_INTERRUPTED = 130
 TELEMETRY_STALE_S = 0.5
+TIMESYNC_PERIOD_S = 0.2
+RTT_SAMPLES = 25  # the last 5 s of round trips
+MAX_LEAD_S = 0.5  # beyond this the link is too slow to fly on anyway; never predict further
 
 
 class FlightAborted(GcsError):
@@ -133,6 +138,9 @@ class Flight:
         self.status = status or (lambda line: None)
         self.filter = TelemetryFilter()
         self.vclock = VehicleClock()  # trajectory time and the estimate follow the vehicle's clock
+        self.rtts_s: deque[float] = deque(maxlen=RTT_SAMPLES)  # TIMESYNC round trips, newest last
+        self._next_timesync_s = -math.inf
+        self.last_vehicle_msg_s = -math.inf
         self.thrust_model = ThrustModel.from_vehicle(vehicle)  # until the autopilot's parameters say better
         self.summary = FlightSummary()
         self.errors: list[float] = []
@@ -153,8 +161,16 @@ class Flight:
         kind = msg.get_type()
         now = self.clock.monotonic()
         v = self.s.vehicle
-        if v is not None and msg.get_srcSystem() == v.sysid and hasattr(msg, "time_boot_ms"):
-            self.vclock.observe(msg.time_boot_ms / 1000.0, now)
+        if v is not None and msg.get_srcSystem() == v.sysid:
+            self.last_vehicle_msg_s = now
+            if hasattr(msg, "time_boot_ms"):
+                self.vclock.observe(msg.time_boot_ms / 1000.0, now)
+            if (
+                kind == "TIMESYNC" and msg.tc1 != 0
+            ):  # the vehicle's answer to one of ours: ts1 is our send time
+                rtt = now - msg.ts1 / 1e9
+                if 0.0 <= rtt < 5.0:
+                    self.rtts_s.append(rtt)
         if kind == "LOCAL_POSITION_NED":
             t_v = msg.time_boot_ms / 1000.0
             self.last_telemetry_s = now
@@ -195,20 +211,44 @@ class Flight:
     def armed(self) -> bool:
         return bool(self.s.vehicle is not None and self.s.vehicle.armed)
 
-    def estimate_now(self) -> tuple[np.ndarray, np.ndarray]:
-        """Position and velocity (NED) predicted to this instant in the vehicle's time."""
-        return self.filter.predict_to(self.vehicle_time_s())
+    def estimate_now(self, lead_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Position and velocity (NED) predicted to this instant (plus ``lead_s``) in the vehicle's time."""
+        return self.filter.predict_to(self.vehicle_time_s() + lead_s)
+
+    @property
+    def lead_s(self) -> float:
+        """How far ahead of our vehicle-clock estimate a setpoint sent now is applied.
+
+        The clock estimate lags the vehicle by the least downlink delay; the setpoint then takes the uplink
+        delay: together about the least TIMESYNC round trip of the last few seconds. Not the median: an
+        answer waits in our socket until the next tick drains it, which inflates a round trip without
+        delaying any setpoint (measured at 5x simulation speed: the median-based lead doubled the RMS
+        error). Jitter beyond the least delay is not predictable and is not compensated.
+        """
+        if not self.rtts_s:
+            return 0.0
+        return min(min(self.rtts_s), MAX_LEAD_S)
+
+    def _timesync(self) -> None:
+        now = self.clock.monotonic()
+        if now >= self._next_timesync_s:
+            self._next_timesync_s = now + TIMESYNC_PERIOD_S
+            self.s.send(mavlink.MAVLink_timesync_message(0, round(now * 1e9)))
 
     def vehicle_time_s(self) -> float:
         """The vehicle's time now (seconds since its boot), estimated from its messages."""
         return self.vclock.now(self.clock.monotonic())
 
     def _check_link(self) -> None:
+        """Link lost: nothing from the vehicle — heartbeat or telemetry — for ``heartbeat_timeout_s``.
+
+        Heartbeats come once a second; on a lossy link two lost in a row would race a 3 s timeout while
+        telemetry still arrives at 30 Hz, so any of the vehicle's messages proves the link alive."""
         v = self.s.vehicle
-        if v is None or self.clock.monotonic() - v.last_heartbeat_s > self.o.heartbeat_timeout_s:
-            raise FlightAborted(
-                f"heartbeat lost for more than {self.o.heartbeat_timeout_s:g} s", EXIT_LINK_LOST
-            )
+        last = max(self.last_vehicle_msg_s, v.last_heartbeat_s if v is not None else -math.inf)
+        if v is None or self.clock.monotonic() - last > self.o.heartbeat_timeout_s:
+            raise FlightAborted(f"heartbeat lost for more than {self.o.heartbeat_timeout_s:g} s (nothing "
+                                "from the vehicle)", EXIT_LINK_LOST)  # fmt: skip
 
     def _wait(self, cond: Callable[[], bool], timeout_s: float, what: str) -> None:
         deadline = self.clock.monotonic() + timeout_s
@@ -248,11 +288,14 @@ class Flight:
         """
         period = 1.0 / self.o.rate_hz
         t0 = self.clock.monotonic()
-        tv0 = self.vehicle_time_s()
+        tv0 = self.vehicle_time_s() + self.lead_s
+        t_last = 0.0
         k = 0
         self._drain(0.0)
         while True:
-            t = self.vehicle_time_s() - tv0
+            lead = self.lead_s
+            t = max(self.vehicle_time_s() + lead - tv0, t_last)  # the time at which this setpoint applies
+            t_last = t
             if until is not None and until(t):
                 return
             if t > duration_s:
@@ -266,7 +309,7 @@ class Flight:
             # Without fresh telemetry the estimate is an extrapolation: fly the feed-forward alone and judge
             # nothing until the link-loss rule decides (a frozen or vanished vehicle is not a tracking error).
             fresh = self.clock.monotonic() - self.last_telemetry_s < TELEMETRY_STALE_S
-            pos, vel = self.estimate_now()
+            pos, vel = self.estimate_now(lead)
             sp = gen.setpoint(min(t, duration_s), pos, vel) if fresh else gen.setpoint(min(t, duration_s))
             self._send(sp)
             self.ticks.append(self.clock.monotonic())
@@ -289,6 +332,7 @@ class Flight:
                     self.status(f"t={t:6.2f}s [{bar}] err {norm:5.3f} m  {rate:5.1f} Hz  mode {self.mode}")
             # Telemetry after the send: the setpoint leaves at a steady instant after the wake-up, whatever
             # arrived; the estimate is predicted to each send anyway.
+            self._timesync()
             self._drain(0.0)
             k += 1
             now = self.clock.monotonic()
@@ -328,6 +372,13 @@ class Flight:
         self.record("/events", "foxglove.Log", m.log(self.clock.now_ns(), level, text, "gcs.flight"))
 
     def run(self) -> FlightSummary:
+        """The whole flight; a command that is refused or never answered ends it as a FlightAborted."""
+        try:
+            return self._run()
+        except (LinkTimeout, CommandRejected) as exc:
+            raise FlightAborted(f"{exc}", EXIT_PREFLIGHT) from exc
+
+    def _run(self) -> FlightSummary:
         self.s.wait_heartbeat(timeout_s=10.0)
         v = self.s.vehicle
         assert v is not None
@@ -347,7 +398,7 @@ class Flight:
         if not self.ardupilot:  # GUIDED follows targets at once; PX4 wants them streaming before OFFBOARD
             self._stream(hold_start, self.o.prestream_s, require_offboard=False, track=False)
             self._switch_to_offboard(hold_start)
-        started = self.clock.monotonic()
+        started = self.vehicle_time_s()  # the flight's duration is the vehicle's, like its trajectory time
         if transfer is not None:
             self._stream(self._generator(transfer), transfer.duration,
                          require_offboard=True, track=False)  # fmt: skip
@@ -357,9 +408,9 @@ class Flight:
         self._stream(main, self.traj.duration, require_offboard=True, track=True)
         self._finish_stats()
         self._stream(main, self.o.hold_final_s, require_offboard=True, track=False)  # t clipped: final frame
-        self.summary.duration_s = self.clock.monotonic() - started
+        self.summary.duration_s = self.vehicle_time_s() - started
         self.summary.result = "completed"
-        self.land_or_hold()
+        self.land_or_hold(main)
         return self.summary
 
     def _check_autopilot(self) -> None:
@@ -434,21 +485,33 @@ class Flight:
 
     def _switch_to_offboard(self, gen: SetpointGenerator, timeout_s: float = 5.0) -> None:
         """DO_SET_MODE OFFBOARD while the setpoints keep streaming; confirmed by the heartbeat."""
-        from pymavlink.dialects.v20 import common as mavlink
-
-        self.s.latest.pop("COMMAND_ACK", None)
-        cmd = mavlink.MAV_CMD_DO_SET_MODE
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        self._command_streaming(gen, mavlink.MAV_CMD_DO_SET_MODE, (base, *px4.OFFBOARD), "OFFBOARD",
+                                lambda: self.mode == "OFFBOARD", timeout_s)  # fmt: skip
+
+    def _command_streaming(
+        self,
+        gen: SetpointGenerator,
+        cmd: int,
+        params: tuple[float, ...],
+        what: str,
+        reached: Callable[[], bool],
+        timeout_s: float,
+    ) -> None:
+        """COMMAND_LONG ``cmd`` while the setpoints keep streaming, re-sent every 0.5 s until answered, until
+        the heartbeat shows ``reached()``. PX4 leaves OFFBOARD the moment setpoints stop (``COM_OF_LOSS_T``),
+        so a command that blocks for its ACK on a lossy link would trip that failsafe by itself."""
+        self.s.latest.pop("COMMAND_ACK", None)
         sent_at = [-1.0]
 
         def done(t: float) -> bool:
             result = self.s.ack_for(cmd)
             if result is not None and result != mavlink.MAV_RESULT_ACCEPTED:
-                raise FlightAborted(f"OFFBOARD refused by the vehicle (MAV_RESULT {result})", EXIT_PREFLIGHT)
-            if self.mode == "OFFBOARD":
+                raise FlightAborted(f"{what} refused by the vehicle (MAV_RESULT {result})", EXIT_PREFLIGHT)
+            if reached():
                 return True
             if result is None and (sent_at[0] < 0 or t - sent_at[0] > 0.5):  # (re)send until answered
-                self.s.send_command(cmd, base, px4.OFFBOARD[0], px4.OFFBOARD[1])
+                self.s.send_command(cmd, *params)
                 sent_at[0] = t
             return False
 
@@ -477,14 +540,25 @@ class Flight:
         else:
             self.s.set_mode_px4(*px4.HOLD)
 
-    def land_or_hold(self) -> None:
+    def land_or_hold(self, gen: SetpointGenerator | None = None) -> None:
+        """Land and wait for the disarm (or hold, ``--no-land``); with ``gen`` (a PX4 vehicle in OFFBOARD),
+        the command is given while its final setpoint keeps streaming."""
+        final = _Final(gen) if gen is not None and not self.ardupilot else None
         if not self.o.land:
-            self.hold()
+            if final is None:
+                self.hold()
+            else:
+                base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                self._command_streaming(final, mavlink.MAV_CMD_DO_SET_MODE, (base, *px4.HOLD), "HOLD",
+                                        lambda: self.mode == "HOLD", 5.0)  # fmt: skip
             return
         if self.ardupilot:
             self.s.set_mode_ardupilot(ardupilot.LAND)  # disarms on touchdown
-        else:
+        elif final is None:
             self.s.command(21, 0, 0, 0, math.nan, math.nan, math.nan, math.nan, name="land")
+        else:
+            self._command_streaming(final, mavlink.MAV_CMD_NAV_LAND, (0, 0, 0, math.nan, math.nan, math.nan,
+                                    math.nan), "LAND", lambda: self.mode == "AUTO.LAND", 5.0)  # fmt: skip
         self._wait(lambda: not self.armed, self.o.land_timeout_s, "landing and disarm")
 
     def abort(self, reason: FlightAborted) -> None:
@@ -498,6 +572,20 @@ class Flight:
                     self.land_or_hold()
             except GcsError:
                 pass
+
+
+class _Final(SetpointGenerator):
+    """The setpoint at the end of ``gen``'s trajectory, whatever the time asked (landing, hold)."""
+
+    def __init__(self, gen: SetpointGenerator) -> None:
+        super().__init__(
+            gen.traj, gen.vehicle, gen.gains, attitude=gen.attitude, thrust_model=gen.thrust_model
+        )
+
+    def setpoint(
+        self, t: float, est_pos_ned_m: np.ndarray | None = None, est_vel_ned_mps: np.ndarray | None = None
+    ) -> Setpoint:
+        return super().setpoint(self.traj.end_time, est_pos_ned_m, est_vel_ned_mps)
 
 
 class _Frozen(SetpointGenerator):

@@ -32,12 +32,16 @@ class ScriptedSession:
         self.sent: list[tuple[float, Any]] = []
         self.commands: list[tuple[int, tuple[float, ...]]] = []
         self.ack: int | None = None
+        self.timesyncs = 0
 
     def poll(self, timeout_s: float = 0.0) -> list[Any]:
         self.vehicle.last_heartbeat_s = self.clock.monotonic()
         return []
 
     def send(self, msg: Any) -> None:
+        if msg.get_type() == "TIMESYNC":
+            self.timesyncs += 1
+            return
         self.sent.append((self.clock.monotonic(), msg))
         self.clock.advance(self.send_cost_s)
 
@@ -130,3 +134,46 @@ def test_a_slightly_late_tick_is_sent_at_once_not_skipped() -> None:
     sends = len(session.sent)
     assert abs(sends + flight.summary.ticks_skipped - rate * 0.5) <= 2
     assert sends >= 0.5 * rate / 1.2 - 2  # as many as the send cost allows: late slots are not thrown away
+
+
+def test_the_lead_is_the_least_recent_round_trip() -> None:
+    flight, _, _ = _flight({})
+    assert flight.lead_s == 0.0  # no TIMESYNC answer yet: no lead
+    flight.rtts_s.extend([0.10, 0.06, 0.14, 0.10])
+    assert flight.lead_s == pytest.approx(0.06)
+    flight.rtts_s.extend([0.2] * flight.rtts_s.maxlen)  # type: ignore[operator]  # the link got slower
+    assert flight.lead_s == pytest.approx(0.2)
+
+
+def test_a_timesync_answer_measures_the_round_trip() -> None:
+    flight, session, _ = _flight({})
+    session.clock.advance(2.0)
+    sent_ns = round((session.clock.monotonic() - 0.05) * 1e9)  # our TIMESYNC left 50 ms ago
+    answer = mavlink.MAVLink_timesync_message(123_000_000, sent_ns)
+    answer._header = mavlink.MAVLink_header(111, srcSystem=1, srcComponent=1)
+    flight._on_message(answer)
+    assert list(flight.rtts_s) == [pytest.approx(0.05, abs=1e-9)]
+
+
+def test_the_link_is_alive_while_any_vehicle_message_arrives() -> None:
+    flight, session, _ = _flight({})
+    session.clock.advance(10.0)
+    session.vehicle.last_heartbeat_s = 5.0  # heartbeats lost for 5 s ...
+    flight.last_vehicle_msg_s = 9.9  # ... while telemetry still arrives
+    flight._check_link()
+    flight.last_vehicle_msg_s = 6.0
+    with pytest.raises(FlightAborted, match="heartbeat lost") as err:
+        flight._check_link()
+    assert err.value.exit_code == 11
+
+
+def test_an_unanswered_command_ends_the_flight_as_an_abort_with_its_code() -> None:
+    flight, session, _ = _flight({})
+
+    def no_heartbeat(timeout_s: float = 10.0) -> None:
+        raise LinkTimeout("arm: no COMMAND_ACK after 4 tries of 1 s")
+
+    session.wait_heartbeat = no_heartbeat  # type: ignore[attr-defined]
+    with pytest.raises(FlightAborted, match="no COMMAND_ACK") as err:
+        flight.run()
+    assert err.value.exit_code == EXIT_PREFLIGHT
