@@ -57,9 +57,7 @@ def test_a_faulty_link_completes_within_the_bound_or_aborts_safely(
 def test_a_delayed_link_completes_within_the_bound_or_aborts_safely(tmp_path: Path) -> None:
     f = _fly(tmp_path, "position", "delay 50+20 ms")
     assert f.vehicle_safe, _explain(f)
-    ok, outcome = f.verdict
-    if not ok and outcome == "completed OUT OF BOUND":
-        # Finding (issue 7), only this outcome is excused: 50+20 ms each way is not compensated; measured
-        # exit 0 with RMS 13 cm, max 18 cm (bound 5 / 15 cm), no abort (--max-error defaults to 1 m).
-        pytest.xfail(f"known: the link delay is not compensated: {_explain(f)}")
+    ok, _ = f.verdict
+    # Was a finding: uncompensated, 50+-20 ms each way flew a round trip late (RMS 13 cm, max 18 cm). The
+    # flight now leads its setpoints by the least TIMESYNC round trip.
     assert ok, _explain(f)
