@@ -19,8 +19,11 @@ from gcs.clock import Clock, ScaledClock, WallClock
 from gcs.errors import GcsError, InfeasibleTrajectory
 from gcs.feasibility import mission_vehicle, plan_feasible
 from gcs.mission import load_mission
+from gcs.planning.fence import check_fence
 
 API_PORT = 14540
+LOG_BYTES_PER_S = 120_000  # both logs of a 100 Hz flight together (about 110 kB/s measured), per second
+LOG_EXTRA_S = 60.0  # beyond the trajectory: takeoff, transfer, final hold, landing
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -48,6 +51,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--require-signing", action="store_true",
                    help="bundled vehicle: make it reject unsigned traffic (needs --signing-key)")  # fmt: skip
+    p.add_argument("--realtime", choices=("auto", "off"), default="auto",
+                   help="auto (default): SCHED_FIFO for the setpoint loop in real-time flights")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(run=run)
 
@@ -57,9 +62,58 @@ def _default_log(mission_name: str) -> Path:
     return Path("flights") / f"{stamp}-{mission_name}.mcap"
 
 
+def _preflight_logs(log_path: Path, *, default: bool, vehicle_log: Path | None, need_bytes: int) -> None:
+    """Refuse an unusable log path before anything starts or connects (RecorderError, exit 1): nothing
+    is left behind. The default folder (``flights/``) is created; an explicit one must exist."""
+    from gcs.recorder.writer import RecorderError, check_log_path
+
+    if default and not log_path.parent.exists():
+        try:
+            log_path.parent.mkdir(parents=True)
+        except OSError as exc:
+            why = exc.strerror or exc
+            raise RecorderError(f"{log_path}: cannot create {log_path.parent}: {why}") from None
+    check_log_path(log_path, need_bytes=need_bytes)
+    if vehicle_log is not None:
+        check_log_path(vehicle_log)
+
+
+class _FlightLog:
+    """The recorder behind the flight's callbacks. The first failed write (disk full, ...) aborts the
+    flight once — hold, then land, exit ``EXIT_LOG_FAILED`` — and later writes are dropped, so the landing
+    is not disturbed by the log; :meth:`note` (events after the flight) never aborts."""
+
+    def __init__(self, rec: Any) -> None:
+        self.rec = rec
+        self.failed: Exception | None = None
+
+    def write(self, topic: str, schema: str, msg: dict[str, Any]) -> None:
+        from gcs.offboard.flight import EXIT_LOG_FAILED, FlightAborted
+
+        if self._write(topic, schema, msg):
+            return
+        raise FlightAborted(f"{self.failed}; holding, then landing", EXIT_LOG_FAILED)
+
+    def note(self, topic: str, schema: str, msg: dict[str, Any]) -> None:
+        self._write(topic, schema, msg)
+
+    def _write(self, topic: str, schema: str, msg: dict[str, Any]) -> bool:
+        from gcs.recorder import RecorderError
+
+        if self.failed is not None:
+            return True
+        try:
+            self.rec.write(topic, schema, msg)
+        except RecorderError as exc:
+            self.failed = exc
+            return False
+        return True
+
+
 def run(args: argparse.Namespace) -> int:
     from gcs.link import MavlinkSession, open_transport, parse_connection
-    from gcs.offboard.flight import EXIT_INTERRUPTED, Flight, FlightAborted, FlightOptions
+    from gcs.offboard.flight import EXIT_INTERRUPTED, EXIT_LOG_FAILED, Flight, FlightAborted, FlightOptions
+    from gcs.offboard.realtime import request_realtime
     from gcs.recorder import Recorder
     from gcs.recorder import messages as m
     from gcs.recorder.plan_log import record_plan
@@ -76,34 +130,33 @@ def run(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     vehicle = mission_vehicle(mission)
     traj, report = plan_feasible(mission, vehicle)
+    check_fence(traj, mission.fence)  # a trajectory leaving the mission's fence is not flown (exit 3)
     if not report.feasible:
         raise InfeasibleTrajectory("; ".join(c.describe() for c in report.violations()))
     corridor = mission.planner.corridor
     max_error = args.max_error or (corridor.width_m if corridor and corridor.width_m else 1.0)
     log_path = args.log or _default_log(mission.name)
-    if not log_path.parent.exists():
-        if args.log is not None:
-            raise GcsError(f"{log_path}: folder {log_path.parent} does not exist")
-        log_path.parent.mkdir(parents=True)
     bundled = args.connect is None
+    vehicle_log = log_path.with_name(log_path.stem + "-vehicle.mcap") if bundled else None
+    need = int(2 * LOG_BYTES_PER_S * (traj.duration + LOG_EXTRA_S) * max(1.0, args.rate / 100.0))  # 2× margin
+    _preflight_logs(log_path, default=args.log is None, vehicle_log=vehicle_log, need_bytes=need)
     clock: Clock = ScaledClock(args.sim_speed) if bundled else WallClock()
     sim_proc: subprocess.Popen[bytes] | None = None
     connect = args.connect or f"udpin:127.0.0.1:{API_PORT + args.instance}"
     rec = Recorder(log_path, clock=clock, metadata={"mission": mission.name, "source": mission.source})
+    log = _FlightLog(rec)
     transport = None
+    session: Any = None
     summary: Any = None
     code = 0
     try:
         record_plan(rec, traj, mission)
 
         def tap(direction: str, msg: Any) -> None:
-            rec.write(f"/mavlink/{direction}", "gcs.MavlinkMessage", m.mavlink_record(direction, msg))
+            log.write(f"/mavlink/{direction}", "gcs.MavlinkMessage", m.mavlink_record(direction, msg))
 
-        def record(topic: str, schema: str, msg: dict[str, Any]) -> None:
-            rec.write(topic, schema, msg)
-
-        if bundled:
-            vehicle_log = log_path.with_name(log_path.stem + "-vehicle.mcap")
+        record = log.write
+        if vehicle_log is not None:
             sim_args = ["--signing-key", str(args.signing_key)] if key is not None else []
             sim_args += ["--require-signing"] if args.require_signing else []
             sim_proc = subprocess.Popen(
@@ -112,7 +165,9 @@ def run(args: argparse.Namespace) -> int:
                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             )  # fmt: skip
         transport = open_transport(parse_connection(connect))
-        session = MavlinkSession(transport, clock=clock, target_sysid=args.sysid, tap=tap)
+        # The bundled vehicle of --instance i is system 1 + i: fly that one, whoever else is on the port.
+        sysid = args.sysid if args.sysid is not None else (1 + args.instance if bundled else None)
+        session = MavlinkSession(transport, clock=clock, target_sysid=sysid, tap=tap)
         if key is not None:
             session.setup_signing(key)
         options = FlightOptions(
@@ -126,17 +181,21 @@ def run(args: argparse.Namespace) -> int:
                 sys.stderr.flush()
 
         flight = Flight(session, traj, vehicle, options, clock, record=record, status=status)
+        # Faster than real time the loop runs flat out (it may never sleep): no real-time class for it then.
+        if args.realtime == "auto" and (not bundled or args.sim_speed == 1.0):
+            flight.summary.realtime = request_realtime()
+            flight.event("info", flight.summary.realtime)
         try:
             summary = flight.run()
-            rec.write("/events", "foxglove.Log", m.log(clock.now_ns(), "info", "flight completed", "gcs.fly"))
+            log.note("/events", "foxglove.Log", m.log(clock.now_ns(), "info", "flight completed", "gcs.fly"))
         except KeyboardInterrupt:
             reason = FlightAborted("interrupted (Ctrl-C): holding, then landing", EXIT_INTERRUPTED)
             flight.abort(reason)
             summary, code = flight.summary, reason.exit_code
         except FlightAborted as reason:
             sys.stderr.write(("\n" if tty else "") + f"gcs fly: {reason}\n")  # past the live line
-            flight.abort(reason)
-            rec.write("/events", "foxglove.Log", m.log(clock.now_ns(), "error", str(reason), "gcs.fly"))
+            flight.abort(reason)  # EXIT_LOG_FAILED: the vehicle is fine; abort holds, then lands
+            log.note("/events", "foxglove.Log", m.log(clock.now_ns(), "error", str(reason), "gcs.fly"))
             summary, code = flight.summary, reason.exit_code
         if tty:
             sys.stderr.write("\n")
@@ -150,9 +209,19 @@ def run(args: argparse.Namespace) -> int:
             except subprocess.TimeoutExpired:
                 sim_proc.kill()
                 sim_proc.wait(timeout=5)
-        rec.close()
+        try:
+            rec.close()
+        except GcsError as exc:  # reported below with the summary (the file is repairable up to the failure)
+            log.failed = log.failed or exc
+    if log.failed is not None:
+        sys.stderr.write(f"gcs fly: {log.failed} (what was written: gcs log repair {log_path})\n")
+        code = code or EXIT_LOG_FAILED
     summary.log = str(log_path)
     info = summary.as_dict()
+    if log.failed is not None:
+        info["log_error"] = str(log.failed)
+    if session is not None:
+        info["link"] = session.counters()  # what gcs received and dropped (other systems, bad data, ...)
     if args.json:
         sys.stdout.write(json.dumps(info) + "\n")
     else:

@@ -19,6 +19,7 @@ from gcs.flatness import trajectory_state
 from gcs.mission import METHODS, Mission, load_mission
 from gcs.planning import COST_ORDER, Trajectory, plan_mission, trajectory_cost
 from gcs.planning.analysis import CSV_COLUMNS, Peaks, peaks, sample_table, sample_times
+from gcs.planning.fence import FenceCheck, check_fence
 from gcs.planning.minderiv import ORDER_NAMES
 from gcs.vehicle import Vehicle
 
@@ -81,7 +82,19 @@ def summary(
         },
         "bounds": {},
         "violations": [],
+        "fence": None,
     }
+    if mission.fence is not None:
+        # plan_mission refuses a trajectory leaving the fence; this is how close the accepted one comes.
+        fc = check_fence(traj, mission.fence)
+        assert isinstance(fc, FenceCheck)
+        info["fence"] = {
+            "shape": mission.fence.shape,
+            "description": mission.fence.describe(),
+            "clearance_m": -fc.excess_m,
+            "closest_t_s": fc.t_s,
+            "closest_face": fc.face,
+        }
     if report is not None:
         info["peaks"].update(report.peaks())
         info["peak_times_s"] = report.peak_times()
@@ -116,6 +129,10 @@ def print_summary(info: dict[str, Any], out: TextIO) -> None:
         )
     if info["guide_weight"]:
         lines.append(f"guide     β = {info['guide_weight']:g}")
+    if info["fence"]:
+        f = info["fence"]
+        lines.append(f"fence     inside the {f['description']}; closest {f['clearance_m']:.3f} m to its "
+                     f"{f['closest_face']} (t={f['closest_t_s']:.3f} s)")  # fmt: skip
     pk, bounds = info["peaks"], info["bounds"]
     if bounds:
         lines.append("limits    peak (at t) vs bound")
@@ -186,6 +203,7 @@ def run(args: argparse.Namespace) -> int:
         traj, report = plan_mission(mission, method=args.method), None
     else:
         traj, report = plan_feasible(mission, vehicle, scale=not args.no_scale, method=args.method)
+        check_fence(traj, mission.fence)  # the trajectory as finally timed (exit 3 when it leaves)
     solve_ms = (time.perf_counter() - started) * 1e3
     info = summary(mission, traj, solve_ms, peaks(traj), report)
     if report is not None and not report.feasible:

@@ -4,6 +4,7 @@ from gcs.mission.loader import load_mission, parse_mission
 from gcs.mission.model import (
     METHODS,
     Corridor,
+    Fence,
     Guide,
     Home,
     Limits,
@@ -16,6 +17,7 @@ from gcs.mission.model import (
 __all__ = [
     "METHODS",
     "Corridor",
+    "Fence",
     "Guide",
     "Home",
     "Limits",

@@ -20,7 +20,9 @@ from gcs.errors import Location, MissionError, MissionIssue
 from gcs.mission.model import (
     DEFAULT_CORRIDOR_SAMPLES,
     METHODS,
+    BoxBounds,
     Corridor,
+    Fence,
     Frame,
     Guide,
     Home,
@@ -42,10 +44,18 @@ MAX_COORD_M = 1.0e6
 MAX_TIME_S = 1.0e6
 MAX_SPEED_MPS = 100.0
 MAX_ACCEL_MPS2 = 100.0
+MIN_SPEED_MPS = 1.0e-3  # below these (down to 5e-324, which YAML reads) time allocation overflows
+MIN_ACCEL_MPS2 = 1.0e-3
 MAX_YAW_DEG = 1.0e5
 MAX_WAYPOINTS = 100_000
+MAX_DEPTH = 32  # YAML nesting levels (a mission uses 6)
+MAX_ISSUES = 100  # problems listed before the reader stops
+MAX_NAME_CHARS = 100
+MIN_TIME_STEP_S = 1.0e-3  # given waypoint times must be at least this far apart
+MIN_GAP_M = 1.0e-6  # untimed consecutive waypoints closer than this, and
+MIN_TURN_RAD = 1.0e-6  # ... turning less than this, are the same frame
 
-_TOP_KEYS = ("name", "frame", "home", "vehicle", "planner", "waypoints")
+_TOP_KEYS = ("name", "frame", "home", "vehicle", "planner", "fence", "waypoints")
 _HOME_KEYS = ("lat", "lon", "alt")
 _PLANNER_KEYS = (
     "method",
@@ -61,6 +71,8 @@ _PLANNER_KEYS = (
 _CORRIDOR_KEYS = ("width", "box", "samples")
 _BOX_KEYS = ("x", "y", "z")
 _GUIDE_KEYS = ("weight", "samples")
+_FENCE_KEYS = ("box", "cylinder", "margin")
+_CYLINDER_KEYS = ("radius", "z")
 MAX_SAMPLES = 200
 MAX_GUIDE_WEIGHT = 1.0e9
 _LIMIT_KEYS = (
@@ -84,28 +96,100 @@ def load_mission(path: str | Path) -> Mission:
     return parse_mission(read_source(path), source=str(path))
 
 
+class _DepthLimitedLoader(yaml.SafeLoader):
+    """PyYAML's safe composer with a nesting limit: its recursion would otherwise end in RecursionError."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: yaml.Node | None, index: int) -> yaml.Node | None:
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                mark = self.peek_event().start_mark
+                raise yaml.composer.ComposerError(
+                    None, None, f"nesting deeper than {MAX_DEPTH} levels (a mission needs 6)", mark
+                )
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
 def compose_located(text: str, source: str) -> yaml.Node | None:
     """YAML node tree of ``text`` (nodes keep line and column); a syntax error is a located MissionError."""
+    loader: _DepthLimitedLoader | None = None
     try:
-        return yaml.compose(text, Loader=yaml.SafeLoader)
+        loader = _DepthLimitedLoader(text)  # checks every character first
+        return loader.get_single_node()
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
-        line = mark.line + 1 if mark else 0
-        col = mark.column + 1 if mark else 0
+        line = mark.line + 1 if mark else 1
+        col = mark.column + 1 if mark else 1
         what = exc.problem or exc.context or "invalid YAML"
         raise MissionError([_issue_at(source, line, col, "", f"YAML syntax error: {what}")]) from None
+    except yaml.reader.ReaderError as exc:
+        # A character YAML does not allow (control characters, NUL): located by its offset in the text.
+        line, col = _line_col(text, exc.position)
+        code = exc.character if isinstance(exc.character, int) else ord(str(exc.character)[:1] or "\0")
+        what = f"character U+{code:04X} is not allowed in YAML (control characters and NUL are not text)"
+        raise MissionError([_issue_at(source, line, col, "", what)]) from None
     except yaml.YAMLError as exc:
-        raise MissionError([_issue_at(source, 0, 0, "", f"YAML error: {exc}")]) from None
+        raise MissionError([_issue_at(source, 1, 1, "", f"YAML error: {_short(str(exc))}")]) from None
+    finally:
+        if loader is not None:
+            loader.dispose()
 
 
 def read_source(path: str | Path) -> str:
-    """The text of a YAML input file; a missing or unreadable file is a located :class:`MissionError`."""
+    """The text of a YAML input file; a missing, unreadable or undecodable file is a located MissionError.
+
+    UTF-8 (with or without a byte-order mark), or UTF-16 / UTF-32 with one, as YAML allows.
+    """
     try:
-        return Path(path).read_text(encoding="utf-8")
+        data = Path(path).read_bytes()
     except FileNotFoundError:
         raise MissionError([_issue_at(str(path), 0, 0, "", "file not found")]) from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, ValueError) as exc:
         raise MissionError([_issue_at(str(path), 0, 0, "", f"cannot read file: {exc}")]) from None
+    return decode_source(data, str(path))
+
+
+_BOMS = (  # longest first: the UTF-32 LE mark starts with the UTF-16 LE one
+    (b"\xff\xfe\x00\x00", "utf-32-le"),
+    (b"\x00\x00\xfe\xff", "utf-32-be"),
+    (b"\xef\xbb\xbf", "utf-8"),
+    (b"\xff\xfe", "utf-16-le"),
+    (b"\xfe\xff", "utf-16-be"),
+)
+
+
+def decode_source(data: bytes, source: str) -> str:
+    """``data`` as text (see :func:`read_source`); a byte that does not decode is located (line, column)."""
+    encoding, start = "utf-8", 0
+    for bom, name in _BOMS:
+        if data.startswith(bom):
+            encoding, start = name, len(bom)
+            break
+    body = data[start:]
+    try:
+        return body.decode(encoding)
+    except UnicodeDecodeError as exc:
+        # Locate the bad byte in the text decoded so far (the part before it is valid).
+        before = body[: exc.start].decode(encoding, errors="replace")
+        line, col = _line_col(before, len(before))
+        bad = body[exc.start : exc.start + 4].hex(" ")
+        what = f"not {encoding.upper()} text: cannot decode byte(s) {bad} ({exc.reason})"
+        if encoding == "utf-8":
+            what += "; save the file as UTF-8"
+        raise MissionError([_issue_at(source, line, col, "", what)]) from None
+
+
+def _line_col(text: str, offset: int) -> tuple[int, int]:
+    """1-based line and column of character ``offset`` of ``text``."""
+    offset = max(0, min(offset, len(text)))
+    line = text.count("\n", 0, offset) + 1
+    return line, offset - (text.rfind("\n", 0, offset) + 1) + 1
 
 
 def parse_mission(text: str, *, source: str = "<string>") -> Mission:
@@ -137,9 +221,14 @@ class _Reader:
     def fail(self, node: yaml.Node | None, field: str, message: str) -> None:
         if node is None:
             self.issues.append(_issue_at(self.source, 1, 1, field, message))
-            return
-        mark = node.start_mark
-        self.issues.append(_issue_at(self.source, mark.line + 1, mark.column + 1, field, message))
+        else:
+            mark = node.start_mark
+            self.issues.append(_issue_at(self.source, mark.line + 1, mark.column + 1, field, message))
+        if len(self.issues) >= MAX_ISSUES:
+            # A file this wrong is not a mission; stop before a crafted one (aliases) costs minutes.
+            last = self.issues[-1].location
+            stop = _issue_at(self.source, last.line, last.column, "", f"stopped after {MAX_ISSUES} problems")
+            raise MissionError([*self.issues, stop])
 
     # -- generic shapes --------------------------------------------------------------------------
     def mapping(
@@ -162,12 +251,12 @@ class _Reader:
                 self.fail(key_node, _join(path, key), "duplicate key")
                 continue
             if key not in allowed:
-                hint = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
+                hint = difflib.get_close_matches(key[:100], allowed, n=1, cutoff=0.6)
                 suggestion = f"; did you mean '{hint[0]}'?" if hint else ""
                 self.fail(
                     key_node,
-                    _join(path, key),
-                    f"unknown key '{key}'{suggestion} (allowed: {', '.join(allowed)})",
+                    _join(path, _short(key)),
+                    f"unknown key '{_short(key)}'{suggestion} (allowed: {', '.join(allowed)})",
                 )
                 continue
             out[key] = value_node
@@ -184,22 +273,48 @@ class _Reader:
         lo: float | None = None,
         hi: float | None = None,
         lo_open: bool = False,
+        least: float | None = None,
         what: str = "a number",
     ) -> float | None:
-        if _is_plain_yaml12_number(node):
-            # PyYAML follows YAML 1.1, where `1e9` (no dot) is a string; YAML 1.2 and users say number.
-            value = float(node.value)
+        """A finite number in [lo, hi] (``lo_open``: above lo); ``least``: a practical floor of positives."""
+        plain = _yaml12_number(node)
+        if plain is not None:
+            # PyYAML follows YAML 1.1, where `1e9` (no dot) and `0o17` are strings; YAML 1.2 says numbers.
+            value = plain
         elif not isinstance(node, yaml.ScalarNode) or node.tag not in (_INT_TAG, _FLOAT_TAG):
             self.fail(node, path, f"expected {what}, got {_kind(node)}")
             return None
+        elif ":" in str(node.value):
+            # YAML 1.1 base 60 (`1:30` is 90): YAML 1.2 dropped it, and a time written so is a mistake.
+            self.fail(
+                node, path, f"expected {what}, got '{_short(node.value)}' (base-60 numbers are not read)"
+            )
+            return None
+        elif _YAML11_OCTAL.match(str(node.value)):
+            # YAML 1.1 reads `010` as octal 8; YAML 1.2 (and anyone writing x: 010) means ten.
+            value = float(str(node.value).replace("_", ""))
         else:
-            value = float(_construct(node))
+            try:
+                value = float(_construct(node))
+            except OverflowError:  # an integer beyond the largest float
+                value = math.inf
+            except ValueError:  # `!!float abc`, or an integer of more digits than Python converts
+                digits = str(node.value).lstrip("+-").replace("_", "")
+                if not digits.isdigit():
+                    self.fail(node, path, f"expected {what}, got '{_short(node.value)}' tagged {node.tag}")
+                    return None
+                value = math.inf
         if not math.isfinite(value):
-            self.fail(node, path, f"expected a finite number, got {node.value}")
+            self.fail(node, path, f"expected a finite number, got {_short(node.value)}")
             return None
         if lo is not None and (value < lo or (lo_open and value == lo)):
             bound = f"> {lo:g}" if lo_open else f">= {lo:g}"
             self.fail(node, path, f"expected a value {bound}, got {value:g}")
+            return None
+        if least is not None and value < least:
+            self.fail(
+                node, path, f"expected a value >= {least:g} (tinier ones overflow the plan), got {value:g}"
+            )
             return None
         if hi is not None and value > hi:
             self.fail(node, path, f"expected a value <= {hi:g}, got {value:g}")
@@ -207,10 +322,13 @@ class _Reader:
         return value
 
     def boolean(self, node: yaml.Node, path: str) -> bool | None:
-        if not isinstance(node, yaml.ScalarNode) or node.tag != _BOOL_TAG:
-            self.fail(node, path, f"expected true or false, got {_kind(node)}")
-            return None
-        return bool(_construct(node))
+        if isinstance(node, yaml.ScalarNode) and node.tag == _BOOL_TAG:
+            try:
+                return bool(_construct(node))
+            except (KeyError, ValueError):  # `!!bool maybe`
+                pass
+        self.fail(node, path, f"expected true or false, got {_kind(node)}")
+        return None
 
     def string(self, node: yaml.Node, path: str) -> str | None:
         if not isinstance(node, yaml.ScalarNode) or node.tag != _STR_TAG:
@@ -223,9 +341,9 @@ class _Reader:
         if value is None:
             return None
         if value not in choices:
-            hint = difflib.get_close_matches(value, choices, n=1, cutoff=0.6)
+            hint = difflib.get_close_matches(value[:100], choices, n=1, cutoff=0.6)
             suggestion = f"; did you mean '{hint[0]}'?" if hint else ""
-            self.fail(node, path, f"expected one of {', '.join(choices)}, got '{value}'{suggestion}")
+            self.fail(node, path, f"expected one of {', '.join(choices)}, got '{_short(value)}'{suggestion}")
             return None
         return value
 
@@ -250,17 +368,18 @@ class _Reader:
         top = self.mapping(root, "", _TOP_KEYS, required=("waypoints",))
         if top is None:
             return None
-        name = self.optional(top, "name", "", self.string, None)
+        name = self.optional(top, "name", "", self.name, None)
         vehicle_path = self.vehicle(top["vehicle"]) if "vehicle" in top else ""
         if vehicle_path is None:
             return None
         frame = self.optional(top, "frame", "", lambda n, p: self.choice(n, p, ("enu", "ned")), "enu")
         home = self.home(top["home"]) if "home" in top else None
         planner = self.planner(top["planner"]) if "planner" in top else PlannerConfig()
+        fence = self.fence(top["fence"]) if "fence" in top else None
         waypoints = self.waypoints(top["waypoints"]) if "waypoints" in top else None
         if self.issues or waypoints is None or planner is None or frame is None:
             return None
-        if "home" in top and home is None:
+        if ("home" in top and home is None) or ("fence" in top and fence is None):
             return None
         if name is None:
             name = Path(self.source).stem if self.source and not self.source.startswith("<") else "mission"
@@ -273,10 +392,28 @@ class _Reader:
             planner=planner,
             source=self.source,
             vehicle_path=vehicle_path or None,
+            fence=fence,
         )
         if not self.boxes_hold_their_waypoints(mission, top["waypoints"]):
             return None
+        if not self.waypoints_in_fence(mission, top["waypoints"]):
+            return None
         return mission
+
+    def name(self, node: yaml.Node, path: str) -> str | None:
+        """The mission's name: it names the flight log file, so no path separators or control characters."""
+        value = self.string(node, path)
+        if value is None:
+            return None
+        bad = [c for c in value if c in "/\\" or not c.isprintable()]
+        if not value.strip() or value.strip(".") == "" or len(value) > MAX_NAME_CHARS or bad:
+            why = f"got {_kind(node)}"
+            if bad:
+                why += f" (contains {bad[0]!r})"
+            self.fail(node, path, f"expected a name of 1 to {MAX_NAME_CHARS} printable characters without "
+                                  f"'/' or '\\' (it names the flight log), {why}")  # fmt: skip
+            return None
+        return value
 
     def vehicle(self, node: yaml.Node) -> str | None:
         """``vehicle: default`` or a vehicle file relative to the mission's folder → resolved path or ''."""
@@ -286,9 +423,17 @@ class _Reader:
         if value == "default":
             return ""
         base = Path(self.source).parent if not self.source.startswith("<") else Path.cwd()
-        path = (base / value).resolve()
-        if not path.is_file():
-            self.fail(node, "vehicle", f"expected 'default' or a vehicle file; {path} does not exist")
+        try:
+            path = (base / value).resolve()
+            exists = path.is_file()
+        except (OSError, ValueError) as exc:  # NUL in the name, a name too long for the file system
+            why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            self.fail(node, "vehicle", f"expected 'default' or a vehicle file, got {_kind(node)}: {why}")
+            return None
+        if not exists:
+            self.fail(
+                node, "vehicle", f"expected 'default' or a vehicle file; {_short(path, 200)} does not exist"
+            )
             return None
         return str(path)
 
@@ -319,7 +464,7 @@ class _Reader:
                 fields,
                 "speed",
                 "planner",
-                lambda n, p: self.number(n, p, lo=0, lo_open=True, hi=MAX_SPEED_MPS),
+                lambda n, p: self.number(n, p, lo=0, lo_open=True, least=MIN_SPEED_MPS, hi=MAX_SPEED_MPS),
                 defaults.speed_mps,
             ),
             "min_segment_time": self.optional(
@@ -336,7 +481,11 @@ class _Reader:
             "trapezoid",
         )  # fmt: skip
         time_weight = self.optional(
-            fields, "time_weight", "planner", lambda n, p: self.number(n, p, lo=0, lo_open=True, hi=1e6), 1.0
+            fields,
+            "time_weight",
+            "planner",
+            lambda n, p: self.number(n, p, lo=0, lo_open=True, least=1e-6, hi=1e6),
+            1.0,
         )
         if allocation is None or time_weight is None:
             return None
@@ -373,19 +522,21 @@ class _Reader:
         fields = self.mapping(node, path, _LIMIT_KEYS)
         if fields is None:
             return None
-        positive = {  # key: (upper bound, what)
-            "velocity": (MAX_SPEED_MPS, "a speed in m/s"),
-            "acceleration": (MAX_ACCEL_MPS2, "an acceleration in m/s²"),
-            "jerk": (1.0e4, "a jerk in m/s³"),
-            "tilt_deg": (89.0, "an angle in degrees"),
-            "body_rate_dps": (3600.0, "a rate in deg/s"),
-            "yaw_rate_dps": (3600.0, "a rate in deg/s"),
+        positive = {  # key: (lower bound, upper bound, what); tinier limits overflow the time allocation
+            "velocity": (MIN_SPEED_MPS, MAX_SPEED_MPS, "a speed in m/s"),
+            "acceleration": (MIN_ACCEL_MPS2, MAX_ACCEL_MPS2, "an acceleration in m/s²"),
+            "jerk": (1.0e-3, 1.0e4, "a jerk in m/s³"),
+            "tilt_deg": (0.1, 89.0, "an angle in degrees"),
+            "body_rate_dps": (0.01, 3600.0, "a rate in deg/s"),
+            "yaw_rate_dps": (0.01, 3600.0, "a rate in deg/s"),
         }
         values: dict[str, float | None] = {}
         ok = True
-        for key, (hi, what) in positive.items():
+        for key, (lo, hi, what) in positive.items():
             if key in fields:
-                values[key] = self.number(fields[key], _join(path, key), lo=0, lo_open=True, hi=hi, what=what)
+                values[key] = self.number(
+                    fields[key], _join(path, key), lo=0, lo_open=True, least=lo, hi=hi, what=what
+                )
                 ok = ok and values[key] is not None
         thrust_ok, thrust = self.range_of(
             fields, "thrust", path, lo=0.0, hi=1.0, what="a fraction of max thrust"
@@ -466,12 +617,18 @@ class _Reader:
             if width is None or samples is None:
                 return None
             return Corridor(width_m=width, samples=samples)
-        box_path = _join(path, "box")
-        box_fields = self.mapping(fields["box"], box_path, _BOX_KEYS)
-        if box_fields is None or samples is None:
+        box = self.box(fields["box"], _join(path, "box"))
+        if box is None or samples is None:
+            return None
+        return Corridor(box=box, samples=samples)
+
+    def box(self, node: yaml.Node, path: str) -> BoxBounds | None:
+        """``{x: [min, max], y: ..., z: ...}``, at least one axis; an axis left out is unbounded."""
+        box_fields = self.mapping(node, path, _BOX_KEYS)
+        if box_fields is None:
             return None
         if not box_fields:
-            self.fail(fields["box"], box_path, "expected bounds for at least one of x, y, z")
+            self.fail(node, path, "expected bounds for at least one of x, y, z")
             return None
         bounds: list[tuple[float, float] | None] = []
         ok = True
@@ -479,12 +636,77 @@ class _Reader:
             if axis not in box_fields:
                 bounds.append(None)
                 continue
-            pair = self.interval(box_fields[axis], _join(box_path, axis))
+            pair = self.interval(box_fields[axis], _join(path, axis))
             ok = ok and pair is not None
             bounds.append(pair)
         if not ok:
             return None
-        return Corridor(box=(bounds[0], bounds[1], bounds[2]), samples=samples)
+        return (bounds[0], bounds[1], bounds[2])
+
+    def fence(self, node: yaml.Node) -> Fence | None:
+        """``fence: {box: {x: [a, b], ..}}`` or ``{cylinder: {radius: R, z: [a, b]}}``, and ``margin``."""
+        fields = self.mapping(node, "fence", _FENCE_KEYS)
+        if fields is None:
+            return None
+        margin = self.optional(
+            fields, "margin", "fence",
+            lambda n, p: self.number(n, p, lo=0, hi=MAX_COORD_M, what="a distance in m"), 0.0,
+        )  # fmt: skip
+        if ("box" in fields) == ("cylinder" in fields):
+            self.fail(node, "fence", "expected exactly one of 'box' (axis bounds) or 'cylinder' (radius "
+                                     "about the origin, optional z bounds)")  # fmt: skip
+            return None
+        if "box" in fields:
+            box = self.box(fields["box"], "fence.box")
+            if box is None or margin is None:
+                return None
+            fence = Fence(box=box, margin_m=margin)
+        else:
+            cyl = self.mapping(fields["cylinder"], "fence.cylinder", _CYLINDER_KEYS, required=("radius",))
+            if cyl is None or "radius" not in cyl:
+                return None
+            radius = self.number(
+                cyl["radius"],
+                "fence.cylinder.radius",
+                lo=0,
+                lo_open=True,
+                hi=MAX_COORD_M,
+                what="a radius in m",
+            )
+            z = self.interval(cyl["z"], "fence.cylinder.z") if "z" in cyl else None
+            if radius is None or margin is None or ("z" in cyl and z is None):
+                return None
+            fence = Fence(radius_m=radius, z_m=z, margin_m=margin)
+        extents = [(f"{a} extent", b[1] - b[0]) for a, b in zip("xyz", fence.axis_bounds(), strict=True) if b]
+        if fence.radius_m is not None:
+            extents.append(("diameter", 2.0 * fence.radius_m))
+        what, narrowest = min(extents, key=lambda e: e[1])
+        if not 2.0 * margin < narrowest:
+            self.fail(fields["margin"], "fence.margin",
+                      f"expected less than half the fence's narrowest size ({what} {narrowest:g} m), "
+                      f"got {margin:g}")  # fmt: skip
+            return None
+        return fence
+
+    def waypoints_in_fence(self, mission: Mission, node: yaml.Node) -> bool:
+        """Every waypoint inside the fence (less its margin): the trajectory passes through them all."""
+        fence = mission.fence
+        if fence is None:
+            return True
+        items = node.value if isinstance(node, yaml.SequenceNode) else []
+        ok = True
+        for j, wp in enumerate(mission.waypoints):
+            excess, face = fence.excess_m(wp.pos_m)
+            if excess > 0.0:
+                less = " less its margin" if fence.margin_m else ""
+                self.fail(
+                    items[j] if j < len(items) else node,
+                    f"waypoints[{j}]",
+                    f"({wp.x_m:g}, {wp.y_m:g}, {wp.z_m:g}) lies {excess:.3g} m outside the fence{less} "
+                    f"(beyond its {face}); expected inside the {fence.describe()}",
+                )
+                ok = False
+        return ok
 
     def interval(self, node: yaml.Node, path: str) -> tuple[float, float] | None:
         if not isinstance(node, yaml.SequenceNode) or len(node.value) != 2:
@@ -646,15 +868,30 @@ class _Reader:
                         f"(waypoints[{i - 1}].t), got {cur:g}",
                     )
                     return False
+                if cur - prev < MIN_TIME_STEP_S:
+                    self.fail(
+                        _field_node(nodes[i], "t"),
+                        f"waypoints[{i}].t",
+                        f"expected at least {MIN_TIME_STEP_S:g} s after waypoints[{i - 1}].t = {prev:.17g}, "
+                        f"got {cur:.17g} (a segment of {cur - prev:.3g} s)",
+                    )
+                    return False
             return True
         for i in range(1, len(wps)):
             a, b = wps[i - 1], wps[i]
-            if a.pos_m == b.pos_m and a.yaw_rad == b.yaw_rad:
+            # Yaw is flown along the shortest arc, so 0° then 360° is no turn; and a 1e-253 m step is no
+            # move: such a segment is allocated no duration worth the name (time scaling then shrank it
+            # to nothing, and the plan to NaN).
+            gap_m = math.dist(a.pos_m, b.pos_m)
+            turn_rad = abs(math.remainder(b.yaw_rad - a.yaw_rad, 2.0 * math.pi))
+            if gap_m < MIN_GAP_M and turn_rad < MIN_TURN_RAD:
+                within = f" (within {MIN_GAP_M:g} m)" if gap_m else ""
+                heading = " heading" if b.yaw_rad != a.yaw_rad else " yaw"
                 self.fail(
                     nodes[i],
                     f"waypoints[{i}]",
-                    f"same position and yaw as waypoints[{i - 1}] and no times given, so the segment "
-                    "between them has no length and no duration; remove one or give times ('t')",
+                    f"same position{within} and{heading} as waypoints[{i - 1}] and no times given, so the "
+                    "segment between them has no length and no duration; remove one or give times ('t')",
                 )
                 return False
         return True
@@ -669,15 +906,24 @@ def _field_node(mapping: yaml.Node, key: str) -> yaml.Node:
 
 
 _YAML12_FLOAT = re.compile(r"^[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?$")
+_YAML12_OCTAL = re.compile(r"^[-+]?0o[0-7]+$")
+_YAML11_OCTAL = re.compile(r"^[-+]?0[0-9_]+$")  # PyYAML resolves these as octal integers
 
 
-def _is_plain_yaml12_number(node: yaml.Node) -> bool:
-    return (
-        isinstance(node, yaml.ScalarNode)
-        and node.tag == _STR_TAG
-        and node.style is None
-        and _YAML12_FLOAT.match(str(node.value)) is not None
-    )
+def _yaml12_number(node: yaml.Node) -> float | None:
+    """The value of a plain scalar that YAML 1.2 reads as a number but PyYAML (YAML 1.1) as a string."""
+    if not (isinstance(node, yaml.ScalarNode) and node.tag == _STR_TAG and node.style is None):
+        return None
+    text = str(node.value)
+    if _YAML12_FLOAT.match(text):
+        return float(text)
+    if _YAML12_OCTAL.match(text):
+        sign = -1.0 if text.startswith("-") else 1.0
+        try:
+            return sign * float(int(text.lstrip("+-")[2:], 8))
+        except OverflowError:
+            return sign * math.inf
+    return None
 
 
 def _construct(node: yaml.ScalarNode) -> Any:
@@ -699,7 +945,15 @@ def _kind(node: yaml.Node | None) -> str:
         _NULL_TAG: "nothing (null)",
         _STR_TAG: "a string",
     }
-    what = names.get(node.tag, f"a value tagged {node.tag}")
+    what = names.get(node.tag, f"a value tagged {_short(node.tag)}")
     if node.tag in (_STR_TAG, _INT_TAG, _FLOAT_TAG, _BOOL_TAG):
-        return f"{what} '{node.value}'"
+        return f"{what} '{_short(node.value)}'"
     return what
+
+
+def _short(value: object, limit: int = 40) -> str:
+    """``value`` as text for a message, cut to ``limit`` characters (a scalar can be megabytes)."""
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(value)[: 4 * limit])
+    if len(text) > limit:
+        return f"{text[: limit - 12]}… ({len(str(value))} characters)"
+    return text

@@ -5,6 +5,8 @@ Produced by :func:`gcs.mission.load_mission`; nothing here parses or checks inpu
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -83,6 +85,59 @@ class Corridor:
     samples: int = DEFAULT_CORRIDOR_SAMPLES
 
 
+Bounds = tuple[float, float]
+BoxBounds = tuple[Bounds | None, Bounds | None, Bounds | None]
+
+
+@dataclass(frozen=True)
+class Fence:
+    """Where the whole trajectory must stay, in the mission frame (m); an axis left ``None`` is unbounded.
+
+    Exactly one shape: ``box`` — axis-aligned bounds ``(x, y, z)``; or a vertical cylinder about the frame's
+    z axis through the origin (the vehicle's home) of radius ``radius_m``, between ``z_m`` when given.
+    ``margin_m``: the trajectory must stay at least this far inside every face (tracking error allowance).
+    """
+
+    box: BoxBounds | None = None
+    radius_m: float | None = None
+    z_m: Bounds | None = None
+    margin_m: float = 0.0
+
+    @property
+    def shape(self) -> Literal["box", "cylinder"]:
+        return "box" if self.box is not None else "cylinder"
+
+    def axis_bounds(self) -> BoxBounds:
+        """Per-axis bounds (x, y, z): the box's, or only z for a cylinder."""
+        return self.box if self.box is not None else (None, None, self.z_m)
+
+    def excess_m(self, pos_m: Sequence[float]) -> tuple[float, str]:
+        """How far ``pos_m`` lies beyond the fence less its margin (m, <= 0 inside) and which face it is."""
+        worst, face = -math.inf, ""
+        m = self.margin_m
+        for axis, bounds, value in zip("xyz", self.axis_bounds(), pos_m, strict=True):
+            if bounds is None:
+                continue
+            for amount, name in ((value - (bounds[1] - m), f"{axis} max {bounds[1]:g}"),
+                                 ((bounds[0] + m) - value, f"{axis} min {bounds[0]:g}")):  # fmt: skip
+                if amount > worst:
+                    worst, face = amount, name
+        if self.radius_m is not None:
+            amount = math.hypot(pos_m[0], pos_m[1]) - (self.radius_m - m)
+            if amount > worst:
+                worst, face = amount, f"radius {self.radius_m:g}"
+        return worst, face
+
+    def describe(self) -> str:
+        """The fence in the mission file's terms, for messages."""
+        parts = [f"{axis} in [{b[0]:g}, {b[1]:g}]" for axis, b in zip("xyz", self.axis_bounds(), strict=True)
+                 if b is not None]  # fmt: skip
+        if self.radius_m is not None:
+            parts.insert(0, f"radius {self.radius_m:g} about the origin")
+        margin = f", margin {self.margin_m:g} m" if self.margin_m else ""
+        return f"{self.shape} {', '.join(parts)}{margin}"
+
+
 @dataclass(frozen=True)
 class Guide:
     """Guided polynomials (paper §4.4): the weight β of ∫‖p − ℓ‖² against the derivative cost.
@@ -147,6 +202,7 @@ class Mission:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     source: str = "<memory>"
     vehicle_path: str | None = None  # resolved vehicle file; None: the packaged default vehicle
+    fence: Fence | None = None  # where the whole trajectory must stay
 
     def segment_corridor(self, i: int) -> Corridor | None:
         """Corridor of segment ``i`` (from waypoint i to i+1): the waypoint's override or the planner's."""
