@@ -24,6 +24,7 @@ import numpy as np
 from gcs.errors import InfeasibleTrajectory
 from gcs.flatness import trajectory_state
 from gcs.mission import Limits, Mission
+from gcs.mission.loader import MAX_TIME_S
 from gcs.planning.analysis import dense_times, peak_norm
 from gcs.planning.extrema import max_on_unit_interval
 from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
@@ -32,6 +33,7 @@ from gcs.vehicle import Vehicle, default_vehicle, load_vehicle
 
 SAMPLES_PER_PIECE = 64
 SCALE_TOLERANCE = 1e-3
+MAX_FLIGHT_S = MAX_TIME_S  # the longest a scaled plan may last: as long as a mission's times may run
 _MAX_GROWTH_STEPS = 40
 
 # name: (unit, kind, exponent of the time scale it follows, description)
@@ -144,8 +146,8 @@ def _yaw_rate_peak(yaw: PiecewisePolynomial) -> tuple[float, float]:
         return 0.0, float(yaw.breaks[0])
     j = np.arange(1, yaw.degree + 1)
     dc = yaw.coeffs[:, 1:] * j / yaw.durations[:, None]
-    hi, s_hi = max_on_unit_interval(dc)
-    lo, s_lo = max_on_unit_interval(-dc)
+    hi, s_hi = max_on_unit_interval(dc, overall=True)  # only the largest of each is needed exactly
+    lo, s_lo = max_on_unit_interval(-dc, overall=True)
     vals = np.maximum(hi, lo)
     i = int(np.argmax(vals))
     s = s_hi[i] if hi[i] >= lo[i] else s_lo[i]
@@ -325,19 +327,16 @@ def plan_feasible(
     up as well as slowed down to the shortest time within the limits; timed ones are only slowed down.
     """
     from gcs.planning.planner import Waypoints, mission_waypoints, plan_waypoints, segment_specs
-    from gcs.planning.timeopt import optimize_durations
 
-    wp = mission_waypoints(mission)
     cfg = mission.planner
     chosen = method or cfg.method
+    wp = mission_waypoints(mission, chosen)  # untimed: allocated, optimised with time_allocation: optimize
     specs = segment_specs(mission)
     limits = cfg.limits
     if not mission.timed:
         top = min(v for v in (cfg.speed_mps, limits.velocity_mps) if v is not None)
         limits = replace(limits, velocity_mps=top)
     durations = np.diff(wp.times)
-    if cfg.time_allocation == "optimize":
-        durations = optimize_durations(wp, chosen, cfg.time_weight, cfg.min_segment_time_s, cfg.yaw_method)
 
     def plan(d: FloatArray) -> Trajectory:
         times = np.concatenate([[wp.times[0]], wp.times[0] + np.cumsum(d)])
@@ -358,22 +357,51 @@ def plan_feasible(
     _refuse_jumps(first)
     if not scale:
         return first, check(first)
-    return scale_to_limits(plan, durations, check, allow_speedup=not mission.timed)
+    traj, report = scale_to_limits(plan, durations, check, allow_speedup=not mission.timed)
+    if traj.duration > MAX_FLIGHT_S:
+        # A plan this long is no flight (and sampling it for --csv would never end): scaling that far only
+        # happens for plans whose derivatives are absurd for their times.
+        raise InfeasibleTrajectory(
+            f"meeting the limits needs {traj.duration:.3g} s ({report.scale:.3g}x the times), more than the "
+            f"{MAX_FLIGHT_S:.0f} s a mission may last; give the waypoints more time or relax the limits"
+        )
+    return traj, report
+
+
+JUMP_REL_TOL = 1e-7  # of the derivative's largest value on the axis
+JUMP_ROUNDING_TOL = 1e-9  # of the rounding scale of the derivative at the knot
 
 
 def derivative_jumps(traj: Trajectory) -> tuple[float, float, float, float]:
-    """Largest jump of velocity (m/s) and acceleration (m/s²) between pieces, and where (s)."""
+    """Largest jump of velocity (m/s) and acceleration (m/s²) between pieces, and where (s).
+
+    A difference counts as a jump when it exceeds both ``JUMP_REL_TOL`` of the derivative's largest value
+    on the axis and ``JUMP_ROUNDING_TOL`` of what rounding can produce at that knot. Both tests are free of
+    the time scale (they run before scaling: with an absolute floor an LSPB plan whose jumps were below it
+    at k = 1 was sped up and accepted with an acceleration step as large as its peak) and of where the
+    frame's origin is: a piece's derivative coefficients carry errors of the order of eps times the largest
+    of them, which its k-th derivative multiplies by up to deg^k / τ^k (the solvers work relative to the
+    first waypoint; before they did, a C³ trajectory 50 km from the origin was refused as "not flyable").
+    Both found by scripts/planner_robustness.py.
+    """
     out = []
     for k in (1, 2):
         worst, at = 0.0, traj.start_time
         for axis in (traj.x, traj.y, traj.z):
             start, end = axis.boundary_values(k)
-            if start.size < 2:
+            if start.size < 2 or axis.degree < 1:
                 continue
             jump = np.abs(end[:-1] - start[1:])
-            i = int(np.argmax(jump))
-            scale = 1.0 + max(float(np.max(np.abs(start))), float(np.max(np.abs(end))))
-            if jump[i] > 1e-7 * scale and jump[i] > worst:
+            scale = max(float(np.max(np.abs(start))), float(np.max(np.abs(end))))
+            rounding = (
+                np.max(np.abs(axis.coeffs[:, 1:]), axis=1) * float(axis.degree) ** k / axis.durations**k
+            )
+            knot_rounding = np.maximum(rounding[:-1], rounding[1:])
+            real = (jump > JUMP_REL_TOL * scale) & (jump > JUMP_ROUNDING_TOL * knot_rounding)
+            if not real.any():
+                continue
+            i = int(np.argmax(np.where(real, jump, -1.0)))
+            if jump[i] > worst:
                 worst, at = float(jump[i]), float(axis.breaks[i + 1])
         out.extend([worst, at])
     return out[0], out[1], out[2], out[3]

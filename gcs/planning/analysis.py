@@ -44,16 +44,32 @@ class Peaks:
     yaw_rate_radps: float
 
 
+BREAK_MERGE_REL = 1e-9  # breaks of different axes closer than this (of the time scale) are one break
+
+
 def _all_breaks(traj: Trajectory) -> FloatArray:
-    return np.unique(np.concatenate([a.breaks for a in traj.axes()]))
+    """The breaks of every axis, merged where two are only rounding apart.
+
+    Axes compute the same nominal time in different ways (an LSPB yaw blend at t0 + T/3, a guided position
+    knot at t0 + T·3/9), so their breaks can differ by an ulp; a piece that short would get all its samples
+    at one time, and anything differentiating the samples (rotor-speed rates) would divide by zero.
+    """
+    br = np.unique(np.concatenate([a.breaks for a in traj.axes()]))
+    tol = BREAK_MERGE_REL * max(1.0, float(np.max(np.abs(br))))
+    merged = br[np.concatenate([[True], np.diff(br) > tol])]
+    if merged.size < 2:
+        return br[[0, -1]]
+    merged[-1] = br[-1]  # end exactly at the end (when the last break was merged into its neighbour)
+    return merged
 
 
 def dense_times(traj: Trajectory, per_piece: int = SAMPLES_PER_PIECE) -> FloatArray:
-    """Times covering every piece of every axis with ``per_piece`` samples, breaks included."""
+    """Strictly increasing times covering every piece of every axis with ``per_piece`` samples, breaks
+    included (breaks only rounding apart merged, :func:`_all_breaks`)."""
     br = _all_breaks(traj)
     s = np.linspace(0.0, 1.0, per_piece, endpoint=False)
     t = (br[:-1, None] + np.diff(br)[:, None] * s[None, :]).reshape(-1)
-    return np.concatenate([t, br[-1:]])
+    return np.unique(np.concatenate([t, br[-1:]]))
 
 
 def peak_norm(traj: Trajectory, derivative: int, t: FloatArray | None = None) -> tuple[float, float]:
@@ -82,7 +98,7 @@ def peak_norm(traj: Trajectory, derivative: int, t: FloatArray | None = None) ->
                 )
         if sq is None:
             return 0.0, traj.start_time
-        vmax, s_at = max_on_unit_interval(sq)
+        vmax, s_at = max_on_unit_interval(sq, overall=True)  # only the largest is needed exactly
         i = int(np.argmax(vmax))
         return float(np.sqrt(max(vmax[i], 0.0))), float(traj.x.breaks[i] + s_at[i] * dur[i])
     t = dense_times(traj) if t is None else t

@@ -24,8 +24,13 @@ again from the last working set. docs/planning.md explains why (ADMM alone is no
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import math
-from dataclasses import dataclass
+import os
+import sys
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
 
 import numpy as np
 import osqp
@@ -35,12 +40,29 @@ import scipy.sparse.linalg
 
 from gcs.errors import InfeasibleTrajectory, PlanningError
 from gcs.mission.model import Corridor
-from gcs.planning.extrema import max_on_unit_interval, polyval_rows, product_rows, refine_max, unit_grid
-from gcs.planning.hermite import hermite_gram, hermite_inverse, hermite_moments, piece_hessians
+from gcs.planning.extrema import (
+    critical_points,
+    grid_local_maxima,
+    max_humps,
+    max_on_unit_interval,
+    polyval_rows,
+    product_rows,
+    refine_max,
+    sampling_slack,
+    unit_grid,
+)
+from gcs.planning.hermite import (
+    coefficients_from_hermite,
+    hermite_gram,
+    hermite_inverse,
+    hermite_moments,
+    piece_hessians,
+)
 from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
 
 TOLERANCE_M = 1e-3
 MAX_ROUNDS = 12
+REFINE_STEPS = 2  # iterative refinement of the P solves in the active-set method
 _OCTAGON_APOTHEM = math.cos(math.pi / 8)  # inscribed regular octagon: inside the true tube
 _USABLE_STATUS = ("solved", "solved inaccurate", "maximum iterations reached")
 _OSQP_SETTINGS = {
@@ -95,7 +117,13 @@ class _Layout:
     h: int
 
 
-def _layout(times: FloatArray, specs: list[SegmentSpec], h: int) -> _Layout:
+def _layout(times: FloatArray, specs: list[SegmentSpec], h: int, t_unit: float = 1.0) -> _Layout:
+    """Pieces of every segment; ``knot_t`` in s, ``tau`` in units of ``t_unit``.
+
+    The piece durations are the differences of the knot times as stored (not the nominal T/pieces): the
+    trajectory is evaluated with those, and at t = 1e4 s a nominal duration differs from them by an ulp of
+    t — 1e-8 of a 1e-4 s piece, a velocity jump of that much (scripts/planner_robustness.py).
+    """
     samples = np.array([max(1, s.pieces) for s in specs])
     seg = np.repeat(np.arange(len(specs)), samples)
     starts = np.concatenate([[0], np.cumsum(samples)[:-1]])
@@ -104,8 +132,7 @@ def _layout(times: FloatArray, specs: list[SegmentSpec], h: int) -> _Layout:
     dfrac = 1.0 / samples[seg]
     durations = np.diff(times)
     knot_t = np.concatenate([times[seg] + durations[seg] * frac0, times[-1:]])
-    # Virtual waypoints split a segment into exactly equal pieces: no rounding drift in their durations.
-    tau = durations[seg] * dfrac
+    tau = np.diff(knot_t) / t_unit
     return _Layout(knot_t, tau, seg, frac0, dfrac, h)
 
 
@@ -123,13 +150,65 @@ def plan_corridor(
 
     Returns the three position axes and the report. Raises :class:`InfeasibleTrajectory` when a segment
     cannot be kept inside its corridor, :class:`PlanningError` when the solver fails.
+
+    The problem is solved in normalised units — time divided by the geometric mean of the segment times,
+    positions relative to the first waypoint — and mapped back exactly: the optimum is invariant under a
+    uniform time stretch (every cost term scales by the same power of it) and under translation, and the
+    piece coefficients are in normalised local time already. The solver's tolerances are then meaningful
+    whatever the mission's scale: time-scaled by 1e7 for a tight jerk limit, the scaled rows of a raw
+    solve fell below the active-set tolerances, and a corridor the unscaled plan met was refused
+    (scripts/planner_robustness.py).
     """
     n = times.size - 1
     if len(specs) != n:
         raise ValueError(f"{len(specs)} segment specs for {n} segments")
+    times = np.asarray(times, dtype=float)
+    pos = np.asarray(pos, dtype=float)
+    durations = np.diff(times)
+    if n < 1 or not np.all(np.isfinite(durations)) or np.any(durations <= 0):
+        raise PlanningError("every segment needs a positive, finite duration")
+    t_ref = float(np.exp(np.mean(np.log(durations))))
+    origin = pos[0].copy()
+    specs_n = [replace(s, corridor=_shifted(s.corridor, origin)) for s in specs]
+    axes_n, report = _plan_normalised(
+        times, pos - origin, stops, order, specs_n, tolerance_m, max_rounds, t_ref
+    )
+    first = np.concatenate([[0], np.cumsum([max(1, s.pieces) for s in specs])[:-1]])  # piece at each waypoint
+    axes = []
+    for a, ax in enumerate(axes_n):
+        coeffs = ax.coeffs.copy()
+        coeffs[:, 0] += origin[a]
+        coeffs[first, 0] = pos[:-1, a]  # a waypoint's own piece starts on it exactly
+        axes.append(PiecewisePolynomial(ax.breaks, coeffs))
+    return axes, report
+
+
+def _shifted(corridor: Corridor | None, origin: FloatArray) -> Corridor | None:
+    """``corridor`` in coordinates relative to ``origin`` (a tube is relative to its waypoints already)."""
+    if corridor is None or corridor.box is None:
+        return corridor
+    x, y, z = (
+        None if b is None else (b[0] - float(o), b[1] - float(o))
+        for b, o in zip(corridor.box, origin, strict=True)
+    )
+    return replace(corridor, box=(x, y, z))
+
+
+def _plan_normalised(
+    times: FloatArray,
+    pos: FloatArray,
+    stops: np.ndarray,
+    order: int,
+    specs: list[SegmentSpec],
+    tolerance_m: float,
+    max_rounds: int,
+    t_unit: float = 1.0,
+) -> tuple[list[PiecewisePolynomial], CorridorReport]:
+    """:func:`plan_corridor` with positions relative to the first waypoint; ``times`` in s, solved in units
+    of ``t_unit`` s (the returned axes have the knot times in s)."""
     guiding = any(s.guide_weight > 0 for s in specs)
     h = max(order, 3) if guiding else order
-    lay = _layout(times, specs, h)
+    lay = _layout(times, specs, h, t_unit)
     n_knots = lay.knot_t.size
     size = n_knots * h
     a_inv = hermite_inverse(h)
@@ -150,7 +229,7 @@ def plan_corridor(
 
     # Quadratic: derivative cost + guide, identical for the three axes.
     g = piece_hessians(lay.tau, hermite_gram(h, order), 1 - 2 * order)
-    durations = np.diff(times)
+    durations = np.diff(times) / t_unit
     beta = np.array([s.guide_weight for s in specs])
     # Dimensionless β: a deviation of one segment length, held over the segment, costs β times the
     # segment's own rest-to-rest derivative cost (C_r D² / T^(2r-1), C_r = 12, 720, 100800).
@@ -227,29 +306,40 @@ def plan_corridor(
                 # ADMM converges slowly on minimum-snap objectives split into short pieces (condition
                 # numbers grow like pieces^8), but its iterate names the active set long before it is
                 # accurate; an exact active-set method started there finishes with direct KKT solves.
-                solver = osqp.OSQP()
-                solver.setup(P=scipy.sparse.triu(2.0 * p_block, format="csc"), q=q_block, A=a_mat, l=lo,
-                             u=hi, **_OSQP_SETTINGS)  # fmt: skip
-                res = solver.solve(raise_error=False)
+                with _c_stdout_silenced():  # OSQP's C code prints its errors to stdout (breaks --json)
+                    solver = osqp.OSQP()
+                    solver.setup(P=scipy.sparse.triu(2.0 * p_block, format="csc"), q=q_block, A=a_mat,
+                                 l=lo, u=hi, **_OSQP_SETTINGS)  # fmt: skip
+                    res = solver.solve(raise_error=False)
                 iterations += int(res.info.iter)
                 status = str(res.info.status)
-                if status not in _USABLE_STATUS or res.x is None or not np.all(np.isfinite(res.x)):
-                    raise PlanningError(f"corridor QP failed: OSQP status '{status}'")
-                y_dual = np.asarray(res.y)
-                y_scale = max(float(np.max(np.abs(y_dual))), 1e-300)
-                ranked = np.argsort(-np.abs(y_dual))
-                ranked = ranked[np.abs(y_dual[ranked]) > 1e-6 * y_scale]
                 start_up = np.zeros(lo.size, dtype=bool)
                 start_lo = np.zeros(lo.size, dtype=bool)
-                _admit(ranked, start_up, start_lo, y_dual > 0, a_mat.tocsr(), p_block.shape[0] - 1)
+                if status == "problem non convex":
+                    # The Hessian is positive definite in exact arithmetic; OSQP's factorisation found it
+                    # indefinite, so no solver in double precision will do better on it.
+                    raise PlanningError(_lost_accuracy(times))
+                usable = status in _USABLE_STATUS and res.y is not None and np.all(np.isfinite(res.y))
+                if usable:
+                    y_dual = np.asarray(res.y)
+                    y_scale = max(float(np.max(np.abs(y_dual))), 1e-300)
+                    ranked = np.argsort(-np.abs(y_dual))
+                    ranked = ranked[np.abs(y_dual[ranked]) > 1e-6 * y_scale]
+                    _admit(ranked, start_up, start_lo, y_dual > 0, a_mat.tocsr(), p_block.shape[0] - 1)
+                # Otherwise (OSQP failed: "Failed rho update" on badly scaled problems) the active-set method
+                # starts from the empty working set — the unconstrained optimum is dual feasible — and still
+                # finishes exactly, or proves the rows inconsistent. OSQP only ever names a starting set.
             else:
                 # A re-solve after the continuous-time check: the last working set, and the rows just added.
                 grow = lo.size - working[0].size
                 start_up = np.concatenate([working[0], np.zeros(grow, dtype=bool)])
                 start_lo = np.concatenate([working[1], np.zeros(grow, dtype=bool)])
-            x_opt, steps, working = _active_set(
-                p_block, q_block, a_mat.tocsr(), lo, hi, start_up, start_lo, lu
-            )
+            try:
+                x_opt, steps, working = _active_set(
+                    p_block, q_block, a_mat.tocsr(), lo, hi, start_up, start_lo, lu
+                )
+            except _Breakdown:
+                raise PlanningError(_lost_accuracy(times)) from None
             steps_total += steps
         knots = knots_from(x_opt.reshape(3, n_free).T * d[:, None])
         axes = _axes(knots, lay, a_inv)
@@ -271,6 +361,36 @@ def plan_corridor(
     )
 
 
+@contextlib.contextmanager
+def _c_stdout_silenced() -> Iterator[None]:
+    """Send what C code writes to file descriptor 1 to /dev/null for the duration (Python's own
+    ``sys.stdout`` is flushed first and is unaffected afterwards). Not for use while other threads print."""
+    fd = 1  # C code writes to the file descriptor, whatever Python's sys.stdout is
+    try:
+        os.fstat(fd)
+    except OSError:  # no stdout at all: nothing to silence
+        yield
+        return
+    sys.stdout.flush()
+    _flush_c_streams()
+    saved = os.dup(fd)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        yield
+    finally:
+        _flush_c_streams()  # C stdio buffers what it printed (fully, into a pipe): out before fd 1 returns
+        os.dup2(saved, fd)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _flush_c_streams() -> None:
+    """fflush(NULL): write out every C stdio buffer (where the C runtime can be reached)."""
+    with contextlib.suppress(OSError, AttributeError, TypeError):
+        ctypes.CDLL(None).fflush(None)
+
+
 def _inside(ax: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
     slack = 1e-9 * (1.0 + np.abs(ax))
     return bool(np.all(ax >= lo - slack) and np.all(ax <= hi + slack))
@@ -284,6 +404,19 @@ def _spd_solve(mat: FloatArray, rhs: FloatArray) -> FloatArray:
         return np.asarray(np.linalg.solve(mat, rhs))
 
 
+def _lost_accuracy(times: FloatArray) -> str:
+    seconds = np.diff(times)
+    return (
+        "corridor QP lost accuracy (the corridor itself always admits the straight path): segment times "
+        f"from {seconds.min():.3g} s to {seconds.max():.3g} s ask for derivatives too far apart in size; "
+        "give the short segments more time, add stops or widen the corridor"
+    )
+
+
+class _Breakdown(Exception):
+    """The active-set method lost accuracy (ill-conditioned KKT system)."""
+
+
 class _KKT:
     """Solves ``[2P A_W^T; A_W 0] [p; λ] = [-g; r]`` for working sets W through the Schur complement.
 
@@ -292,18 +425,36 @@ class _KKT:
     dense solve of size |W| instead of a new factorisation of the whole KKT matrix.
     """
 
-    def __init__(self, block_lu: scipy.sparse.linalg.SuperLU, a_mat: scipy.sparse.csr_matrix) -> None:
+    def __init__(
+        self,
+        block_lu: scipy.sparse.linalg.SuperLU,
+        a_mat: scipy.sparse.csr_matrix,
+        block: scipy.sparse.csc_matrix | None = None,
+    ) -> None:
         self.lu = block_lu
+        self.block = block
         self.a_mat = a_mat
         self.m = block_lu.shape[0]
         self.n = 3 * self.m
         self.cache: dict[int, FloatArray] = {}
 
     def p_inv(self, v: FloatArray) -> FloatArray:
-        """(2P)^-1 v for v (3m,) or (3m, k)."""
+        """(2P)^-1 v for v (3m,) or (3m, k), with iterative refinement when P itself is known.
+
+        Segment times far apart (1e-3 s next to 1e4 s) leave P ill-conditioned even after Jacobi scaling;
+        two refinement steps on the residual keep the solves — and the active-set method's curvature
+        tests built on them — accurate to what the conditioning allows.
+        """
         mat = v.reshape(3, self.m, -1)
-        out = np.stack([self.lu.solve(np.ascontiguousarray(mat[a])) for a in range(3)])
-        return (0.5 * out).reshape(v.shape)
+        out = []
+        for a in range(3):
+            rhs = np.ascontiguousarray(mat[a])
+            x = self.lu.solve(rhs)
+            if self.block is not None:
+                for _ in range(REFINE_STEPS):
+                    x = x + self.lu.solve(np.ascontiguousarray(rhs - self.block @ x))
+            out.append(x)
+        return (0.5 * np.stack(out)).reshape(v.shape)
 
     def columns(self, rows: np.ndarray) -> FloatArray:
         missing = [int(r) for r in rows if int(r) not in self.cache]
@@ -347,7 +498,8 @@ def _active_set(
     ``n·x ≤ b``: ``a`` for an upper bound, ``-a`` for a lower one; multipliers are ≥ 0.
     Returns (x, steps, final working set as (at upper, at lower) masks).
     """
-    kkt = _KKT(block_lu, a_mat)
+    m = block_lu.shape[0]
+    kkt = _KKT(block_lu, a_mat, p_block[:m, :m].tocsc())
     upper = upper.copy()
     lower = lower.copy()
     steps = 0
@@ -359,7 +511,10 @@ def _active_set(
         # λ from the KKT system multiplies +a; for a lower-bound row the oriented multiplier is -λ.
         return x, rows, np.where(work_up[rows], lam, -lam)
 
-    # Dual feasibility of the starting working set: drop the most negative multiplier until none is left.
+    # Dual feasibility of the starting working set: drop every row with a negative multiplier, and repeat
+    # until none is left. (Dropping one row per solve costs a Schur factorisation per row: with a poor
+    # guess from OSQP — hundreds of wrong-sign rows among 700 — that was minutes; any dual-feasible subset
+    # is a valid start, the method adds back what is needed.)
     while True:
         try:
             x, rows, mult = solve_on(upper, lower)
@@ -369,8 +524,8 @@ def _active_set(
         steps += 1
         if mult.size == 0 or mult.min() >= 0:
             break
-        worst = rows[int(np.argmin(mult))]
-        upper[worst] = lower[worst] = False
+        wrong = rows[mult < 0]
+        upper[wrong] = lower[wrong] = False
 
     lam_of: dict[int, float] = {int(r): float(m) for r, m in zip(rows, mult, strict=True)}
     for _ in range(max_iter):
@@ -404,8 +559,8 @@ def _active_set(
                 schur = np.asarray(n_w @ y)
                 try:
                     r = _spd_solve(schur, n_w @ hn)
-                except np.linalg.LinAlgError as exc:
-                    raise PlanningError(f"corridor QP: singular working set ({exc})") from None
+                except np.linalg.LinAlgError:
+                    raise _Breakdown("singular working set") from None  # rows are admitted independent
                 z = hn - y @ r
             else:
                 r = np.zeros(0)
@@ -421,9 +576,10 @@ def _active_set(
             slack = float(n_row @ x) - b_row  # > 0: still violated
             t2 = slack / nz if nz > 1e-14 * (1.0 + float(np.abs(n_row) @ np.abs(hn))) else math.inf
             if not math.isfinite(t1) and not math.isfinite(t2):
-                raise InfeasibleTrajectory(
-                    "corridor constraints are inconsistent (no trajectory meets them all)"
-                )
+                # The sampled rows always admit the straight path at rest at every knot (boxes hold their
+                # waypoints, tubes their segment, cuts are inset at most half the width), so this
+                # "infeasibility" is the solve losing accuracy, not the corridor.
+                raise _Breakdown("the active-set method found no step")
             t = min(t1, t2)
             x = x - t * z  # z is zero when n_row depends on the working set: a pure dual step
             for k, i in enumerate(rows):
@@ -501,7 +657,7 @@ def _axes(knots: FloatArray, lay: _Layout, a_inv: FloatArray) -> list[PiecewiseP
     h = lay.h
     scale = lay.tau[:, None] ** np.tile(np.arange(h), 2)[None, :]  # (K, 2h)
     e = np.concatenate([knots[:-1], knots[1:]], axis=1) * scale[:, :, None]  # (K, 2h, 3)
-    coeffs = np.einsum("ab,kbd->dka", a_inv, e)
+    coeffs = coefficients_from_hermite(a_inv, e)
     return [PiecewisePolynomial(lay.knot_t, coeffs[a]) for a in range(3)]
 
 
@@ -717,14 +873,42 @@ def _capsule_excess(
         np.where(alpha > length[:, None], polyval_rows(branch_end, g), polyval_rows(branch_mid, g)),
     )
     best = np.argmax(values, axis=1)
-    s0 = grid[best]
-    a0 = alpha[np.arange(n), best]
-    chosen = np.where((a0 < 0)[:, None], full, np.where((a0 > length)[:, None], branch_end, branch_mid))
-    s1 = refine_max(chosen, s0)
-    v0 = values[np.arange(n), best]
-    v1 = polyval_rows(chosen, s1)
-    s_at = np.where(v1 > v0, s1, s0)
-    dist = np.sqrt(np.maximum(np.maximum(v0, v1), 0.0))
+    s_at = grid[best]
+    v_best = values[np.arange(n), best]
+
+    def true_sq(s: FloatArray, rows: np.ndarray | slice = slice(None)) -> FloatArray:
+        """The squared distance at ``s`` (one per row of ``rows``), on the branch α(s) selects."""
+        al = polyval_rows(along[rows], s)
+        inside = polyval_rows(branch_mid[rows], s)
+        return np.where(al < 0, polyval_rows(full[rows], s),
+                        np.where(al > length[rows], polyval_rows(branch_end[rows], s), inside))  # fmt: skip
+
+    # Refine every sampled hump, not only the best sample: nearly equal humps swap order between the grid
+    # and the truth (see gcs/planning/extrema.py). Each on all three branches, scored by the true distance:
+    # near an end of the segment the hump may sit on another branch than its sample (α changes sign within
+    # a grid step), and Newton on the sample's branch would then find a lower point.
+    branches = (full, branch_mid, branch_end)
+    for start in grid_local_maxima(values, max_humps(full)).T:
+        for branch in branches:
+            s1 = refine_max(branch, grid[start])
+            v1 = true_sq(s1)
+            better = v1 > v_best
+            v_best, s_at = np.where(better, v1, v_best), np.where(better, s1, s_at)
+    # The largest distance is at a critical point of the branch active there (or an end): where the samples
+    # cannot certify the piece (inside the tube, or at its refined value), every branch's critical points
+    # are candidates too — a narrow hump can fall between two samples. The squared distance is C¹ with a
+    # piecewise second derivative bounded by the branches' own, so the sampling certificate holds for it.
+    slack = np.max(np.stack([sampling_slack(b) for b in branches]), axis=0)
+    upper = np.max(values, axis=1) + slack
+    rows = np.flatnonzero((upper > v_best) & (upper > width**2))
+    if rows.size:
+        for branch in branches:
+            for s1 in critical_points(branch[rows]).T:
+                v1 = true_sq(s1, rows)
+                better = v1 > v_best[rows]
+                v_best[rows] = np.where(better, v1, v_best[rows])
+                s_at[rows] = np.where(better, s1, s_at[rows])
+    dist = np.sqrt(np.maximum(v_best, 0.0))
     point = np.stack([polyval_rows(rel[x], s_at) for x in range(3)], axis=1) + a  # (T, 3)
     alpha_at = np.clip(np.einsum("tx,tx->t", point - a, d), 0.0, length)
     closest = a + alpha_at[:, None] * d
@@ -755,7 +939,8 @@ def _verify(
             if not ok.any():
                 continue
             pieces = box[ok]
-            vmax, s_at = max_on_unit_interval(sign * coeffs[axis, pieces])
+            # Pieces certified inside the bound need no exact maximum (their violation stays negative).
+            vmax, s_at = max_on_unit_interval(sign * coeffs[axis, pieces], only_above=sign * bound[ok])
             v = vmax - sign * bound[ok]
             better = v > violation[pieces]
             p_b = pieces[better]
@@ -767,8 +952,11 @@ def _verify(
         v_t, s_t, n_t, c_t = _capsule_excess(coeffs[:, tube], geo.a[tube], geo.d[tube], geo.length[tube],
                                              geo.width[tube])  # fmt: skip
         violation[tube], where[tube], normal[tube] = v_t, s_t, n_t
-        # The supporting plane where the piece left the tube, half the tolerance inside it.
-        lower[tube], upper[tube] = -np.inf, c_t + geo.width[tube] - 0.5 * tolerance_m
+        # The supporting plane where the piece left the tube, half the tolerance inside it (never more than
+        # half the width inside: the segment itself must stay feasible, or a tube narrower than the
+        # tolerance would get rows no trajectory meets).
+        inset = np.minimum(0.5 * tolerance_m, 0.5 * geo.width[tube])
+        lower[tube], upper[tube] = -np.inf, c_t + geo.width[tube] - inset
     checked = geo.kind > 0
     if not checked.any():
         return 0.0, None, None

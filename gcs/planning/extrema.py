@@ -1,9 +1,17 @@
 """Largest values of many polynomials on [0, 1] at once, for continuous-time checks.
 
-Each polynomial is sampled on a grid, and the best sample is refined by Newton's method on ``p' = 0``
-(kept inside the interval). With polynomials of degree ≤ 15 and 64 samples, local maxima are separated by many
-samples, so the refined value is the true maximum to rounding; the grid value is kept when it is larger (an
-end point, or a Newton step that wandered), so the result is never below the sampled maximum.
+The maximum of a polynomial on [0, 1] is at an end or at a real root of its derivative. Candidates:
+
+- the real roots of ``p'`` in [0, 1], from the eigenvalues of its companion matrix (all rows at once,
+  grouped by effective degree), each polished by Newton's method on ``p'``;
+- a grid of 64 samples, and every local maximum of the samples refined by Newton on ``p' = 0`` within one
+  grid step (insurance where eigenvalues are inaccurate: clustered roots, high degree).
+
+The value kept is the largest polynomial value at any candidate, so the result is never above the true
+maximum and never below the sampled one. Sampling alone is not enough (scripts/planner_robustness.py found
+both): a narrow hump can fall entirely between two samples (a trajectory leaving a waypoint fast, turning
+back within 1/64 of its piece), and two humps of nearly equal height can swap order between the grid and
+the truth, so refining only the best sample misses the maximum by more than the corridor tolerance.
 """
 
 from __future__ import annotations
@@ -47,12 +55,94 @@ def refine_max(coeffs: FloatArray, s_start: FloatArray) -> FloatArray:
     return x
 
 
+def _newton_roots(d1: FloatArray, d2: FloatArray, x: FloatArray, steps: int = 4) -> FloatArray:
+    """Newton on ``d1 = 0`` from ``x`` (N, K), row-wise coefficients ``d1``, ``d2 = d1'``; kept in [0, 1]."""
+    for _ in range(steps):
+        g, c = polyval_rows(d1, x), polyval_rows(d2, x)
+        ok = np.abs(c) > 0
+        x = np.clip(x - np.where(ok, g / np.where(ok, c, 1.0), 0.0), 0.0, 1.0)
+    return x
+
+
+def critical_points(coeffs: FloatArray) -> FloatArray:
+    """(N, m-1) real roots in [0, 1] of each row's derivative (rows (N, m+1)); unused slots hold 0.
+
+    Companion-matrix eigenvalues, grouped by each row's effective degree (coefficients below 1e-13 of the
+    row's largest are dropped from the top), real parts of the nearly real ones clipped into the interval
+    and polished by Newton. Rows that are not finite get no roots.
+    """
+    n = coeffs.shape[0]
+    d1 = derivative_rows(coeffs)  # (N, m)
+    k = d1.shape[1] - 1  # degree of p'
+    out = np.zeros((n, max(k, 0)))
+    if k < 1:
+        return out
+    finite = np.all(np.isfinite(d1), axis=1)
+    scale = np.max(np.abs(d1), axis=1)
+    big = np.abs(d1) > 1e-13 * scale[:, None]
+    eff = np.where(finite & (scale > 0), k - np.argmax(big[:, ::-1], axis=1), 0)
+    for deg in np.unique(eff):
+        deg = int(deg)
+        if deg < 1:
+            continue
+        rows = np.flatnonzero(eff == deg)
+        monic = d1[rows, :deg] / d1[rows, deg : deg + 1]
+        comp = np.zeros((rows.size, deg, deg))
+        comp[:, np.arange(1, deg), np.arange(deg - 1)] = 1.0
+        comp[:, :, -1] = -monic
+        ev = np.linalg.eigvals(comp)
+        near_real = (np.abs(ev.imag) <= 1e-3 * (1.0 + np.abs(ev.real))) & (ev.real > -0.05) & (ev.real < 1.05)
+        out[rows, :deg] = np.where(near_real, np.clip(ev.real, 0.0, 1.0), 0.0)
+    return _newton_roots(d1, derivative_rows(d1), out)
+
+
 def unit_grid() -> FloatArray:
     return np.linspace(0.0, 1.0, GRID + 1)
 
 
-def max_on_unit_interval(coeffs: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """(max value, where) of each polynomial row of ``coeffs`` (N, m+1) over s in [0, 1]."""
+def max_humps(coeffs: FloatArray) -> int:
+    """How many local maxima on [0, 1] (ends included) a row of ``coeffs`` (N, m+1) can have: ⌊m/2⌋ + 1."""
+    return (coeffs.shape[1] - 1) // 2 + 1
+
+
+def grid_local_maxima(values: FloatArray, count: int) -> np.ndarray:
+    """(N, count) grid indices of each row's ``count`` largest local maxima of ``values`` (N, G), best first.
+
+    The ends count as local maxima when they are not below their neighbour. Rows with fewer local maxima
+    repeat their best one.
+    """
+    n = values.shape[0]
+    pad = np.full((n, 1), -np.inf)
+    left = np.concatenate([pad, values[:, :-1]], axis=1)
+    right = np.concatenate([values[:, 1:], pad], axis=1)
+    is_max = (values >= left) & (values >= right)
+    score = np.where(is_max, values, -np.inf)
+    order = np.argsort(-score, axis=1, kind="stable")[:, :count]
+    valid = np.take_along_axis(is_max, order, axis=1)
+    return np.where(valid, order, order[:, :1])
+
+
+def sampling_slack(coeffs: FloatArray) -> FloatArray:
+    """(N,) how far each row can rise above the larger of two neighbouring grid samples between them.
+
+    Linear interpolation between samples h apart is within h²/8 · max|p''| of p, and |p''| ≤ Σ j(j−1)|c_j|
+    on [0, 1]: a certificate that the sampled maximum is the maximum to within this slack.
+    """
+    j = np.arange(coeffs.shape[1], dtype=float)
+    return np.asarray(np.abs(coeffs) @ (j * (j - 1.0))) / (8.0 * GRID**2)
+
+
+def max_on_unit_interval(
+    coeffs: FloatArray, *, only_above: FloatArray | float | None = None, overall: bool = False
+) -> tuple[FloatArray, FloatArray]:
+    """(max value, where) of each polynomial row of ``coeffs`` (N, m+1) over s in [0, 1].
+
+    Exact by default. The root stage (the costly part) is skipped for rows whose sampling certificate
+    (:func:`sampling_slack`) shows they cannot exceed their refined sample, and — when the caller needs less
+    than every row's maximum — for rows that cannot exceed ``only_above`` (a value or one per row: rows
+    certified below it keep a lower bound) or, with ``overall``, the largest value found on any row (then
+    only the largest of the returned values is guaranteed exact).
+    """
     n = coeffs.shape[0]
     if n == 0:
         return np.zeros(0), np.zeros(0)
@@ -61,10 +151,27 @@ def max_on_unit_interval(coeffs: FloatArray) -> tuple[FloatArray, FloatArray]:
     best = np.argmax(values, axis=1)
     s = grid[best]
     vmax = values[np.arange(n), best]
-    x = refine_max(coeffs, s)
-    refined = polyval_rows(coeffs, x)
-    better = refined > vmax
-    return np.where(better, refined, vmax), np.where(better, x, s)
+    for start in grid_local_maxima(values, max_humps(coeffs)).T:
+        x = refine_max(coeffs, grid[start])
+        refined = polyval_rows(coeffs, x)
+        better = refined > vmax
+        vmax, s = np.where(better, refined, vmax), np.where(better, x, s)
+    upper = values[np.arange(n), best] + sampling_slack(coeffs)
+    need = upper > vmax
+    if only_above is not None:
+        need &= upper > only_above
+    if overall:
+        need &= upper > np.max(vmax)
+    rows = np.flatnonzero(need)
+    if rows.size:
+        sub = coeffs[rows]
+        cand = critical_points(sub)  # (R, K)
+        cand_v = polyval_rows(sub, cand)
+        k = np.argmax(cand_v, axis=1)
+        v_c, s_c = cand_v[np.arange(rows.size), k], cand[np.arange(rows.size), k]
+        better = v_c > vmax[rows]
+        vmax[rows], s[rows] = np.where(better, v_c, vmax[rows]), np.where(better, s_c, s[rows])
+    return vmax, s
 
 
 def product_rows(a: FloatArray, b: FloatArray) -> FloatArray:

@@ -69,6 +69,23 @@ def _exact_inverse(h: int) -> Matrix:
     return _inverse(_hermite_matrix(h))
 
 
+def coefficients_from_hermite(a_inv: FloatArray, e: np.ndarray) -> np.ndarray:
+    """Monomial coefficients (D, n, 2h) of pieces with Hermite data ``e`` (n, 2h, D), each piece centred
+    on its start value: the derivative coefficients come from ``q(1) − q(0)`` and the derivatives alone, so
+    their rounding is relative to the piece's own motion, not to where it is. (Uncentred, a 0.1 ms piece
+    60 m from the origin carried eps·60 m into every coefficient — an acceleration jump of 2e-4 m/s² at its
+    knot; scripts/planner_robustness.py.) ``q(0)`` is the start value itself, exactly.
+    """
+    h = a_inv.shape[0] // 2
+    start = e[:, 0, :].copy()
+    centred = e.copy()
+    centred[:, 0, :] = 0.0
+    centred[:, h, :] -= start
+    coeffs = np.einsum("ab,nbd->dna", a_inv, centred)
+    coeffs[:, :, 0] = start.T
+    return np.asarray(coeffs)
+
+
 @cache
 def hermite_inverse(h: int) -> FloatArray:
     """A_inv : (2h, 2h), monomial coefficients from Hermite data."""

@@ -11,6 +11,8 @@ Each function takes waypoint times (n+1,) s and values (n+1, D) and returns one
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.polynomial import Chebyshev, Polynomial
 
@@ -78,24 +80,24 @@ def lspb(
     for i in range(durations.size):
         T, b = float(durations[i]), float(tb[i])
         p0, dp = values[i], delta[i]
-        a_n = 1.0 / (b * (T - b))  # normalised blend acceleration: sigma goes 0 -> 1 in T
-        v_n = a_n * b
-        s_blend = 0.5 * a_n * b * b
-        t0 = float(times[i])
-        cruise = T - 2.0 * b
-        # accelerate over [0, b]: sigma = a t^2 / 2 ; local s = t / b
-        pieces.append(np.stack([p0, 0 * dp, dp * 0.5 * a_n * b * b], axis=1))
-        breaks.append(t0 + b)
-        if cruise > 1e-9 * T:
-            pieces.append(np.stack([p0 + dp * s_blend, dp * v_n * cruise, 0 * dp], axis=1))
-            breaks.append(t0 + T - b)
-        s_dec = 1.0 - s_blend
-        pieces.append(np.stack([p0 + dp * s_dec, dp * v_n * b, -dp * 0.5 * a_n * b * b], axis=1))
-        breaks.append(float(times[i + 1]))
+        t0, t1 = float(times[i]), float(times[i + 1])
+        knots = [t0, t0 + b, t1 - b, t1] if T - 2.0 * b > 1e-9 * T else [t0, t0 + b, t1]
+        # The profile is built on the pieces' actual durations (differences of the rounded break times),
+        # not the nominal b and T - 2b: at t = 2e8 s those differ by an ulp of t, and a profile built on
+        # the nominal ones breaks velocity continuity by that much (scripts/planner_robustness.py).
+        d = np.diff(knots)
+        b1, b2 = float(d[0]), float(d[-1])
+        cruise = float(d[1]) if d.size == 3 else 0.0
+        v_n = 1.0 / (0.5 * b1 + cruise + 0.5 * b2)  # normalised cruise speed: sigma goes 0 -> 1
+        s_acc = 0.5 * v_n * b1  # sigma at the end of the blend up
+        s_dec = s_acc + v_n * cruise  # sigma at the start of the blend down
+        pieces.append(np.stack([p0, 0 * dp, dp * s_acc], axis=1))  # sigma = (v_n / b1) t² / 2
+        if d.size == 3:
+            pieces.append(np.stack([p0 + dp * s_acc, dp * v_n * cruise, 0 * dp], axis=1))
+        pieces.append(np.stack([p0 + dp * s_dec, dp * v_n * b2, -dp * 0.5 * v_n * b2], axis=1))
+        breaks.extend(knots[1:])
     coeffs = np.stack(pieces, axis=1)  # (D, pieces, 3)
-    br = np.array(breaks)
-    br[-1] = times[-1]
-    return [PiecewisePolynomial(br, coeffs[d]) for d in range(coeffs.shape[0])]
+    return [PiecewisePolynomial(np.array(breaks), coeffs[d]) for d in range(coeffs.shape[0])]
 
 
 def global_polynomial(times: FloatArray, values: FloatArray) -> list[PiecewisePolynomial]:
@@ -116,7 +118,10 @@ def global_polynomial(times: FloatArray, values: FloatArray) -> list[PiecewisePo
     for d in range(values.shape[1]):
         x = 2.0 * (times - times[0]) / (times[-1] - times[0]) - 1.0
         vander = np.polynomial.chebyshev.chebvander(x, n_pts - 1)
-        cheb_c = np.linalg.solve(vander, values[:, d])
+        try:
+            cheb_c = np.linalg.solve(vander, values[:, d])
+        except np.linalg.LinAlgError:  # nodes a rounding apart on the mapped interval
+            raise PlanningError(_INACCURATE.format(err="an exactly singular system")) from None
         poly = Chebyshev(cheb_c, domain=domain)
         pieces = []
         for i in range(n_pts - 1):
@@ -126,5 +131,30 @@ def global_polynomial(times: FloatArray, values: FloatArray) -> list[PiecewisePo
             c = np.zeros(n_pts)
             c[: local.coef.size] = local.coef
             pieces.append(c)
-        out.append(PiecewisePolynomial(times, np.array(pieces)))
+        coeffs = np.array(pieces)
+        _check_global_fit(coeffs, values[:, d])
+        out.append(PiecewisePolynomial(times, coeffs))
     return out
+
+
+_INACCURATE = (
+    "global_poly cannot be computed accurately for these waypoint times ({err}): they are too unevenly "
+    "spaced for one polynomial in double precision; use min_snap"
+)
+GLOBAL_POLY_REL_TOL = 1e-9  # of the larger of the waypoint values and the piece coefficients
+
+
+def _check_global_fit(coeffs: FloatArray, values: FloatArray) -> None:
+    """Refuse a global polynomial whose pieces miss their waypoints: one polynomial through times as uneven
+    as 1e-3 s next to 1e4 s has nodes a hair apart on its interval, and double precision then gives a
+    polynomial that is neither through the waypoints nor continuous (scripts/planner_robustness.py)."""
+    start = coeffs[:, 0]
+    end = coeffs.sum(axis=1)
+    # Per piece, against that piece's own size (a global scale would hide a miss on a small piece).
+    scale = 1.0 + np.maximum(
+        np.max(np.abs(coeffs), axis=1), np.maximum(np.abs(values[:-1]), np.abs(values[1:]))
+    )
+    miss = np.maximum(np.abs(start - values[:-1]), np.abs(end - values[1:])) / scale
+    err = float(np.max(miss * scale)) if np.all(np.isfinite(miss)) else math.inf
+    if not np.all(miss <= GLOBAL_POLY_REL_TOL):
+        raise PlanningError(_INACCURATE.format(err=f"a miss of {err:.3g} at a waypoint"))

@@ -27,7 +27,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from gcs.errors import PlanningError
-from gcs.planning.hermite import hermite_gram, hermite_inverse, piece_hessians
+from gcs.planning.hermite import coefficients_from_hermite, hermite_gram, hermite_inverse, piece_hessians
 from gcs.planning.polynomial import FloatArray
 
 ORDER_NAMES = {2: "acceleration", 3: "jerk", 4: "snap"}
@@ -73,8 +73,11 @@ def min_derivative_coefficients(
     fixed[0, :] = fixed[-1, :] = True
     if stops is not None:
         fixed[np.asarray(stops, dtype=bool), :] = True
+    # Solved relative to the first waypoint (the optimum is translation invariant): 50 km from the frame's
+    # origin, absolute positions would put rounding of 1e-11 m into every derivative the solve produces.
+    origin = values[0].copy()
     knot = np.zeros((n + 1, r, dims))
-    knot[:, 0, :] = values
+    knot[:, 0, :] = values - origin
 
     if r > 1 and not fixed.all():
         knot = _solve_free_derivatives(durations, knot, fixed, h)
@@ -82,8 +85,9 @@ def min_derivative_coefficients(
     # Hermite data in normalised time: T^k * p^(k) at both ends of every segment.
     tk = durations[:, None] ** np.arange(r)[None, :]  # (n, r)
     e = np.concatenate([knot[:-1] * tk[:, :, None], knot[1:] * tk[:, :, None]], axis=1)  # (n, 2r, D)
-    coeffs = np.einsum("ab,nbd->dna", a_inv, e)
-    return np.ascontiguousarray(coeffs)
+    e[:, 0, :] = values[:-1]  # q(0) is the waypoint itself: exactly, not origin + (p - origin)
+    e[:, r, :] = values[1:]
+    return np.ascontiguousarray(coefficients_from_hermite(a_inv, e))
 
 
 def _segment_hessians(durations: NDArray[np.floating], h: FloatArray, dtype: type) -> NDArray[np.floating]:

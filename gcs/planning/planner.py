@@ -10,6 +10,7 @@ from gcs.errors import PlanningError
 from gcs.mission import Mission
 from gcs.planning import interpolation
 from gcs.planning.corridor import SegmentSpec, plan_corridor
+from gcs.planning.fence import check_fence
 from gcs.planning.minderiv import min_derivative_coefficients
 from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
 from gcs.planning.timing import allocate_times, unwrap_shortest
@@ -42,8 +43,13 @@ class Waypoints:
     stops: np.ndarray
 
 
-def mission_waypoints(mission: Mission) -> Waypoints:
-    """Waypoint arrays of ``mission``, with times allocated when the mission gives none."""
+def mission_waypoints(mission: Mission, method: str | None = None) -> Waypoints:
+    """Waypoint arrays of ``mission``, with times allocated when the mission gives none.
+
+    Untimed waypoints get the trapezoid allocation, then, with ``time_allocation: optimize``, the
+    durations minimising cost + ρ·time for ``method`` (default the mission's). A timed mission keeps its
+    times whatever the allocation setting: they are the user's.
+    """
     wps = mission.waypoints
     pos = np.array([w.pos_m for w in wps], dtype=float)
     yaw = unwrap_shortest(np.array([w.yaw_rad for w in wps], dtype=float))
@@ -62,6 +68,14 @@ def mission_waypoints(mission: Mission) -> Waypoints:
             min_segment_time_s=cfg.min_segment_time_s,
         )
         times = np.concatenate([[0.0], np.cumsum(durations)])
+        if cfg.time_allocation == "optimize":
+            from gcs.planning.timeopt import optimize_durations  # timeopt builds on this module
+
+            trapezoid = Waypoints(times=times, pos=pos, yaw=yaw, stops=stops)
+            durations = optimize_durations(
+                trapezoid, method or cfg.method, cfg.time_weight, cfg.min_segment_time_s, cfg.yaw_method
+            )
+            times = np.concatenate([[0.0], np.cumsum(durations)])
     return Waypoints(times=times, pos=pos, yaw=yaw, stops=stops)
 
 
@@ -153,10 +167,10 @@ def segment_specs(mission: Mission) -> list[SegmentSpec]:
 
 
 def plan_mission(mission: Mission, *, method: str | None = None) -> Trajectory:
-    """Plan ``mission`` (optionally overriding its position method)."""
-    wp = mission_waypoints(mission)
+    """Plan ``mission`` (optionally overriding its position method); refused if it leaves the fence."""
     chosen = method or mission.planner.method
-    return plan_waypoints(
+    wp = mission_waypoints(mission, chosen)
+    traj = plan_waypoints(
         wp,
         method=chosen,
         yaw_method=mission.planner.yaw_method,
@@ -165,6 +179,8 @@ def plan_mission(mission: Mission, *, method: str | None = None) -> Trajectory:
         segments=segment_specs(mission),
         metadata={"mission": mission.name, "source": mission.source},
     )
+    check_fence(traj, mission.fence)  # the mission's geofence, in continuous time
+    return traj
 
 
 def trajectory_cost(traj: Trajectory) -> dict[str, float]:

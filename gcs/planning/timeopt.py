@@ -20,6 +20,8 @@ from gcs.planning.minderiv import min_derivative_coefficients
 from gcs.planning.planner import _OPTIMAL_ORDER, Waypoints
 from gcs.planning.polynomial import FloatArray, falling_factorials
 
+MAX_STRETCH = 1e4  # no optimised segment is longer than this times the longest trapezoid segment
+
 
 def cost_and_gradient(
     durations: FloatArray, wp: Waypoints, order: int, values: FloatArray | None = None
@@ -73,6 +75,9 @@ def optimize_durations(
         return (j + rho * t.sum()) / scale, (dj + rho) * t / scale
 
     lo = np.log(min_segment_time_s)
+    # An upper bound too: unbounded, the line search can try log-times whose exp overflows (a segment of
+    # inf s, then a refusal of a plannable mission). No optimum is 1e4 times slower than the trapezoid.
+    hi = np.log(max(float(t0.max()), min_segment_time_s) * MAX_STRETCH)
     res = minimize(objective, np.log(np.maximum(t0, min_segment_time_s)), jac=True, method="L-BFGS-B",
-                   bounds=[(lo, None)] * t0.size, options={"maxiter": 200})  # fmt: skip
+                   bounds=[(lo, hi)] * t0.size, options={"maxiter": 200})  # fmt: skip
     return np.exp(res.x)
