@@ -286,6 +286,13 @@ def scale_to_limits(
         else:
             infeasible_k = max(infeasible_k, k)
         k_next = max(k * binding_factor(rep), floor)
+        total_s = k_next * float(np.sum(durations))
+        if not rep.feasible and total_s > MAX_FLIGHT_S:  # refuse now, before the stretch overflows
+            raise InfeasibleTrajectory(
+                f"meeting the limits needs {total_s:.3g} s ({k_next:.3g}x the times), more than the "
+                f"{MAX_FLIGHT_S:.0f} s a mission may last; give the waypoints more time or relax the limits: "
+                + "; ".join(v.describe() for v in rep.violations())
+            )
         if rep.feasible and (abs(k_next / k - 1.0) < tolerance / 2 or k_next == k):
             return done(k)
         if not math.isfinite(k_next) or k_next <= 0:
@@ -293,12 +300,16 @@ def scale_to_limits(
         k = k_next
     if not math.isfinite(feasible_k):
         hi = max(k, infeasible_k, 1e-6)
+        found = False
         for _ in range(_MAX_GROWTH_STEPS):
             if feasible(hi):
+                found = True
                 break
             infeasible_k = max(infeasible_k, hi)
             hi *= 1.25
-        else:
+            if hi * float(np.sum(durations)) > MAX_FLIGHT_S:
+                break
+        if not found:
             what = "; ".join(v.describe() for v in attempt(hi)[1].violations())
             raise InfeasibleTrajectory(f"no time scaling meets the limits (even {hi:.3g}x the times): {what}")
         feasible_k = hi

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -195,3 +196,18 @@ waypoints:
     _, report_light = plan_feasible(mission, lighter, scale=False)
     assert report_light.peaks()["thrust_frac_min"] < report.peaks()["thrust_frac_min"]
     assert math.isfinite(traj.duration)
+
+
+def test_limits_no_time_scaling_can_meet_are_refused_before_overflowing(tmp_path: Path) -> None:
+    # Found by the mission fuzzer: a rotor-speed limit far below hover stretched the times up to 4e266x
+    # (overflow warnings) before the refusal. Now refused as soon as the stretch passes a mission's length.
+    from gcs.mission import load_mission
+
+    path = tmp_path / "tiny.yaml"
+    path.write_text(
+        "name: tiny\nplanner:\n  method: min_snap\n  limits: {rotor_speed: {max: 4.4e-173}}\n"
+        "waypoints:\n  - {x: 0, y: 0, z: 1.5, t: 0}\n  - {x: 4, y: 0, z: 2.0, t: 3.0}\n"
+    )
+    with pytest.raises(InfeasibleTrajectory, match="a mission may last") as err:
+        plan_feasible(load_mission(path), default_vehicle())
+    assert "rotor speed" in str(err.value)
