@@ -22,16 +22,19 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from gcs.errors import InfeasibleTrajectory
-from gcs.flatness import trajectory_state
+from gcs.flatness import FlatState, trajectory_state
 from gcs.mission import Limits, Mission
 from gcs.mission.loader import MAX_TIME_S
-from gcs.planning.analysis import dense_times, peak_norm
+from gcs.planning.analysis import all_breaks, dense_times, peak_norm
 from gcs.planning.extrema import max_on_unit_interval
 from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
 from gcs.planning.trajectory import Trajectory
 from gcs.vehicle import Vehicle, default_vehicle, load_vehicle
 
 SAMPLES_PER_PIECE = 64
+MAX_SAMPLE_TURN_RAD = 0.1  # attitude turn between flatness samples, at most (where tilt is moderate)
+MIN_SAMPLE_TURN_RAD = 0.005  # ... and the finest spacing asked for, near horizontal thrust
+MAX_FLATNESS_SAMPLES = 200_000
 SCALE_TOLERANCE = 1e-3
 MAX_FLIGHT_S = MAX_TIME_S  # the longest a scaled plan may last: as long as a mission's times may run
 _MAX_GROWTH_STEPS = 40
@@ -171,6 +174,41 @@ def _interval_error(rate: FloatArray, t: FloatArray) -> FloatArray:
     return out
 
 
+def _flatness_samples(traj: Trajectory, vehicle: Vehicle, t: FloatArray) -> tuple[FloatArray, FlatState]:
+    """The samples for the flatness limits: ``t``, refined in every piece where the attitude turns more
+    between two of them than the heading construction can be trusted to change smoothly.
+
+    The error bounds between samples come from rates at the samples, which only hold where the samples are
+    dense against the attitude's own motion. Thrust nearly horizontal (tilt 88°, at speed against drag) and
+    a heading sweeping past the thrust's azimuth make the body spin about the thrust axis for a moment
+    (r ∝ 1/|b_z × b_n|, down to 1/cos tilt): on a 9000 s piece with 64 samples those spikes fell between
+    samples, and a plan with negative rotor speeds was accepted (scripts/planner_robustness.py). So each
+    piece gets at least one sample per ``δ`` of turn (yaw rate + body rate, sampled), with ``δ`` half the
+    smallest cos(tilt) on the piece, within [``MIN_SAMPLE_TURN_RAD``, ``MAX_SAMPLE_TURN_RAD``]; at most
+    ``MAX_FLATNESS_SAMPLES`` in all.
+    """
+    state = trajectory_state(traj, t, vehicle)
+    br = all_breaks(traj)
+    piece = np.clip(np.searchsorted(br, t, side="right") - 1, 0, br.size - 2)
+    n_pieces = br.size - 1
+    rate = np.linalg.norm(state.body_rate_radps, axis=1) + np.abs(traj.yaw(t, 1))
+    top_rate = np.zeros(n_pieces)
+    np.maximum.at(top_rate, piece, rate)
+    top_tilt = np.zeros(n_pieces)
+    np.maximum.at(top_tilt, piece, state.tilt_rad)
+    step = np.clip(0.5 * np.cos(np.minimum(top_tilt, math.pi / 2)), MIN_SAMPLE_TURN_RAD, MAX_SAMPLE_TURN_RAD)
+    counts = np.bincount(piece, minlength=n_pieces)
+    want = np.ceil(np.diff(br) * top_rate / step)
+    if not np.any(want > counts):
+        return t, state
+    want = np.maximum(want, counts)
+    if want.sum() > MAX_FLATNESS_SAMPLES:  # share the budget in proportion, never below the base density
+        want = np.maximum(counts, np.floor(want * MAX_FLATNESS_SAMPLES / want.sum()))
+    fine = [br[i] + np.diff(br)[i] * np.arange(int(want[i])) / want[i] for i in range(n_pieces)]
+    t_fine = np.unique(np.concatenate([*fine, t]))
+    return t_fine, trajectory_state(traj, t_fine, vehicle)
+
+
 def check_feasibility(
     traj: Trajectory, vehicle: Vehicle, limits: Limits, *, samples_per_piece: int = SAMPLES_PER_PIECE
 ) -> FeasibilityReport:
@@ -184,7 +222,7 @@ def check_feasibility(
     yaw_rate, yaw_t = _yaw_rate_peak(traj.yaw)
     checks.append(LimitCheck("yaw_rate_dps", math.degrees(yaw_rate), yaw_t, bounds["yaw_rate_dps"]))
 
-    state = trajectory_state(traj, t, vehicle)
+    t, state = _flatness_samples(traj, vehicle, t)
     omega = np.linalg.norm(state.body_rate_radps, axis=1)
     omega_dot = np.linalg.norm(state.body_accel_radps2, axis=1)
     tilt_err = _interval_error(

@@ -47,7 +47,7 @@ class Peaks:
 BREAK_MERGE_REL = 1e-9  # breaks of different axes closer than this (of the time scale) are one break
 
 
-def _all_breaks(traj: Trajectory) -> FloatArray:
+def all_breaks(traj: Trajectory) -> FloatArray:
     """The breaks of every axis, merged where two are only rounding apart.
 
     Axes compute the same nominal time in different ways (an LSPB yaw blend at t0 + T/3, a guided position
@@ -65,8 +65,8 @@ def _all_breaks(traj: Trajectory) -> FloatArray:
 
 def dense_times(traj: Trajectory, per_piece: int = SAMPLES_PER_PIECE) -> FloatArray:
     """Strictly increasing times covering every piece of every axis with ``per_piece`` samples, breaks
-    included (breaks only rounding apart merged, :func:`_all_breaks`)."""
-    br = _all_breaks(traj)
+    included (breaks only rounding apart merged, :func:`all_breaks`)."""
+    br = all_breaks(traj)
     s = np.linspace(0.0, 1.0, per_piece, endpoint=False)
     t = (br[:-1, None] + np.diff(br)[:, None] * s[None, :]).reshape(-1)
     return np.unique(np.concatenate([t, br[-1:]]))

@@ -65,6 +65,9 @@ MAX_ROUNDS = 12
 REFINE_STEPS = 2  # iterative refinement of the P solves in the active-set method
 _OCTAGON_APOTHEM = math.cos(math.pi / 8)  # inscribed regular octagon: inside the true tube
 _USABLE_STATUS = ("solved", "solved inaccurate", "maximum iterations reached")
+_OSQP_ERRORS: tuple[type[Exception], ...] = (
+    getattr(getattr(osqp, "interface", None), "OSQPException", ValueError),
+)
 _OSQP_SETTINGS = {
     "eps_abs": 1e-3,  # ADMM only has to name the active set; the active-set method finishes exactly
     "eps_rel": 1e-3,
@@ -306,11 +309,15 @@ def _plan_normalised(
                 # ADMM converges slowly on minimum-snap objectives split into short pieces (condition
                 # numbers grow like pieces^8), but its iterate names the active set long before it is
                 # accurate; an exact active-set method started there finishes with direct KKT solves.
-                with _c_stdout_silenced():  # OSQP's C code prints its errors to stdout (breaks --json)
-                    solver = osqp.OSQP()
-                    solver.setup(P=scipy.sparse.triu(2.0 * p_block, format="csc"), q=q_block, A=a_mat,
-                                 l=lo, u=hi, **_OSQP_SETTINGS)  # fmt: skip
-                    res = solver.solve(raise_error=False)
+                try:
+                    with _c_stdout_silenced():  # OSQP's C code prints its errors to stdout (breaks --json)
+                        solver = osqp.OSQP()
+                        solver.setup(P=scipy.sparse.triu(2.0 * p_block, format="csc"), q=q_block, A=a_mat,
+                                     l=lo, u=hi, **_OSQP_SETTINGS)  # fmt: skip
+                        res = solver.solve(raise_error=False)
+                except _OSQP_ERRORS:
+                    # Setup refuses P (error 4: non-convex — indefinite in double precision): as below.
+                    raise PlanningError(_lost_accuracy(times)) from None
                 iterations += int(res.info.iter)
                 status = str(res.info.status)
                 start_up = np.zeros(lo.size, dtype=bool)

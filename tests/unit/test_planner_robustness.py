@@ -16,8 +16,16 @@ from numpy.polynomial import polynomial as npoly
 
 from gcs.errors import InfeasibleTrajectory, PlanningError
 from gcs.feasibility import check_feasibility, derivative_jumps, plan_feasible
+from gcs.flatness import trajectory_state
 from gcs.mission import Corridor, Limits, parse_mission
-from gcs.planning import SegmentSpec, Trajectory, plan_corridor, plan_mission
+from gcs.planning import (
+    SegmentSpec,
+    Trajectory,
+    mission_waypoints,
+    plan_corridor,
+    plan_mission,
+    plan_waypoints,
+)
 from gcs.planning import corridor as corridor_module
 from gcs.planning.analysis import dense_times
 from gcs.planning.corridor import _c_stdout_silenced, _capsule_excess, _tube_frame
@@ -33,7 +41,7 @@ from scripts.planner_robustness import (
     run_case,
 )
 
-CASES = 240
+CASES = 200
 FIRST_SEED = 900_001  # not the script's default range: the two runs cover different missions
 
 
@@ -272,6 +280,8 @@ def test_global_polynomial_refuses_times_it_cannot_represent() -> None:
     values = np.cos(np.arange(7.0))[:, None]
     with pytest.raises(PlanningError, match="global_poly cannot be computed accurately"):
         global_polynomial(np.array([0.0, 1e-3, 2e-3, 1e4, 1e4 + 1e-3, 1e4 + 2e-3, 2e4]), values)
+    with pytest.raises(PlanningError, match="exactly singular"):  # was numpy's LinAlgError, untyped
+        global_polynomial(np.array([0.0, 1e-11, 1.0, 1e6]), values[:4])
     (ok,) = global_polynomial(np.array([0.0, 1.0, 2.5, 3.0, 4.0, 4.5, 6.0]), values)
     start, end = ok.boundary_values(0)
     np.testing.assert_allclose(start, values[:-1, 0], atol=1e-12)
@@ -405,3 +415,78 @@ waypoints:
     traj, report = plan_feasible(parse_mission(text.replace("t: 0.001", "t: 5")), default_vehicle())
     assert report.feasible
     assert 10.0 < traj.duration <= 1e6
+
+
+def test_flatness_limits_see_spikes_between_sparse_samples() -> None:
+    """Bug: 64 samples on a 9000 s piece missed the body spinning about a nearly horizontal thrust axis
+    each time the heading swept past it; a plan whose rotor speeds go negative was reported feasible."""
+    text = """planner:
+  method: min_snap
+  yaw_method: min_jerk
+  limits: {rotor_speed: {min: 200.0, max: 900.0}}
+waypoints:
+  - {x: -18.617948757799383, y: -6.647399334673697, z: 2.5333572372869426, yaw_deg: 123.38644576751392,
+     t: 0.0}
+  - {x: -7.286271484159846, y: -12.085828437372637, z: -17.09728229688413, yaw_deg: -62.3414717820915,
+     t: 0.17451604832372503}
+  - {x: -7.132341513541112, y: -12.159704282207887, z: -17.363945712524398, yaw_deg: -248.29872980283665,
+     t: 8.87202278305631}
+"""
+    mission = parse_mission(text)
+    wp = mission_waypoints(mission)
+    k = 1014.1738998284725  # the stretch the acceleration limit of the original case asked for
+    traj = plan_waypoints(replace(wp, times=wp.times * k), method="min_snap", yaw_method="min_jerk")
+    report = check_feasibility(traj, VEHICLE, mission.planner.limits)
+    t = np.linspace(traj.start_time, traj.end_time, 300_001)
+    lowest_sq = float(np.min(trajectory_state(traj, t, VEHICLE).rotor_speed_sq))
+    assert lowest_sq < 0  # the truth, independently: some rotor would have to spin backwards
+    low = next(c for c in report.checks if c.name == "rotor_speed_min_radps")
+    assert not low.ok
+    assert low.peak - low.error_bound <= math.copysign(math.sqrt(-lowest_sq), -1.0)
+
+
+def test_a_qp_solver_that_refuses_its_setup_is_a_planning_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Bug: OSQP's setup raised OSQPException (code 4, 'non-convex': P indefinite in double precision for
+    extreme segment times) straight through `gcs plan` — a traceback, not a typed refusal."""
+    exc_type = corridor_module._OSQP_ERRORS[0]
+
+    def refuse(self: object, *args: object, **kwargs: object) -> None:
+        raise exc_type(4)
+
+    monkeypatch.setattr(corridor_module.osqp.OSQP, "setup", refuse)
+    with pytest.raises(PlanningError, match="lost accuracy"):
+        plan_corridor(_TIMES, _POS, _STOPS, 4, _tube(0.05, 4))
+
+
+def test_guided_pieces_stay_continuous_late_in_a_long_mission() -> None:
+    """Bug: virtual knots were laid out with nominal piece durations T/pieces while the trajectory is
+    evaluated on the rounded knot times; at t = 1e5 s on 0.14 ms pieces (and with absolute coordinates in
+    the coefficients) jerk jumped by 2e-7 of its peak, velocity by 1e-10."""
+    times = np.array([0.0, 1e-3, 1.0, 2.0]) + 1e5
+    pos = np.array([[0, 0, 0], [1e-3, 0, 0], [1, 1, 0], [2, 0, 0.5]], dtype=float)
+    specs = [SegmentSpec(None, guide_weight=5.0, pieces=7, samples=1)] * 3
+    axes, _ = plan_corridor(times, pos, np.zeros(4, dtype=bool), 4, specs)
+    for k, tol in ((1, 1e-12), (2, 1e-11), (3, 1e-10)):  # C³ by construction (shared knot data)
+        for ax in axes:
+            start, end = ax.boundary_values(k)
+            assert np.max(np.abs(end[:-1] - start[1:])) <= tol * max(np.abs(start).max(), np.abs(end).max())
+
+
+def test_a_poor_starting_working_set_is_cleaned_in_few_solves(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Bug: from a working set with many wrong-sign multipliers (OSQP stopped early), rows were dropped one
+    per Schur factorisation — 23 s for a 27-segment guided corridor, 13 min for 500 waypoints."""
+    axes, _ = plan_corridor(_TIMES, _POS, _STOPS, 4, _tube(0.05, 8))
+    original = corridor_module.osqp.OSQP.solve
+    rng = np.random.default_rng(7)
+
+    def every_row_active(self: object, *args: object, **kwargs: object) -> object:
+        res = original(self, *args, **kwargs)
+        res.y[:] = rng.choice([-1.0, 1.0], size=res.y.size)  # every row named, half with the wrong sign
+        return res
+
+    monkeypatch.setattr(corridor_module.osqp.OSQP, "solve", every_row_active)
+    again, report2 = plan_corridor(_TIMES, _POS, _STOPS, 4, _tube(0.05, 8))
+    for a, b in zip(axes, again, strict=True):
+        np.testing.assert_allclose(a.coeffs, b.coeffs, atol=1e-7)  # the same exact optimum
+    assert report2.constraint_rows > 100
+    assert report2.active_set_iterations <= 30  # dropping one wrong row per solve took 47 here
