@@ -187,9 +187,16 @@ def plan_scene(t_ns: int, traj: Trajectory, mission: Mission | None = None) -> d
     return {"deletions": [], "entities": entities}
 
 
-def planned_path(t_ns: int, traj: Trajectory, dt_s: float = 0.1) -> dict[str, Any]:
-    """``foxglove.PosesInFrame``: the planned pose sampled every ``dt_s``."""
-    n = max(2, math.ceil(traj.duration / dt_s) + 1)
+MAX_PATH_POSES = 20_000  # ~2 MB of JSON; a 0.1 s spacing covers 33 min, longer plans are sampled coarser
+
+
+def planned_path(
+    t_ns: int, traj: Trajectory, dt_s: float = 0.1, max_poses: int = MAX_PATH_POSES
+) -> dict[str, Any]:
+    """``foxglove.PosesInFrame``: the planned pose sampled every ``dt_s``, or at ``max_poses`` evenly spaced
+    times when that would take more (a days-long plan at 0.1 s is millions of poses: minutes to encode,
+    gigabytes of log, more than Foxglove draws)."""
+    n = min(max(2, math.ceil(traj.duration / dt_s) + 1), max(2, max_poses))
     t = np.linspace(traj.start_time, traj.end_time, n)
     return poses_in_frame(t_ns, frame_of(traj), traj.position(t), traj.yaw(t))
 

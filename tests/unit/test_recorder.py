@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +14,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.clock import ManualClock, ScaledClock, WallClock, stamp
 from gcs.mission import load_mission
-from gcs.planning import plan_mission
+from gcs.planning import mission_waypoints, plan_mission, plan_waypoints
 from gcs.recorder import Recorder, RecorderError, check, inspect, iter_records, known_schemas
 from gcs.recorder import messages as m
 from gcs.recorder.reader import export_csv, flatten, repair
@@ -177,3 +178,20 @@ def test_scene_has_the_path_waypoints_and_corridors() -> None:
     assert cubes[0]["size"] == pytest.approx({"x": 8.6, "y": 0.6, "z": 0.6})
     assert cubes[0]["pose"]["position"] == pytest.approx({"x": 4.0, "y": 0.0, "z": 1.2})
     assert np.isclose(cubes[0]["color"]["a"], 0.15)
+
+
+def test_planned_path_is_every_tenth_second_up_to_a_cap() -> None:
+    mission = load_mission(REPO / "missions" / "warehouse.yaml")
+    traj = plan_mission(mission)
+    path = m.planned_path(0, traj)
+    xs = np.array([p["position"]["x"] for p in path["poses"]])
+    assert len(xs) == int(np.ceil(traj.duration / 0.1)) + 1
+    assert xs[0] == pytest.approx(traj.position(traj.start_time)[0])
+    assert xs[-1] == pytest.approx(traj.position(traj.end_time)[0])
+    # A long plan (the waypoints, 2,000× slower: ~17 h) stays at the cap, still from start to end.
+    wp = mission_waypoints(mission)
+    long = plan_waypoints(replace(wp, times=wp.times * 2000.0), method="min_snap", yaw_method="min_jerk")
+    capped = m.planned_path(0, long, max_poses=500)
+    assert len(capped["poses"]) == 500
+    end = capped["poses"][-1]["position"]
+    assert [end["x"], end["y"], end["z"]] == pytest.approx(list(long.position(long.end_time)))
