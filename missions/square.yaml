@@ -7,6 +7,7 @@ planner:
   yaw_method: min_accel
   speed: 2.0
   limits: {velocity: 5.0, acceleration: 4.0}
+fence: {cylinder: {radius: 8, z: [0, 4]}, margin: 0.3}   # gcs fly also sets it on the vehicle (PX4 GF_*)
 waypoints:
   - {x: 0, y: 0, z: 1.5, yaw_deg: 0, t: 0}
   - {x: 4, y: 0, z: 2.0, yaw_deg: 90, t: 3.0}

@@ -53,6 +53,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="bundled vehicle: make it reject unsigned traffic (needs --signing-key)")  # fmt: skip
     p.add_argument("--realtime", choices=("auto", "off"), default="auto",
                    help="auto (default): SCHED_FIFO for the setpoint loop in real-time flights")  # fmt: skip
+    p.add_argument("--vehicle-fence", choices=("upload", "off"), default="upload",
+                   help="upload (default): a mission's cylinder fence is set on a PX4 vehicle for the flight "
+                   "(GF_MAX_HOR_DIST, GF_MAX_VER_DIST; read back, restored after landing)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(run=run)
 
@@ -114,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
     from gcs.link import MavlinkSession, open_transport, parse_connection
     from gcs.offboard.flight import EXIT_INTERRUPTED, EXIT_LOG_FAILED, Flight, FlightAborted, FlightOptions
     from gcs.offboard.realtime import request_realtime
+    from gcs.offboard.vehicle_fence import px4_fence
     from gcs.recorder import Recorder
     from gcs.recorder import messages as m
     from gcs.recorder.plan_log import record_plan
@@ -170,9 +174,11 @@ def run(args: argparse.Namespace) -> int:
         session = MavlinkSession(transport, clock=clock, target_sysid=sysid, tap=tap)
         if key is not None:
             session.setup_signing(key)
+        upload = mission.fence is not None and args.vehicle_fence == "upload"
         options = FlightOptions(
-            mode=args.mode, rate_hz=args.rate, max_error_m=max_error, land=not args.no_land
-        )
+            mode=args.mode, rate_hz=args.rate, max_error_m=max_error, land=not args.no_land,
+            vehicle_fence=px4_fence(mission.fence, mission.frame) if upload and mission.fence else None,
+        )  # fmt: skip
         tty = sys.stderr.isatty()
 
         def status(line: str) -> None:
@@ -197,6 +203,7 @@ def run(args: argparse.Namespace) -> int:
             flight.abort(reason)  # EXIT_LOG_FAILED: the vehicle is fine; abort holds, then lands
             log.note("/events", "foxglove.Log", m.log(clock.now_ns(), "error", str(reason), "gcs.fly"))
             summary, code = flight.summary, reason.exit_code
+        flight.restore_vehicle_fence()  # once landed and disarmed; noted in the summary otherwise
         if tty:
             sys.stderr.write("\n")
     finally:

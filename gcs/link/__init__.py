@@ -1,6 +1,6 @@
 """The MAVLink link: transports from connection strings, a session with commands and parameters, rates."""
 
-from gcs.link.errors import CommandRejected, LinkError, LinkTimeout
+from gcs.link.errors import CommandRejected, LinkError, LinkTimeout, ParamNotSet
 from gcs.link.rate import RateKeeper
 from gcs.link.session import MavlinkSession, VehicleInfo, decode_param, encode_int_param
 from gcs.link.transport import ConnectionSpec, open_transport, parse_connection
@@ -11,6 +11,7 @@ __all__ = [
     "LinkError",
     "LinkTimeout",
     "MavlinkSession",
+    "ParamNotSet",
     "RateKeeper",
     "VehicleInfo",
     "decode_param",

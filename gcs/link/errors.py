@@ -27,3 +27,15 @@ class CommandRejected(LinkError):
         self.result = result
         self.result_name = result_name
         super().__init__(f"{command} rejected by the vehicle: {result_name} ({result})")
+
+
+class ParamNotSet(LinkError):
+    """A PARAM_SET was answered, but the vehicle reports a different value (refused, clamped, read-only)."""
+
+    exit_code = 6
+
+    def __init__(self, param_id: str, wanted: float, reported: float) -> None:
+        self.param_id = param_id
+        self.wanted = wanted
+        self.reported = reported
+        super().__init__(f"parameter {param_id}: set to {wanted:g}, the vehicle reports {reported:g}")

@@ -15,11 +15,12 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.clock import Clock
 from gcs.link import ardupilot, px4
-from gcs.link.errors import CommandRejected, LinkError, LinkTimeout
+from gcs.link.errors import CommandRejected, LinkError, LinkTimeout, ParamNotSet
 from gcs.link.transport import Transport
 
 RESULT_NAMES = {v.name: k for k, v in mavlink.enums["MAV_RESULT"].items()}
@@ -335,6 +336,40 @@ class MavlinkSession:
                 # ArduPilot sends integers as their float value; PX4 byte-wise (MAVLink's two conventions)
                 return decode_param(msg.param_value, msg.param_type, bytewise=not v.is_ardupilot)
         raise LinkTimeout(f"parameter {param_id}: no PARAM_VALUE after {retries + 1} tries")
+
+    def set_param(
+        self,
+        param_id: str,
+        value: float,
+        *,
+        param_type: int = mavlink.MAV_PARAM_TYPE_REAL32,
+        retries: int = 3,
+        timeout_s: float = 1.0,
+    ) -> float:
+        """PARAM_SET, confirmed by the PARAM_VALUE the vehicle answers with: its value must be ``value``
+        (as the vehicle stores it: float32, or the integer). Re-sent on silence or on a stale answer (a
+        PARAM_VALUE broadcast before ours arrived); :class:`ParamNotSet` when the vehicle keeps another
+        value, :class:`LinkTimeout` when it never answers."""
+        v = self._target()
+        is_int = param_type in _INT_PARAM_TYPES
+        want = float(round(value)) if is_int else float(np.float32(value))
+        wire = encode_int_param(round(value)) if is_int and not v.is_ardupilot else float(value)
+        reported: float | None = None
+        for _ in range(retries + 1):
+            self.send(
+                mavlink.MAVLink_param_set_message(v.sysid, v.compid, param_id.encode(), wire, param_type)
+            )
+            msg = self._wait_for(
+                lambda m: m.get_type() == "PARAM_VALUE" and m.param_id == param_id, timeout_s
+            )
+            if msg is None:
+                continue
+            reported = decode_param(msg.param_value, msg.param_type, bytewise=not v.is_ardupilot)
+            if reported == want:
+                return reported
+        if reported is None:
+            raise LinkTimeout(f"parameter {param_id}: no PARAM_VALUE after {retries + 1} PARAM_SETs")
+        raise ParamNotSet(param_id, want, reported)
 
 
 _INT_PARAM_TYPES = (

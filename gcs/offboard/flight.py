@@ -22,7 +22,7 @@ from gcs.clock import Clock, stamp
 from gcs.errors import GcsError
 from gcs.frames import vec_from_ned, vec_to_ned
 from gcs.link import MavlinkSession, ardupilot, px4
-from gcs.link.errors import CommandRejected, LinkTimeout
+from gcs.link.errors import CommandRejected, LinkTimeout, ParamNotSet
 from gcs.offboard.estimator import TelemetryFilter
 from gcs.offboard.setpoints import (
     OuterLoopGains,
@@ -33,6 +33,7 @@ from gcs.offboard.setpoints import (
 )
 from gcs.offboard.thrust import ThrustModel
 from gcs.offboard.vclock import VehicleClock
+from gcs.offboard.vehicle_fence import FenceUpload, VehicleFence
 from gcs.planning import Waypoints, plan_waypoints
 from gcs.planning.trajectory import Trajectory
 from gcs.recorder import messages as m
@@ -72,6 +73,7 @@ class FlightOptions:
     land_timeout_s: float = 90.0
     transfer_speed_mps: float = 1.0
     gains: OuterLoopGains = field(default_factory=OuterLoopGains)
+    vehicle_fence: VehicleFence | None = None  # the mission's fence, put on the vehicle for the flight
 
 
 @dataclass
@@ -91,6 +93,7 @@ class FlightSummary:
     thrust_model: str = ""
     realtime: str = "not asked"
     ticks_skipped: int = 0
+    vehicle_fence: dict[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -109,6 +112,7 @@ class FlightSummary:
             "thrust_model": self.thrust_model,
             "realtime": self.realtime,
             "ticks_skipped": self.ticks_skipped,
+            "vehicle_fence": self.vehicle_fence,
         }
 
 
@@ -143,6 +147,7 @@ class Flight:
         self.last_vehicle_msg_s = -math.inf
         self.thrust_model = ThrustModel.from_vehicle(vehicle)  # until the autopilot's parameters say better
         self.summary = FlightSummary()
+        self.fence_upload = FenceUpload(options.vehicle_fence) if options.vehicle_fence is not None else None
         self.errors: list[float] = []
         self.ticks: list[float] = []
         self._boot0 = clock.monotonic()
@@ -375,7 +380,7 @@ class Flight:
         """The whole flight; a command that is refused or never answered ends it as a FlightAborted."""
         try:
             return self._run()
-        except (LinkTimeout, CommandRejected) as exc:
+        except (LinkTimeout, CommandRejected, ParamNotSet) as exc:
             raise FlightAborted(f"{exc}", EXIT_PREFLIGHT) from exc
 
     def _run(self) -> FlightSummary:
@@ -385,6 +390,7 @@ class Flight:
         self._check_autopilot()
         self._wait(lambda: self.filter.updates > 3, 10.0, "a position estimate (LOCAL_POSITION_NED)")
         self._read_params()
+        self._upload_fence()
         if self.ardupilot:
             self._take_off_ardupilot()
         else:
@@ -462,6 +468,49 @@ class Flight:
                 f"{self.thrust_model.max_thrust_n:.3f} N at 1.0 ({self.thrust_model.source})"
             )
             self.event("info", f"thrust model: {self.summary.thrust_model}")
+
+    def _upload_fence(self) -> None:
+        """Before arming: the mission's fence on the vehicle (PX4 parameters, each read back); a parameter
+        that cannot be set stops the flight here, before anything has moved."""
+        up = self.fence_upload
+        if up is None:
+            return
+        if self.ardupilot:
+            up.notes.append("ArduPilot: the mission fence is not put on the vehicle (its FENCE_* parameters "
+                            "are not implemented); only the plan is checked against it")  # fmt: skip
+        else:
+            pos, _ = self.estimate_now()
+            try:
+                up.apply(lambda name: self.s.read_param(name, retries=5, timeout_s=0.5),
+                         lambda name, value: self.s.set_param(name, value, retries=5, timeout_s=0.5),
+                         home_offset_m=math.hypot(float(pos[0]), float(pos[1])))  # fmt: skip
+            finally:
+                self.summary.vehicle_fence = up.as_dict()
+            if up.set:
+                told = ", ".join(f"{k} = {v:g}" for k, v in up.set.items())
+                self.event("info", f"vehicle fence: {told} (were {up.before})")
+        for note in up.notes:
+            self.event("warning", f"vehicle fence: {note}")
+        self.summary.vehicle_fence = up.as_dict()
+
+    def restore_vehicle_fence(self) -> None:
+        """After the flight: the fence parameters as they were before it — once the vehicle has disarmed (a
+        vehicle still in the air keeps the mission's fence) and while the link is alive."""
+        up = self.fence_upload
+        if up is None or not up.before:
+            return
+        if self.armed:
+            up.notes.append("left set: the vehicle is still armed")
+        elif self.clock.monotonic() - self.last_vehicle_msg_s > self.o.heartbeat_timeout_s:
+            up.notes.append("left set: the link to the vehicle is lost")
+        else:
+            try:
+                up.restore(lambda name, value: self.s.set_param(name, value, retries=5, timeout_s=0.5))
+            except (LinkTimeout, ParamNotSet) as exc:
+                up.notes.append(f"not restored: {exc}")
+        if not up.restored:
+            self.event("warning", f"vehicle fence: {up.notes[-1]}")
+        self.summary.vehicle_fence = up.as_dict()
 
     def _take_off_ardupilot(self) -> None:
         """GUIDED, arm, MAV_CMD_NAV_TAKEOFF to the trajectory's start height (at least 1 m)."""

@@ -51,9 +51,11 @@ class GroundLink:
         self.vehicle: tuple[str, int] | None = None  # where the vehicle's datagrams come from
         self.mode = ""
         self.armed = False
+        self.ever_armed = False
         self.modes: list[str] = []
         self.texts: list[str] = []
         self.params: dict[str, float] = {}
+        self.param_history: list[tuple[str, float, bool]] = []  # (name, value, armed when it was reported)
         self.max_hor_m = 0.0
         self.hor_m = 0.0
         self.breach_hor_m: float | None = None  # horizontal distance from home when it said "geofence"
@@ -69,6 +71,7 @@ class GroundLink:
             if kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
                 self.mode = px4.name(msg.custom_mode)
                 self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                self.ever_armed = self.ever_armed or self.armed
                 if not self.modes or self.modes[-1] != self.mode:
                     self.modes.append(self.mode)
             elif kind == "STATUSTEXT":
@@ -77,6 +80,7 @@ class GroundLink:
                     self.breach_hor_m = self.hor_m
             elif kind == "PARAM_VALUE":
                 self.params[msg.param_id] = msg.param_value
+                self.param_history.append((msg.param_id, msg.param_value, self.armed))
             elif kind == "LOCAL_POSITION_NED":
                 self.hor_m = math.hypot(msg.x, msg.y)
                 self.max_hor_m = max(self.max_hor_m, self.hor_m)
@@ -132,7 +136,8 @@ def test_the_vehicle_fails_safe_when_a_flight_crosses_its_geofence(tmp_path: Pat
         assert ground.set_param("GF_MAX_HOR_DIST", FENCE_RADIUS_M), ground.params
         fly = subprocess.Popen(
             [sys.executable, "-m", "gcs.cli.main", "fly", str(REPO / "missions" / "square.yaml"), "--connect",
-             f"udpin:127.0.0.1:{API + instance}", "--log", str(tmp_path / "fence.mcap"), "--json"],
+             f"udpin:127.0.0.1:{API + instance}", "--log", str(tmp_path / "fence.mcap"), "--json",
+             "--vehicle-fence", "off"],  # the mission's own (8 m) fence would replace the one set here
             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         assert ground.wait(lambda: ground.mode == "OFFBOARD", 60), ground.modes
@@ -154,3 +159,48 @@ def test_the_vehicle_fails_safe_when_a_flight_crosses_its_geofence(tmp_path: Pat
     assert ground.breach_hor_m is not None
     assert FENCE_RADIUS_M - 0.2 <= ground.breach_hor_m < FENCE_RADIUS_M + 0.2, ground.breach_hor_m
     assert ground.max_hor_m < FENCE_RADIUS_M + 1.0, ground.max_hor_m
+
+
+def test_gcs_fly_sets_the_mission_fence_on_the_vehicle_before_arming_and_restores_it(tmp_path: Path) -> None:
+    """The square mission declares an 8 m cylinder with a 4 m ceiling: gcs fly must put it on the vehicle
+    (PARAM_SET, read back) before it arms, fly, and after the vehicle disarms put back what was there. The
+    vehicle broadcasts every parameter change on all its links, so a second ground link sees each one."""
+    instance = _free_instance(100)
+    ground = GroundLink(instance)
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli.main", "sim", "--instance", str(instance), "--speed", "1"],
+        cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    fly: subprocess.Popen[str] | None = None
+    try:
+        assert ground.wait(lambda: ground.mode != "", 30), "no heartbeat from the vehicle"
+        assert ground.set_param("GF_MAX_VER_DIST", 50.0), ground.params  # "before": not the default 0
+        fly = subprocess.Popen(
+            [sys.executable, "-m", "gcs.cli.main", "fly", str(REPO / "missions" / "square.yaml"), "--connect",
+             f"udpin:127.0.0.1:{API + instance}", "--log", str(tmp_path / "fenced.mcap"), "--json"],
+            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        assert ground.wait(lambda: fly.poll() is not None, 120), "gcs fly did not finish"
+        out, err = fly.communicate(timeout=30)
+        ground.wait(lambda: False, 0.5)  # the last broadcasts
+    finally:
+        if fly is not None:
+            _stop(fly)
+        _stop(sim)
+        ground.close()
+    assert fly.returncode == 0, err
+    summary = json.loads(out)
+    assert summary["vehicle_fence"]["set"] == {"GF_MAX_HOR_DIST": 8.0, "GF_MAX_VER_DIST": 4.0}, summary
+    assert summary["vehicle_fence"]["before"] == {"GF_MAX_HOR_DIST": 0.0, "GF_MAX_VER_DIST": 50.0}
+    assert summary["vehicle_fence"]["restored"] is True
+    hist = [(name, value, armed) for name, value, armed in ground.param_history if name.startswith("GF_MAX")]
+    set_radius = [i for i, h in enumerate(hist) if h[:2] == ("GF_MAX_HOR_DIST", 8.0)]
+    set_ceiling = [i for i, h in enumerate(hist) if h[:2] == ("GF_MAX_VER_DIST", 4.0)]
+    assert set_radius, hist
+    assert set_ceiling, hist
+    assert not hist[set_radius[0]][2], hist  # set while still disarmed
+    assert not hist[set_ceiling[0]][2], hist
+    # ... and put back after it disarmed, the last word on each
+    assert hist[-2:] == [("GF_MAX_HOR_DIST", 0.0, False), ("GF_MAX_VER_DIST", 50.0, False)], hist
+    assert "OFFBOARD" in ground.modes, ground.modes  # between the two, it flew
+    assert ground.ever_armed

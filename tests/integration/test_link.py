@@ -16,6 +16,7 @@ from gcs.link import (
     LinkError,
     LinkTimeout,
     MavlinkSession,
+    ParamNotSet,
     RateKeeper,
     decode_param,
     encode_int_param,
@@ -40,6 +41,12 @@ class ScriptedVehicle(threading.Thread):
         self.custom = px4.custom_mode(*px4.HOLD)
         self.stream_ok = stream_ok
         self.commands: list[int] = []
+        real, int32 = mavlink.MAV_PARAM_TYPE_REAL32, mavlink.MAV_PARAM_TYPE_INT32
+        self.params: dict[str, tuple[float, int]] = {
+            "COM_OBL_RC_ACT": (5, int32), "MPC_THR_HOVER": (0.385, real), "GF_MAX_HOR_DIST": (0.0, real),
+            "GF_MAX_VER_DIST": (0.0, real), "GF_ACTION": (2, int32), "SYS_READ_ONLY": (1.0, real),
+        }  # fmt: skip
+        self.param_sets: list[str] = []
 
     def send(self, msg: object) -> None:
         self.sock.sendto(bytes(msg.pack(self.mav)), self.gcs)  # type: ignore[attr-defined]
@@ -96,14 +103,29 @@ class ScriptedVehicle(threading.Thread):
             self.heartbeat()
             self.send(mavlink.MAVLink_command_ack_message(cmd, result))
         elif kind == "PARAM_REQUEST_READ":
+            self.send_param(msg.param_id)  # type: ignore[attr-defined]
+        elif kind == "PARAM_SET":
             name = msg.param_id  # type: ignore[attr-defined]
-            if name == "COM_OBL_RC_ACT":
-                value, ptype = encode_int_param(5), mavlink.MAV_PARAM_TYPE_INT32
-            elif name == "MPC_THR_HOVER":
-                value, ptype = 0.385, mavlink.MAV_PARAM_TYPE_REAL32
+            if name not in self.params:
+                return  # PX4 answers nothing for an unknown parameter
+            self.param_sets.append(name)
+            if name == "SYS_READ_ONLY":
+                pass  # answered with the value it keeps
+            elif self.params[name][1] == mavlink.MAV_PARAM_TYPE_INT32:
+                value = decode_param(msg.param_value, mavlink.MAV_PARAM_TYPE_INT32)  # type: ignore[attr-defined]
+                self.params[name] = (value, mavlink.MAV_PARAM_TYPE_INT32)
             else:
-                return
-            self.send(mavlink.MAVLink_param_value_message(name.encode(), value, ptype, 2, 0))
+                self.params[name] = (msg.param_value, mavlink.MAV_PARAM_TYPE_REAL32)  # type: ignore[attr-defined]
+            if name == "GF_MAX_VER_DIST" and self.param_sets.count(name) == 1:
+                return  # the first answer is lost: the GCS must send again
+            self.send_param(name)
+
+    def send_param(self, name: str) -> None:
+        if name not in self.params:
+            return
+        value, ptype = self.params[name]
+        wire = encode_int_param(int(value)) if ptype == mavlink.MAV_PARAM_TYPE_INT32 else value
+        self.send(mavlink.MAVLink_param_value_message(name.encode(), wire, ptype, len(self.params), 0))
 
 
 def _free_port() -> int:
@@ -184,6 +206,25 @@ def test_parameters_decode_px4_int32_encoding(link: tuple[MavlinkSession, Script
         session.read_param("NO_SUCH", retries=1, timeout_s=0.1)
     for v in (0, 1, -7, 123456, 2**31 - 1):
         assert decode_param(encode_int_param(v), mavlink.MAV_PARAM_TYPE_INT32) == v
+
+
+def test_set_param_is_confirmed_by_the_value_the_vehicle_reports(
+    link: tuple[MavlinkSession, ScriptedVehicle],
+) -> None:
+    session, vehicle = link
+    session.wait_heartbeat(timeout_s=5)
+    assert session.set_param("GF_MAX_HOR_DIST", 7.3) == pytest.approx(7.3, rel=1e-7)  # float32 of 7.3
+    assert session.read_param("GF_MAX_HOR_DIST") == pytest.approx(7.3, rel=1e-7)
+    assert session.set_param("GF_ACTION", 5, param_type=mavlink.MAV_PARAM_TYPE_INT32) == 5.0
+    assert vehicle.params["GF_ACTION"][0] == 5  # it travelled byte-wise, as PX4 wants
+    # The first answer lost: sent again, confirmed by the second.
+    assert session.set_param("GF_MAX_VER_DIST", 4.0, timeout_s=0.2) == 4.0
+    assert vehicle.param_sets.count("GF_MAX_VER_DIST") == 2
+    with pytest.raises(ParamNotSet, match="SYS_READ_ONLY: set to 3, the vehicle reports 1"):
+        session.set_param("SYS_READ_ONLY", 3.0, retries=1, timeout_s=0.2)
+    assert vehicle.param_sets.count("SYS_READ_ONLY") == 2
+    with pytest.raises(LinkTimeout, match="NO_SUCH: no PARAM_VALUE after 2 PARAM_SETs"):
+        session.set_param("NO_SUCH", 1.0, retries=1, timeout_s=0.1)
 
 
 def test_only_the_chosen_vehicle_is_followed() -> None:

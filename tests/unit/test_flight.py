@@ -10,10 +10,12 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.clock import ManualClock
-from gcs.link.errors import LinkTimeout
+from gcs.link.errors import LinkTimeout, ParamNotSet
 from gcs.link.session import VehicleInfo
+from gcs.mission.model import Fence
 from gcs.offboard.flight import EXIT_PREFLIGHT, Flight, FlightAborted, FlightOptions
 from gcs.offboard.setpoints import SetpointGenerator
+from gcs.offboard.vehicle_fence import VehicleFence, px4_fence
 from gcs.planning import Waypoints, plan_waypoints
 from gcs.vehicle import default_vehicle
 
@@ -33,6 +35,8 @@ class ScriptedSession:
         self.commands: list[tuple[int, tuple[float, ...]]] = []
         self.ack: int | None = None
         self.timesyncs = 0
+        self.read_only: set[str] = set()
+        self.param_sets: list[tuple[str, float]] = []
 
     def poll(self, timeout_s: float = 0.0) -> list[Any]:
         self.vehicle.last_heartbeat_s = self.clock.monotonic()
@@ -50,6 +54,15 @@ class ScriptedSession:
             raise LinkTimeout(f"parameter {name}: no PARAM_VALUE")
         return self.params[name]
 
+    def set_param(self, name: str, value: float, **kwargs: Any) -> float:
+        if name not in self.params:
+            raise LinkTimeout(f"parameter {name}: no PARAM_VALUE")
+        if name in self.read_only:
+            raise ParamNotSet(name, value, self.params[name])
+        self.params[name] = float(np.float32(value))
+        self.param_sets.append((name, self.params[name]))
+        return self.params[name]
+
     def send_command(self, command: int, *params: float, confirmation: int = 0) -> None:
         self.commands.append((command, params))
 
@@ -57,7 +70,12 @@ class ScriptedSession:
         return self.ack if any(c == command for c, _ in self.commands) else None  # answers come after asking
 
 
-def _flight(params: dict[str, float], rate_hz: float = 100.0, send_cost_s: float = 0.0):  # type: ignore[no-untyped-def]
+def _flight(
+    params: dict[str, float],
+    rate_hz: float = 100.0,
+    send_cost_s: float = 0.0,  # type: ignore[no-untyped-def]
+    fence: VehicleFence | None = None,
+):
     wp = Waypoints(times=np.array([0.0, 2.0]), pos=np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0]]),
                    yaw=np.zeros(2), stops=np.zeros(2, dtype=bool))  # fmt: skip
     traj = plan_waypoints(wp, method="min_snap", yaw_method="min_jerk", frame="enu")
@@ -69,7 +87,8 @@ def _flight(params: dict[str, float], rate_hz: float = 100.0, send_cost_s: float
         if topic == "/events":
             events.append(msg)
 
-    flight = Flight(session, traj, VEHICLE, FlightOptions(rate_hz=rate_hz), clock, record=record)  # type: ignore[arg-type]
+    options = FlightOptions(rate_hz=rate_hz, vehicle_fence=fence)
+    flight = Flight(session, traj, VEHICLE, options, clock, record=record)  # type: ignore[arg-type]
     flight.vclock.observe(0.0, 0.0)
     flight.filter.update(0.0, np.array([0.0, -0.0, -2.0]), np.zeros(3))  # one position estimate, NED
     return flight, session, events
@@ -177,3 +196,55 @@ def test_an_unanswered_command_ends_the_flight_as_an_abort_with_its_code() -> No
     with pytest.raises(FlightAborted, match="no COMMAND_ACK") as err:
         flight.run()
     assert err.value.exit_code == EXIT_PREFLIGHT
+
+
+FENCE = px4_fence(Fence(radius_m=6.0, z_m=(0.5, 3.0), margin_m=0.2), "enu")
+PX4_FENCE_PARAMS = {"GF_MAX_HOR_DIST": 0.0, "GF_MAX_VER_DIST": 120.0, "GF_ACTION": 2.0}
+
+
+def test_the_mission_fence_is_set_before_arming_and_restored_after_disarming() -> None:
+    flight, session, _events = _flight(dict(PX4_FENCE_PARAMS), fence=FENCE)
+    flight._upload_fence()
+    assert session.params["GF_MAX_HOR_DIST"] == 6.0
+    assert session.params["GF_MAX_VER_DIST"] == 3.0
+    assert session.commands == []  # nothing commanded yet: this is before arming
+    report = flight.summary.vehicle_fence
+    assert report is not None
+    assert report["set"] == {"GF_MAX_HOR_DIST": 6.0, "GF_MAX_VER_DIST": 3.0}
+    assert report["before"] == {"GF_MAX_HOR_DIST": 0.0, "GF_MAX_VER_DIST": 120.0}
+    assert report["action"] == 2.0
+    assert not report["restored"]
+    assert any("floor (0.5 m above home)" in n for n in report["notes"])  # PX4 has no floor: said
+    flight.last_vehicle_msg_s = session.clock.monotonic()
+    flight.restore_vehicle_fence()  # disarmed (no heartbeat says armed), link alive
+    assert session.params["GF_MAX_HOR_DIST"] == 0.0
+    assert session.params["GF_MAX_VER_DIST"] == 120.0
+    assert flight.summary.vehicle_fence is not None
+    assert flight.summary.vehicle_fence["restored"]
+
+
+def test_an_armed_vehicle_keeps_the_mission_fence() -> None:
+    flight, session, events = _flight(dict(PX4_FENCE_PARAMS), fence=FENCE)
+    flight._upload_fence()
+    flight.last_vehicle_msg_s = session.clock.monotonic()
+    session.vehicle.base_mode = mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # what its heartbeat says
+    assert flight.armed
+    flight.restore_vehicle_fence()
+    assert session.params["GF_MAX_HOR_DIST"] == 6.0  # still in the air, or --no-land: the fence stays
+    assert flight.summary.vehicle_fence is not None
+    assert flight.summary.vehicle_fence["notes"][-1] == "left set: the vehicle is still armed"
+    assert any("still armed" in e["message"] for e in events)
+
+
+def test_a_fence_parameter_the_vehicle_will_not_take_stops_the_flight_before_arming() -> None:
+    flight, session, _ = _flight(dict(PX4_FENCE_PARAMS), fence=FENCE)
+    session.read_only.add("GF_MAX_VER_DIST")
+    with pytest.raises(ParamNotSet, match="GF_MAX_VER_DIST"):
+        flight._upload_fence()
+    assert session.commands == []
+    report = flight.summary.vehicle_fence
+    assert report is not None
+    assert report["set"] == {"GF_MAX_HOR_DIST": 6.0}
+    flight.last_vehicle_msg_s = session.clock.monotonic()
+    flight.restore_vehicle_fence()  # ... and is put back
+    assert session.params["GF_MAX_HOR_DIST"] == 0.0

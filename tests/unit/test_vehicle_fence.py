@@ -1,0 +1,35 @@
+"""What of a mission's fence a PX4 vehicle can hold in its parameters, in either mission frame."""
+
+from __future__ import annotations
+
+from gcs.mission.model import Fence
+from gcs.offboard.vehicle_fence import CEILING, RADIUS, px4_fence
+
+
+def test_a_cylinder_is_the_radius_and_the_ceiling_above_home_in_either_frame() -> None:
+    enu = px4_fence(Fence(radius_m=8.0, z_m=(0.5, 4.0)), "enu")
+    ned = px4_fence(Fence(radius_m=8.0, z_m=(-4.0, -0.5)), "ned")  # the same cylinder, z down
+    for vf in (enu, ned):
+        assert vf.params == {RADIUS: 8.0, CEILING: 4.0}
+        assert len(vf.left_out) == 1
+        assert "floor (0.5 m above home)" in vf.left_out[0]
+
+
+def test_no_height_bounds_set_only_the_radius() -> None:
+    vf = px4_fence(Fence(radius_m=3.0), "enu")
+    assert vf.params == {RADIUS: 3.0}
+    assert vf.left_out == ()
+
+
+def test_a_floor_below_home_needs_no_note_but_a_ceiling_at_home_cannot_be_set() -> None:
+    assert px4_fence(Fence(radius_m=3.0, z_m=(-2.0, 5.0)), "enu").left_out == ()
+    vf = px4_fence(Fence(radius_m=3.0, z_m=(-5.0, 0.0)), "enu")
+    assert vf.params == {RADIUS: 3.0}
+    assert "GF_MAX_VER_DIST must be > 0" in vf.left_out[0]
+
+
+def test_a_box_sets_nothing_and_says_why() -> None:
+    vf = px4_fence(Fence(box=((-5.0, 5.0), None, (0.0, 3.0))), "enu")
+    assert vf.params == {}
+    assert "box" in vf.left_out[0]
+    assert "left as it is" in vf.left_out[0]
