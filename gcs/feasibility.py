@@ -273,11 +273,13 @@ def scale_to_limits(
     check: Callable[[Trajectory], FeasibilityReport],
     *,
     allow_speedup: bool,
+    min_stretch: float = 0.0,
     tolerance: float = SCALE_TOLERANCE,
 ) -> tuple[Trajectory, FeasibilityReport]:
     """The shortest uniform stretch ``k · durations`` whose plan passes ``check``.
 
-    ``plan(durations)`` builds the trajectory; with ``allow_speedup`` False, ``k >= 1``.
+    ``plan(durations)`` builds the trajectory; with ``allow_speedup`` False, ``k >= 1``, else
+    ``k >= min_stretch`` (the speed-up that keeps every segment at its floor, ``min_segment_time``).
     Raises :class:`InfeasibleTrajectory` when no stretch helps (a limit that even hovering breaks).
     """
     cache: dict[float, tuple[Trajectory, FeasibilityReport]] = {}
@@ -313,7 +315,7 @@ def scale_to_limits(
 
     # Fixed point on the scaling laws: exact for speed, acceleration and jerk, close for the others, so it
     # usually lands within the tolerance in two or three plans. Bisection finishes the job otherwise.
-    floor = 1.0 if not allow_speedup else 0.0
+    floor = 1.0 if not allow_speedup else min(max(min_stretch, 0.0), 1.0)
     k = 1.0
     feasible_k = math.inf
     infeasible_k = floor
@@ -406,7 +408,10 @@ def plan_feasible(
     _refuse_jumps(first)
     if not scale:
         return first, check(first)
-    traj, report = scale_to_limits(plan, durations, check, allow_speedup=not mission.timed)
+    # Sped up (untimed), no segment may get shorter than the floor its allocation respected.
+    min_stretch = cfg.min_segment_time_s / float(np.min(durations))
+    traj, report = scale_to_limits(plan, durations, check, allow_speedup=not mission.timed,
+                                   min_stretch=min_stretch)  # fmt: skip
     if traj.duration > MAX_FLIGHT_S:
         # A plan this long is no flight (and sampling it for --csv would never end): scaling that far only
         # happens for plans whose derivatives are absurd for their times.

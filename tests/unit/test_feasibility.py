@@ -211,3 +211,26 @@ def test_limits_no_time_scaling_can_meet_are_refused_before_overflowing(tmp_path
     with pytest.raises(InfeasibleTrajectory, match="a mission may last") as err:
         plan_feasible(load_mission(path), default_vehicle())
     assert "rotor speed" in str(err.value)
+
+
+def test_speeding_up_an_untimed_mission_keeps_every_segment_at_its_floor() -> None:
+    """Bug: an untimed mission with loose limits was sped up uniformly below ``min_segment_time`` (the
+    allocation's floor): 1 m hops at 40 m/s came out 0.75 s long with a floor of 1.5 s."""
+    text = """planner:
+  method: min_snap
+  speed: 40.0
+  min_segment_time: 1.5
+waypoints:
+  - {x: 0, y: 0, z: 1}
+  - {x: 1, y: 0, z: 1}
+  - {x: 1, y: 1, z: 1.2}
+  - {x: 2, y: 1, z: 1}
+"""
+    mission = parse_mission(text)
+    traj, report = plan_feasible(mission, VEHICLE)
+    segments = np.diff(traj.waypoint_times)
+    assert report.feasible
+    assert segments.min() >= 1.5 * (1 - 1e-9), segments
+    # The floor binds, not a limit: every segment is exactly on it (the allocation gave each 1.5 s).
+    np.testing.assert_allclose(segments, 1.5, rtol=1e-9)
+    assert report.scale == pytest.approx(1.0)
