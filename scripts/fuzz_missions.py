@@ -16,9 +16,9 @@ Each case is a file (bytes) with what it must give:
 Never a traceback. The commands run in-process through :func:`gcs.cli.main.main`, with ``socket.socket``,
 ``socket.create_connection`` and ``subprocess.Popen`` replaced by stubs that record the attempt and stop the
 command; warnings are errors, as in the test suite; each command is stopped after ``COMMAND_TIMEOUT_S``.
-Valid plans longer than ``FLY_MAX_PLAN_S`` are not given to ``gcs fly`` (the "fly skip" column): it logs the
-whole plan, sampled every 0.1 s, before it starts, which takes minutes for the years-long plans that time
-scaling can make of extreme valid missions.
+Valid plans longer than ``FLY_MAX_PLAN_S`` are not given to ``gcs fly`` (the "fly skip" column): it wants
+disk room for the whole flight's logs before it starts, which the days-long plans that time scaling can
+make of extreme valid missions do not get.
 
 The table counts, per category, the exit codes of ``gcs plan`` and the outcomes of ``gcs fly`` (an exit
 code, or "→proc" / "→sock": it reached the stubbed vehicle process or socket).
@@ -949,10 +949,9 @@ class Hung(Exception):
 
 
 COMMAND_TIMEOUT_S = 60.0
-# gcs fly samples the whole plan every 0.1 s into its log before it starts the vehicle, so a valid mission
-# that time scaling stretches to years (1e14 s: tiny segments between far waypoints) never gets there; the
-# fuzzer flies only plans up to 10 minutes (logging costs about 0.2 ms per 0.1 s of plan, and gcs fly wants
-# disk room for 240 kB per second of it).
+# gcs fly wants disk room for its logs before it starts (240 kB per second of plan, with a 2x margin), so a
+# valid mission that time scaling stretches to days (up to the 1e6 s a plan may last) is refused for disk
+# space, not flown: the fuzzer flies only plans up to 10 minutes.
 FLY_MAX_PLAN_S = 600.0
 
 
