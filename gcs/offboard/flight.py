@@ -484,6 +484,19 @@ class Flight:
                 up.apply(lambda name: self.s.read_param(name, retries=5, timeout_s=0.5),
                          lambda name, value: self.s.set_param(name, value, retries=5, timeout_s=0.5),
                          home_offset_m=math.hypot(float(pos[0]), float(pos[1])))  # fmt: skip
+            except LinkTimeout as exc:
+                raise FlightAborted(
+                    f"vehicle fence: {exc}: the vehicle answers no parameter requests (one "
+                    "that requires signing ignores unsigned ones); the mission's fence cannot "
+                    "be put on it (--vehicle-fence off flies without)",
+                    EXIT_PREFLIGHT,
+                ) from exc
+            except ParamNotSet as exc:
+                raise FlightAborted(
+                    f"vehicle fence: {exc} (--vehicle-fence off flies without the mission's "
+                    "fence on the vehicle)",
+                    EXIT_PREFLIGHT,
+                ) from exc
             finally:
                 self.summary.vehicle_fence = up.as_dict()
             if up.set:

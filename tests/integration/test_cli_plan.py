@@ -94,7 +94,8 @@ def test_invalid_mission_exits_2_with_a_located_message_and_writes_nothing(tmp_p
     res = gcs("plan", bad, "--out", out, "--plot", tmp_path / "p.png")
     assert res.returncode == 2
     assert "Traceback" not in res.stderr
-    assert f"{bad}:13:" in res.stderr
+    line = next(i for i, text in enumerate(bad.read_text().splitlines(), 1) if "t: 2.0" in text)
+    assert f"{bad}:{line}:" in res.stderr
     assert "waypoints[2].t" in res.stderr
     assert list(tmp_path.iterdir()) == [bad]
 

@@ -41,8 +41,20 @@ def test_unsigned_gcs_cannot_command_a_vehicle_that_requires_signing(tmp_path: P
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     try:
         mission = REPO / "missions" / "square.yaml"
-        res = gcs("fly", mission, "--connect", "udpin:127.0.0.1:14566", "--sim-speed", "2",
-                  "--log", tmp_path / "u.mcap", "--json", timeout=120)  # fmt: skip
+        res = gcs(
+            "fly",
+            mission,
+            "--connect",
+            "udpin:127.0.0.1:14566",
+            "--sim-speed",
+            "2",
+            "--log",
+            tmp_path / "u.mcap",
+            "--json",
+            "--vehicle-fence",
+            "off",
+            timeout=120,
+        )  # fmt: skip (else its unanswered PARAM_SET stops it)
     finally:
         sim.terminate()
         sim.wait(timeout=15)

@@ -239,8 +239,9 @@ def test_an_armed_vehicle_keeps_the_mission_fence() -> None:
 def test_a_fence_parameter_the_vehicle_will_not_take_stops_the_flight_before_arming() -> None:
     flight, session, _ = _flight(dict(PX4_FENCE_PARAMS), fence=FENCE)
     session.read_only.add("GF_MAX_VER_DIST")
-    with pytest.raises(ParamNotSet, match="GF_MAX_VER_DIST"):
+    with pytest.raises(FlightAborted, match="vehicle fence: parameter GF_MAX_VER_DIST: set to 3") as err:
         flight._upload_fence()
+    assert err.value.exit_code == EXIT_PREFLIGHT
     assert session.commands == []
     report = flight.summary.vehicle_fence
     assert report is not None
@@ -248,3 +249,12 @@ def test_a_fence_parameter_the_vehicle_will_not_take_stops_the_flight_before_arm
     flight.last_vehicle_msg_s = session.clock.monotonic()
     flight.restore_vehicle_fence()  # ... and is put back
     assert session.params["GF_MAX_HOR_DIST"] == 0.0
+
+
+def test_a_vehicle_that_answers_no_parameter_requests_is_refused_with_the_reason() -> None:
+    flight, session, _ = _flight({"GF_ACTION": 2.0}, fence=FENCE)  # GF_MAX_* never answered
+    with pytest.raises(FlightAborted, match=r"answers no parameter requests.*--vehicle-fence off") as err:
+        flight._upload_fence()
+    assert err.value.exit_code == EXIT_PREFLIGHT
+    assert session.commands == []
+    assert session.param_sets == []
