@@ -22,6 +22,7 @@ from gcs.mission import load_mission
 from gcs.planning.fence import check_fence
 
 API_PORT = 14540
+DISCOVERY_WALL_S = 10.0  # how long gcs fly waits for the vehicle's first heartbeat (s of wall time)
 LOG_BYTES_PER_S = 120_000  # both logs of a 100 Hz flight together (about 110 kB/s measured), per second
 LOG_EXTRA_S = 60.0  # beyond the trajectory: takeoff, transfer, final hold, landing
 
@@ -177,6 +178,9 @@ def run(args: argparse.Namespace) -> int:
         upload = mission.fence is not None and args.vehicle_fence == "upload"
         options = FlightOptions(
             mode=args.mode, rate_hz=args.rate, max_error_m=max_error, land=not args.no_land,
+            # A bundled vehicle starts as a process (seconds of imports, in wall time): 10 s of it, whatever
+            # the clock's speed (at 5x, 10 s of flight time were 2 s: a loaded machine missed it).
+            discovery_timeout_s=DISCOVERY_WALL_S * max(args.sim_speed, 1.0) if bundled else DISCOVERY_WALL_S,
             vehicle_fence=px4_fence(mission.fence, mission.frame) if upload and mission.fence else None,
         )  # fmt: skip
         tty = sys.stderr.isatty()

@@ -67,6 +67,7 @@ class FlightOptions:
     prestream_s: float = 1.0
     max_error_m: float = 1.0
     heartbeat_timeout_s: float = 3.0
+    discovery_timeout_s: float = 10.0  # the first heartbeat, in the flight clock's seconds
     hold_final_s: float = 1.0
     land: bool = True
     takeoff_timeout_s: float = 60.0
@@ -384,7 +385,7 @@ class Flight:
             raise FlightAborted(f"{exc}", EXIT_PREFLIGHT) from exc
 
     def _run(self) -> FlightSummary:
-        self.s.wait_heartbeat(timeout_s=10.0)
+        self.s.wait_heartbeat(timeout_s=self.o.discovery_timeout_s)
         v = self.s.vehicle
         assert v is not None
         self._check_autopilot()
