@@ -55,8 +55,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--realtime", choices=("auto", "off"), default="auto",
                    help="auto (default): SCHED_FIFO for the setpoint loop in real-time flights")  # fmt: skip
     p.add_argument("--vehicle-fence", choices=("upload", "off"), default="upload",
-                   help="upload (default): a mission's cylinder fence is set on a PX4 vehicle for the flight "
-                   "(GF_MAX_HOR_DIST, GF_MAX_VER_DIST; read back, restored after landing)")  # fmt: skip
+                   help="upload (default): a mission's cylinder fence is set on the vehicle for the flight "
+                   "(PX4 GF_MAX_HOR_DIST/GF_MAX_VER_DIST, ArduPilot FENCE_*; read back, restored after "
+                   "landing)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(run=run)
 
@@ -118,7 +119,6 @@ def run(args: argparse.Namespace) -> int:
     from gcs.link import MavlinkSession, open_transport, parse_connection
     from gcs.offboard.flight import EXIT_INTERRUPTED, EXIT_LOG_FAILED, Flight, FlightAborted, FlightOptions
     from gcs.offboard.realtime import request_realtime
-    from gcs.offboard.vehicle_fence import px4_fence
     from gcs.recorder import Recorder
     from gcs.recorder import messages as m
     from gcs.recorder.plan_log import record_plan
@@ -175,13 +175,13 @@ def run(args: argparse.Namespace) -> int:
         session = MavlinkSession(transport, clock=clock, target_sysid=sysid, tap=tap)
         if key is not None:
             session.setup_signing(key)
-        upload = mission.fence is not None and args.vehicle_fence == "upload"
+        upload = args.vehicle_fence == "upload"
         options = FlightOptions(
             mode=args.mode, rate_hz=args.rate, max_error_m=max_error, land=not args.no_land,
             # A bundled vehicle starts as a process (seconds of imports, in wall time): 10 s of it, whatever
             # the clock's speed (at 5x, 10 s of flight time were 2 s: a loaded machine missed it).
             discovery_timeout_s=DISCOVERY_WALL_S * max(args.sim_speed, 1.0) if bundled else DISCOVERY_WALL_S,
-            vehicle_fence=px4_fence(mission.fence, mission.frame) if upload and mission.fence else None,
+            vehicle_fence=mission.fence if upload else None,
         )  # fmt: skip
         tty = sys.stderr.isatty()
 

@@ -23,6 +23,7 @@ from gcs.errors import GcsError
 from gcs.frames import vec_from_ned, vec_to_ned
 from gcs.link import MavlinkSession, ardupilot, px4
 from gcs.link.errors import CommandRejected, LinkTimeout, ParamNotSet
+from gcs.mission.model import Fence
 from gcs.offboard.estimator import TelemetryFilter
 from gcs.offboard.setpoints import (
     OuterLoopGains,
@@ -33,7 +34,7 @@ from gcs.offboard.setpoints import (
 )
 from gcs.offboard.thrust import ThrustModel
 from gcs.offboard.vclock import VehicleClock
-from gcs.offboard.vehicle_fence import FenceUpload, VehicleFence
+from gcs.offboard.vehicle_fence import FenceUpload, vehicle_fence
 from gcs.planning import Waypoints, plan_waypoints
 from gcs.planning.trajectory import Trajectory
 from gcs.recorder import messages as m
@@ -74,7 +75,7 @@ class FlightOptions:
     land_timeout_s: float = 90.0
     transfer_speed_mps: float = 1.0
     gains: OuterLoopGains = field(default_factory=OuterLoopGains)
-    vehicle_fence: VehicleFence | None = None  # the mission's fence, put on the vehicle for the flight
+    vehicle_fence: Fence | None = None  # the mission's fence, put on the vehicle for the flight
 
 
 @dataclass
@@ -148,7 +149,7 @@ class Flight:
         self.last_vehicle_msg_s = -math.inf
         self.thrust_model = ThrustModel.from_vehicle(vehicle)  # until the autopilot's parameters say better
         self.summary = FlightSummary()
-        self.fence_upload = FenceUpload(options.vehicle_fence) if options.vehicle_fence is not None else None
+        self.fence_upload: FenceUpload | None = None  # once the autopilot is known (_upload_fence)
         self.errors: list[float] = []
         self.ticks: list[float] = []
         self._boot0 = clock.monotonic()
@@ -471,57 +472,54 @@ class Flight:
             self.event("info", f"thrust model: {self.summary.thrust_model}")
 
     def _upload_fence(self) -> None:
-        """Before arming: the mission's fence on the vehicle (PX4 parameters, each read back); a parameter
-        that cannot be set stops the flight here, before anything has moved."""
-        up = self.fence_upload
-        if up is None:
+        """Before arming: the mission's fence on the vehicle (PX4 or ArduPilot parameters, each read back);
+        a parameter that cannot be set stops the flight here, before anything has moved."""
+        if self.o.vehicle_fence is None:
             return
-        if self.ardupilot:
-            up.notes.append("ArduPilot: the mission fence is not put on the vehicle (its FENCE_* parameters "
-                            "are not implemented); only the plan is checked against it")  # fmt: skip
-        else:
-            pos, _ = self.estimate_now()
-            try:
-                up.apply(lambda name: self.s.read_param(name, retries=5, timeout_s=0.5),
-                         lambda name, value: self.s.set_param(name, value, retries=5, timeout_s=0.5),
-                         home_offset_m=math.hypot(float(pos[0]), float(pos[1])))  # fmt: skip
-            except LinkTimeout as exc:
-                raise FlightAborted(
-                    f"vehicle fence: {exc}: the vehicle answers no parameter requests (one "
-                    "that requires signing ignores unsigned ones); the mission's fence cannot "
-                    "be put on it (--vehicle-fence off flies without)",
-                    EXIT_PREFLIGHT,
-                ) from exc
-            except ParamNotSet as exc:
-                raise FlightAborted(
-                    f"vehicle fence: {exc} (--vehicle-fence off flies without the mission's "
-                    "fence on the vehicle)",
-                    EXIT_PREFLIGHT,
-                ) from exc
-            finally:
-                self.summary.vehicle_fence = up.as_dict()
-            if up.set:
-                told = ", ".join(f"{k} = {v:g}" for k, v in up.set.items())
-                self.event("info", f"vehicle fence: {told} (were {up.before})")
+        wanted = vehicle_fence(self.o.vehicle_fence, self.traj.frame, ardupilot=self.ardupilot)
+        up = self.fence_upload = FenceUpload(wanted)
+        pos, _ = self.estimate_now()
+        try:
+            up.apply(lambda name: self.s.read_param(name, retries=5, timeout_s=0.5), self._write_param,
+                     home_offset_m=math.hypot(float(pos[0]), float(pos[1])))  # fmt: skip
+        except LinkTimeout as exc:
+            why = (
+                f"vehicle fence: {exc}: the vehicle answers no parameter requests (one that requires "
+                "signing ignores unsigned ones); the mission's fence cannot be put on it "
+                "(--vehicle-fence off flies without)"
+            )
+            raise FlightAborted(why, EXIT_PREFLIGHT) from exc
+        except ParamNotSet as exc:
+            raise FlightAborted(
+                f"vehicle fence: {exc} (--vehicle-fence off flies without the mission's "
+                "fence on the vehicle)",
+                EXIT_PREFLIGHT,
+            ) from exc
+        finally:
+            self.summary.vehicle_fence = up.as_dict()
+        if up.set:
+            told = ", ".join(f"{k} = {v:g}" for k, v in up.set.items())
+            self.event("info", f"vehicle fence: {told} (were {up.before})")
         for note in up.notes:
             self.event("warning", f"vehicle fence: {note}")
         self.summary.vehicle_fence = up.as_dict()
+
+    def _write_param(self, name: str, value: float, is_int: bool) -> float:
+        kind = mavlink.MAV_PARAM_TYPE_INT32 if is_int else mavlink.MAV_PARAM_TYPE_REAL32
+        return self.s.set_param(name, value, param_type=kind, retries=5, timeout_s=0.5)
 
     def restore_vehicle_fence(self) -> None:
         """After the flight: the fence parameters as they were before it — once the vehicle has disarmed (a
         vehicle still in the air keeps the mission's fence) and while the link is alive."""
         up = self.fence_upload
-        if up is None or not up.before:
+        if up is None or not up.set:
             return
         if self.armed:
             up.notes.append("left set: the vehicle is still armed")
         elif self.clock.monotonic() - self.last_vehicle_msg_s > self.o.heartbeat_timeout_s:
             up.notes.append("left set: the link to the vehicle is lost")
         else:
-            try:
-                up.restore(lambda name, value: self.s.set_param(name, value, retries=5, timeout_s=0.5))
-            except (LinkTimeout, ParamNotSet) as exc:
-                up.notes.append(f"not restored: {exc}")
+            up.restore(self._write_param)
         if not up.restored:
             self.event("warning", f"vehicle fence: {up.notes[-1]}")
         self.summary.vehicle_fence = up.as_dict()

@@ -1,13 +1,16 @@
-"""The mission's fence as the vehicle's own: what of it a PX4 vehicle can hold, set before arming, read back,
+"""The mission's fence as the vehicle's own: what of it the vehicle can hold, set before arming, read back,
 and put back as it was after the flight.
 
 PX4 keeps a geofence about its home position in parameters: ``GF_MAX_HOR_DIST`` (a cylinder's radius, m) and
 ``GF_MAX_VER_DIST`` (a ceiling above home, m); 0 turns either off, and ``GF_ACTION`` says what a breach does
-(0: nothing). A mission's ``fence.cylinder`` is centred on the local origin, where gcs maps the mission, so a
-vehicle that takes off at its origin holds the same cylinder; the radius and ceiling are the fence's own
-(the mission's ``margin`` is an allowance for the planned path, not for the vehicle). What PX4 cannot hold is
-named instead of dropped: a floor above home, a ceiling at or below home, and any box (PX4's polygon
-fences travel by the mission protocol in latitude and longitude, which gcs does not upload).
+(0: nothing). ArduPilot's are ``FENCE_RADIUS`` and ``FENCE_ALT_MAX``, switched on by the circle and
+max-altitude bits of ``FENCE_TYPE`` (added to the bits already set: the vehicle's other fences stay) and by
+``FENCE_ENABLE``; ``FENCE_ACTION`` 0 only reports. A mission's ``fence.cylinder`` is centred on the local
+origin, where gcs maps the mission, so a vehicle that takes off at its origin holds the same cylinder; the
+radius and ceiling are the fence's own (the mission's ``margin`` is an allowance for the planned path, not
+for the vehicle). What cannot be held is named instead of dropped: a floor above home, a ceiling at or
+below home, and any box (polygon fences travel by the mission protocol in latitude and longitude, which
+gcs does not upload).
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from gcs.link.errors import LinkError
+from gcs.link.errors import LinkError, LinkTimeout, ParamNotSet
 from gcs.mission.model import Fence
 
 RADIUS = "GF_MAX_HOR_DIST"
@@ -24,26 +27,50 @@ CEILING = "GF_MAX_VER_DIST"
 ACTION = "GF_ACTION"
 HOME_OFFSET_WARN_M = 0.5  # the vehicle's fence is about home: say so when home is this far from the origin
 
+# ArduPilot (AC_Fence): FENCE_TYPE bits, FENCE_ENABLE, FENCE_RADIUS and FENCE_ALT_MAX about home
+AP_TYPE, AP_ENABLE, AP_RADIUS, AP_ALT_MAX, AP_ACTION = (
+    "FENCE_TYPE", "FENCE_ENABLE", "FENCE_RADIUS", "FENCE_ALT_MAX", "FENCE_ACTION"
+)  # fmt: skip
+AP_TYPE_ALT_MAX, AP_TYPE_CIRCLE = 1, 2
+
+_BOX = (
+    "a box fence: {who} has no parameter for one (its polygon fences are uploaded by the mission protocol in "
+    "latitude/longitude, which gcs does not do); the vehicle's fence is left as it is"
+)
+
 
 @dataclass(frozen=True)
 class VehicleFence:
-    """The parameters that put (part of) a mission fence on a PX4 vehicle, and what they leave out."""
+    """The parameters that put (part of) a mission fence on a vehicle, and what they leave out.
+
+    ``params`` are set in order (restored in reverse); ``or_bits`` are integer bitmask parameters whose bits
+    are added to what the vehicle has (its other fences stay on); ``int_params`` travel as integers;
+    ``action`` is the parameter whose 0 means "no action on a breach"."""
 
     params: dict[str, float]
     left_out: tuple[str, ...] = ()
+    or_bits: dict[str, int] = field(default_factory=dict)
+    int_params: frozenset[str] = frozenset()
+    action: str = ACTION
+
+
+def _heights(fence: Fence, frame: str) -> tuple[float, float] | None:
+    """The fence's (ceiling, floor) in metres above home, or None when it has no z bounds."""
+    if fence.z_m is None:
+        return None
+    lo, hi = fence.z_m
+    return (hi, lo) if frame == "enu" else (-lo, -hi)
 
 
 def px4_fence(fence: Fence, frame: str) -> VehicleFence:
     """The PX4 geofence parameters for ``fence`` given in the mission ``frame`` ("enu": z up, "ned")."""
     if fence.box is not None or fence.radius_m is None:
-        return VehicleFence({}, ("a box fence: PX4 has no parameter for one (its polygon fences are uploaded "
-                                 "by the mission protocol in latitude/longitude, which gcs does not do); the "
-                                 "vehicle's fence is left as it is",))  # fmt: skip
+        return VehicleFence({}, (_BOX.format(who="PX4"),))
     params = {RADIUS: float(fence.radius_m)}
     left_out: list[str] = []
-    if fence.z_m is not None:
-        lo, hi = fence.z_m
-        ceiling_m, floor_m = (hi, lo) if frame == "enu" else (-lo, -hi)  # heights above home
+    heights = _heights(fence, frame)
+    if heights is not None:
+        ceiling_m, floor_m = heights
         if ceiling_m > 0:
             params[CEILING] = float(ceiling_m)
         else:
@@ -51,6 +78,34 @@ def px4_fence(fence: Fence, frame: str) -> VehicleFence:
         if floor_m > 0:
             left_out.append(f"the floor ({floor_m:g} m above home): PX4 has no floor parameter")
     return VehicleFence(params, tuple(left_out))
+
+
+def ardupilot_fence(fence: Fence, frame: str) -> VehicleFence:
+    """ArduPilot's circle (and ceiling) fence for ``fence``: FENCE_RADIUS, FENCE_ALT_MAX, their FENCE_TYPE
+    bits added to the vehicle's, then FENCE_ENABLE = 1 (the circle and ceiling are about home, as PX4's)."""
+    if fence.box is not None or fence.radius_m is None:
+        return VehicleFence({}, (_BOX.format(who="ArduPilot"),), action=AP_ACTION)
+    params = {AP_RADIUS: float(fence.radius_m)}
+    bits = AP_TYPE_CIRCLE
+    left_out: list[str] = []
+    heights = _heights(fence, frame)
+    if heights is not None:
+        ceiling_m, floor_m = heights
+        if ceiling_m > 0:
+            params[AP_ALT_MAX] = float(ceiling_m)
+            bits |= AP_TYPE_ALT_MAX
+        else:
+            left_out.append(f"the ceiling ({ceiling_m:g} m above home): FENCE_ALT_MAX must be > 0")
+        if floor_m > 0:
+            left_out.append(f"the floor ({floor_m:g} m above home): not put on the vehicle (gcs sets "
+                            "ArduPilot's circle and ceiling only)")  # fmt: skip
+    params[AP_ENABLE] = 1.0  # last: the fence turns on with every bound already in place
+    return VehicleFence(params, tuple(left_out), or_bits={AP_TYPE: bits},
+                        int_params=frozenset({AP_TYPE, AP_ENABLE}), action=AP_ACTION)  # fmt: skip
+
+
+def vehicle_fence(fence: Fence, frame: str, *, ardupilot: bool) -> VehicleFence:
+    return ardupilot_fence(fence, frame) if ardupilot else px4_fence(fence, frame)
 
 
 @dataclass
@@ -68,33 +123,47 @@ class FenceUpload:
     def apply(
         self,
         read: Callable[[str], float],
-        write: Callable[[str, float], float],
+        write: Callable[[str, float, bool], float],
         home_offset_m: float,
     ) -> None:
-        """Read every parameter to change, then set each and keep what the vehicle reports. ``read`` and
-        ``write`` raise the link's errors (a parameter that cannot be set stops the flight before arming)."""
-        self.notes.extend(self.wanted.left_out)
-        if not self.wanted.params:
+        """Read every parameter to change, then set each (``write(name, value, is_int)``) and keep what the
+        vehicle reports. ``read`` and ``write`` raise the link's errors (a parameter that cannot be set
+        stops the flight before arming)."""
+        w = self.wanted
+        self.notes.extend(w.left_out)
+        if not w.params and not w.or_bits:
             return
-        for name in self.wanted.params:
+        for name in [*w.or_bits, *w.params]:
             self.before[name] = read(name)
-        for name, value in self.wanted.params.items():
-            self.set[name] = write(name, value)
+        for name, bits in w.or_bits.items():  # the type bits first, then the bounds, the enable last
+            self.set[name] = write(name, float(int(self.before[name]) | bits), True)
+        for name, value in w.params.items():
+            self.set[name] = write(name, value, name in w.int_params)
         try:
-            self.action = read(ACTION)
+            self.action = read(w.action)
         except LinkError:  # informative only: the fence itself is set
             self.action = None
         if self.action == 0:
-            self.notes.append("GF_ACTION is 0: the vehicle will not act on a breach of its fence")
+            self.notes.append(f"{w.action} is 0: the vehicle will not act on a breach of its fence")
         if home_offset_m > HOME_OFFSET_WARN_M:
             self.notes.append(f"the vehicle is {home_offset_m:.2f} m from the mission origin: its fence is "
                               "centred on its home (where it arms), the mission's on the origin")  # fmt: skip
 
-    def restore(self, write: Callable[[str, float], float]) -> None:
-        """Put every changed parameter back as it was (only after the vehicle has disarmed: see Flight)."""
-        for name, value in self.before.items():
-            write(name, value)  # raises the link's errors: ParamNotSet when the vehicle keeps another value
-        self.restored = bool(self.before)
+    def restore(self, write: Callable[[str, float, bool], float]) -> None:
+        """Put every parameter that was changed back as it was, in reverse order (an ArduPilot fence is
+        disabled before its bounds change), each tried even when another fails; only after the vehicle has
+        disarmed (see Flight). ``restored`` when all of them were confirmed."""
+        w = self.wanted
+        failed = []
+        for name in reversed(list(self.set)):
+            is_int = name in w.int_params or name in w.or_bits
+            try:
+                write(name, self.before[name], is_int)
+            except (LinkTimeout, ParamNotSet) as exc:
+                failed.append(str(exc))
+        if failed:
+            self.notes.append(f"not restored: {'; '.join(failed)}")
+        self.restored = bool(self.set) and not failed
 
     def as_dict(self) -> dict[str, Any]:
         return {"set": dict(self.set), "before": dict(self.before), "action": self.action,

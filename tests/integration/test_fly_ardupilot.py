@@ -44,6 +44,12 @@ class ArduCopterPeer(threading.Thread):
         self.modes_requested: list[int] = []
         self.commands: list[tuple[int, list[float], int]] = []  # (command, params, result)
         self.ever_armed = False
+        int8, real = mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_REAL32
+        self.params: dict[str, tuple[float, int]] = {  # ArduCopter's defaults (AC_Fence), fence off
+            "FENCE_ENABLE": (0, int8), "FENCE_TYPE": (7, int8), "FENCE_ACTION": (1, int8),
+            "FENCE_RADIUS": (300.0, real), "FENCE_ALT_MAX": (100.0, real),
+        }  # fmt: skip
+        self.param_history: list[tuple[str, float, bool]] = []  # (name, value set, armed at the time)
 
     def send(self, msg: object) -> None:
         self.sock.sendto(msg.pack(self.mav), self.gcs)  # type: ignore[attr-defined]
@@ -83,9 +89,26 @@ class ArduCopterPeer(threading.Thread):
         self.received[kind] = self.received.get(kind, 0) + 1
         if kind == "COMMAND_LONG" and m.target_system == 1:  # type: ignore[attr-defined]
             self.on_command(m)
+        elif kind == "PARAM_REQUEST_READ" and m.target_system == 1:  # type: ignore[attr-defined]
+            self.send_param(m.param_id)  # type: ignore[attr-defined]
+        elif kind == "PARAM_SET" and m.target_system == 1:  # type: ignore[attr-defined]
+            name = m.param_id  # type: ignore[attr-defined]
+            if name in self.params:
+                _, ptype = self.params[name]
+                value = float(m.param_value)  # type: ignore[attr-defined]
+                self.params[name] = (round(value) if ptype == mavlink.MAV_PARAM_TYPE_INT8 else value, ptype)
+                self.param_history.append((name, self.params[name][0], self.armed))
+                self.send_param(name)
         elif kind == "SET_POSITION_TARGET_LOCAL_NED" and self.mode == GUIDED and self.armed:
             self.target = np.array([m.x, m.y, m.z])  # type: ignore[attr-defined]
             self.target_vel = np.array([m.vx, m.vy, m.vz])  # type: ignore[attr-defined]
+
+    def send_param(self, name: str) -> None:
+        """PARAM_VALUE as ArduPilot sends it: integers cast to float (not byte-wise like PX4)."""
+        if name in self.params:
+            value, ptype = self.params[name]
+            self.send(mavlink.MAVLink_param_value_message(name.encode(), float(value), ptype,
+                                                          len(self.params), 0))  # fmt: skip
 
     def step(self, dt: float) -> None:
         if not self.armed:
@@ -143,7 +166,7 @@ def _free_port() -> int:
 def _mission(tmp_path: Path) -> Path:
     path = tmp_path / "short.yaml"
     path.write_text(
-        "name: short\nplanner: {method: min_snap}\nwaypoints:\n"
+        "name: short\nplanner: {method: min_snap}\nfence: {cylinder: {radius: 10, z: [0, 5]}}\nwaypoints:\n"
         "  - {x: 0, y: 0, z: 2.0, t: 0}\n  - {x: 2, y: 1, z: 2.0, yaw_deg: 45, t: 3}\n"
         "  - {x: 3, y: 3, z: 2.5, t: 6}\n"
     )
@@ -184,6 +207,16 @@ def test_ardupilot_flies_in_guided_with_position_targets(tmp_path: Path) -> None
     assert peer.ever_armed
     assert not peer.armed
     assert summary["max_error_m"] < 0.5  # the point mass lags 0.1 s behind its targets
+    # The mission's 10 m / 5 m cylinder was the vehicle's fence while it flew, and only then:
+    sets = peer.param_history
+    on = [(n, v) for n, v, armed in sets if not armed][:4]
+    assert on == [("FENCE_TYPE", 7), ("FENCE_RADIUS", 10.0), ("FENCE_ALT_MAX", 5.0), ("FENCE_ENABLE", 1)], (
+        sets
+    )
+    assert sets[-4:] == [("FENCE_ENABLE", 0, False), ("FENCE_ALT_MAX", 100.0, False),
+                         ("FENCE_RADIUS", 300.0, False), ("FENCE_TYPE", 7, False)], sets  # fmt: skip
+    assert len(sets) == 8  # nothing changed while armed
+    assert summary["vehicle_fence"]["restored"] is True
 
 
 def test_attitude_mode_is_refused_on_ardupilot_before_arming(tmp_path: Path) -> None:

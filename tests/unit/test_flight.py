@@ -15,7 +15,6 @@ from gcs.link.session import VehicleInfo
 from gcs.mission.model import Fence
 from gcs.offboard.flight import EXIT_PREFLIGHT, Flight, FlightAborted, FlightOptions
 from gcs.offboard.setpoints import SetpointGenerator
-from gcs.offboard.vehicle_fence import VehicleFence, px4_fence
 from gcs.planning import Waypoints, plan_waypoints
 from gcs.vehicle import default_vehicle
 
@@ -71,11 +70,8 @@ class ScriptedSession:
 
 
 def _flight(
-    params: dict[str, float],
-    rate_hz: float = 100.0,
-    send_cost_s: float = 0.0,  # type: ignore[no-untyped-def]
-    fence: VehicleFence | None = None,
-):
+    params: dict[str, float], rate_hz: float = 100.0, send_cost_s: float = 0.0, fence: Fence | None = None
+) -> tuple[Flight, ScriptedSession, list[dict[str, Any]]]:
     wp = Waypoints(times=np.array([0.0, 2.0]), pos=np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0]]),
                    yaw=np.zeros(2), stops=np.zeros(2, dtype=bool))  # fmt: skip
     traj = plan_waypoints(wp, method="min_snap", yaw_method="min_jerk", frame="enu")
@@ -198,7 +194,7 @@ def test_an_unanswered_command_ends_the_flight_as_an_abort_with_its_code() -> No
     assert err.value.exit_code == EXIT_PREFLIGHT
 
 
-FENCE = px4_fence(Fence(radius_m=6.0, z_m=(0.5, 3.0), margin_m=0.2), "enu")
+FENCE = Fence(radius_m=6.0, z_m=(0.5, 3.0), margin_m=0.2)  # the trajectory's frame: ENU
 PX4_FENCE_PARAMS = {"GF_MAX_HOR_DIST": 0.0, "GF_MAX_VER_DIST": 120.0, "GF_ACTION": 2.0}
 
 
@@ -258,3 +254,35 @@ def test_a_vehicle_that_answers_no_parameter_requests_is_refused_with_the_reason
     assert err.value.exit_code == EXIT_PREFLIGHT
     assert session.commands == []
     assert session.param_sets == []
+
+
+def test_an_ardupilot_fence_adds_its_bits_enables_last_and_restores_in_reverse() -> None:
+    before = {
+        "FENCE_TYPE": 4.0,
+        "FENCE_ENABLE": 0.0,
+        "FENCE_RADIUS": 300.0,
+        "FENCE_ALT_MAX": 100.0,
+        "FENCE_ACTION": 1.0,
+    }  # fmt: skip (a polygon fence already configured, all off)
+    flight, session, _ = _flight(dict(before), fence=FENCE)
+    session.vehicle.autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+    flight._upload_fence()
+    assert session.param_sets == [
+        ("FENCE_TYPE", 7.0),
+        ("FENCE_RADIUS", 6.0),
+        ("FENCE_ALT_MAX", 3.0),
+        ("FENCE_ENABLE", 1.0),
+    ]  # fmt: skip (polygon kept, circle + ceiling added)
+    report = flight.summary.vehicle_fence
+    assert report is not None
+    assert report["action"] == 1.0
+    session.param_sets.clear()
+    flight.last_vehicle_msg_s = session.clock.monotonic()
+    flight.restore_vehicle_fence()
+    assert session.param_sets == [
+        ("FENCE_ENABLE", 0.0),
+        ("FENCE_ALT_MAX", 100.0),
+        ("FENCE_RADIUS", 300.0),
+        ("FENCE_TYPE", 4.0),
+    ]  # fmt: skip (off first, then its old bounds)
+    assert {k: session.params[k] for k in before} == before

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from gcs.mission.model import Fence
-from gcs.offboard.vehicle_fence import CEILING, RADIUS, px4_fence
+from gcs.offboard.vehicle_fence import CEILING, RADIUS, ardupilot_fence, px4_fence, vehicle_fence
 
 
 def test_a_cylinder_is_the_radius_and_the_ceiling_above_home_in_either_frame() -> None:
@@ -33,3 +33,24 @@ def test_a_box_sets_nothing_and_says_why() -> None:
     assert vf.params == {}
     assert "box" in vf.left_out[0]
     assert "left as it is" in vf.left_out[0]
+
+
+def test_ardupilot_gets_the_circle_and_ceiling_bits_and_the_enable_last() -> None:
+    vf = ardupilot_fence(Fence(radius_m=8.0, z_m=(-4.0, -0.5)), "ned")
+    assert list(vf.params) == ["FENCE_RADIUS", "FENCE_ALT_MAX", "FENCE_ENABLE"]
+    assert vf.params == {"FENCE_RADIUS": 8.0, "FENCE_ALT_MAX": 4.0, "FENCE_ENABLE": 1.0}
+    assert vf.or_bits == {"FENCE_TYPE": 1 | 2}
+    assert vf.int_params == {"FENCE_TYPE", "FENCE_ENABLE"}
+    assert vf.action == "FENCE_ACTION"
+    assert "floor (0.5 m above home)" in vf.left_out[0]
+    no_ceiling = ardupilot_fence(Fence(radius_m=8.0), "enu")
+    assert no_ceiling.or_bits == {"FENCE_TYPE": 2}
+    assert "FENCE_ALT_MAX" not in no_ceiling.params
+
+
+def test_the_autopilot_picks_the_parameter_set() -> None:
+    fence = Fence(radius_m=5.0)
+    assert vehicle_fence(fence, "enu", ardupilot=False).params == {RADIUS: 5.0}
+    assert vehicle_fence(fence, "enu", ardupilot=True).params == {"FENCE_RADIUS": 5.0, "FENCE_ENABLE": 1.0}
+    box = Fence(box=((-5.0, 5.0), None, None))
+    assert "ArduPilot has no parameter" in vehicle_fence(box, "enu", ardupilot=True).left_out[0]
