@@ -245,4 +245,11 @@ def run(args: argparse.Namespace) -> int:
             f"modes     {' → '.join(info['modes'])}\n"
             f"log       {info['log']}\n"
         )
+        fence = info["vehicle_fence"]
+        if fence is not None:
+            told = ", ".join(f"{k} = {v:g}" for k, v in fence["set"].items()) or "nothing set"
+            state = " (restored)" if fence["restored"] else (" (not restored)" if fence["set"] else "")
+            sys.stdout.write(f"fence     on the vehicle: {told}{state}\n")
+            for note in fence["notes"]:
+                sys.stdout.write(f"          {note}\n")
     return code
