@@ -36,6 +36,7 @@ from gcs.offboard.thrust import ThrustModel
 from gcs.offboard.vclock import VehicleClock
 from gcs.offboard.vehicle_fence import FenceUpload, vehicle_fence
 from gcs.planning import Waypoints, plan_waypoints
+from gcs.planning.fence import FenceViolation, check_fence
 from gcs.planning.trajectory import Trajectory
 from gcs.recorder import messages as m
 from gcs.vehicle import Vehicle
@@ -46,6 +47,7 @@ EXIT_LEFT_OFFBOARD = 12
 EXIT_PREFLIGHT = 13
 EXIT_LOG_FAILED = 14  # the flight log could not be written during the flight (disk full, ...)
 EXIT_INTERRUPTED = 130
+MAX_FENCE_HEIGHT_M = 1e9  # an unbounded side of the vehicle's held fence, for the check
 TELEMETRY_STALE_S = 0.5
 TIMESYNC_PERIOD_S = 0.2
 RTT_SAMPLES = 25  # the last 5 s of round trips
@@ -503,6 +505,35 @@ class Flight:
         for note in up.notes:
             self.event("warning", f"vehicle fence: {note}")
         self.summary.vehicle_fence = up.as_dict()
+        if up.kept:
+            self._check_held_fence(*up.in_force())
+
+    def _check_held_fence(self, radius_m: float | None, ceiling_m: float | None) -> None:
+        """With a tighter fence of the vehicle's own kept, the trajectory must stay inside that one too
+        (else the vehicle would fail safe mid-mission): refused before arming. Its parameters are put back
+        by :meth:`restore_vehicle_fence` as after any flight."""
+        if radius_m is None:
+            return
+        far = MAX_FENCE_HEIGHT_M
+        z = (
+            None
+            if ceiling_m is None
+            else (-far, ceiling_m)
+            if self.traj.frame == "enu"
+            else (-ceiling_m, far)
+        )
+        held = Fence(radius_m=radius_m, z_m=z)
+        try:
+            check_fence(self.traj, held)
+        except FenceViolation as exc:
+            c = exc.check
+            why = (
+                f"the vehicle's own fence (radius {radius_m:g} m, ceiling {ceiling_m} m), kept because it is "
+                "tighter than the mission's, would stop the flight: the trajectory leaves it by "
+                f"{c.excess_m:.3g} m in segment {c.segment} at t={c.t_s:.3f} s (beyond its {c.face}); widen "
+                "the vehicle's fence or shrink the mission's"
+            )
+            raise FlightAborted(why, EXIT_PREFLIGHT) from exc
 
     def _write_param(self, name: str, value: float, is_int: bool) -> float:
         kind = mavlink.MAV_PARAM_TYPE_INT32 if is_int else mavlink.MAV_PARAM_TYPE_REAL32

@@ -52,6 +52,17 @@ class VehicleFence:
     or_bits: dict[str, int] = field(default_factory=dict)
     int_params: frozenset[str] = frozenset()
     action: str = ACTION
+    radius: str = RADIUS
+    ceiling: str = CEILING
+    ardupilot: bool = False
+
+    def in_force(self, name: str, before: dict[str, float]) -> bool:
+        """Whether the vehicle's own bound ``name`` (radius or ceiling) was on before the flight: PX4's when
+        positive; ArduPilot's when FENCE_ENABLE was 1 and its FENCE_TYPE bit set."""
+        if not self.ardupilot:
+            return before.get(name, 0.0) > 0
+        bit = AP_TYPE_CIRCLE if name == self.radius else AP_TYPE_ALT_MAX
+        return before.get(AP_ENABLE) == 1 and bool(int(before.get(AP_TYPE, 0)) & bit)
 
 
 def _heights(fence: Fence, frame: str) -> tuple[float, float] | None:
@@ -84,7 +95,7 @@ def ardupilot_fence(fence: Fence, frame: str) -> VehicleFence:
     """ArduPilot's circle (and ceiling) fence for ``fence``: FENCE_RADIUS, FENCE_ALT_MAX, their FENCE_TYPE
     bits added to the vehicle's, then FENCE_ENABLE = 1 (the circle and ceiling are about home, as PX4's)."""
     if fence.box is not None or fence.radius_m is None:
-        return VehicleFence({}, (_BOX.format(who="ArduPilot"),), action=AP_ACTION)
+        return VehicleFence({}, (_BOX.format(who="ArduPilot"),), action=AP_ACTION, ardupilot=True)
     params = {AP_RADIUS: float(fence.radius_m)}
     bits = AP_TYPE_CIRCLE
     left_out: list[str] = []
@@ -101,7 +112,8 @@ def ardupilot_fence(fence: Fence, frame: str) -> VehicleFence:
                             "ArduPilot's circle and ceiling only)")  # fmt: skip
     params[AP_ENABLE] = 1.0  # last: the fence turns on with every bound already in place
     return VehicleFence(params, tuple(left_out), or_bits={AP_TYPE: bits},
-                        int_params=frozenset({AP_TYPE, AP_ENABLE}), action=AP_ACTION)  # fmt: skip
+                        int_params=frozenset({AP_TYPE, AP_ENABLE}), action=AP_ACTION, radius=AP_RADIUS,
+                        ceiling=AP_ALT_MAX, ardupilot=True)  # fmt: skip
 
 
 def vehicle_fence(fence: Fence, frame: str, *, ardupilot: bool) -> VehicleFence:
@@ -116,6 +128,7 @@ class FenceUpload:
     wanted: VehicleFence
     before: dict[str, float] = field(default_factory=dict)
     set: dict[str, float] = field(default_factory=dict)
+    kept: dict[str, float] = field(default_factory=dict)  # the vehicle's own, tighter bounds: not loosened
     action: float | None = None
     restored: bool = False
     notes: list[str] = field(default_factory=list)
@@ -138,6 +151,11 @@ class FenceUpload:
         for name, bits in w.or_bits.items():  # the type bits first, then the bounds, the enable last
             self.set[name] = write(name, float(int(self.before[name]) | bits), True)
         for name, value in w.params.items():
+            old = self.before[name]
+            if name in (w.radius, w.ceiling) and w.in_force(name, self.before) and old < value:
+                self.kept[name] = old  # gcs never loosens a fence the vehicle already has
+                self.notes.append(f"kept the vehicle's tighter {name} = {old:g} (the mission's: {value:g})")
+                continue
             self.set[name] = write(name, value, name in w.int_params)
         try:
             self.action = read(w.action)
@@ -148,6 +166,12 @@ class FenceUpload:
         if home_offset_m > HOME_OFFSET_WARN_M:
             self.notes.append(f"the vehicle is {home_offset_m:.2f} m from the mission origin: its fence is "
                               "centred on its home (where it arms), the mission's on the origin")  # fmt: skip
+
+    def in_force(self) -> tuple[float | None, float | None]:
+        """The radius and ceiling (m about / above home) the vehicle holds for the flight."""
+        w = self.wanted
+        held = {**self.set, **self.kept}
+        return held.get(w.radius), held.get(w.ceiling)
 
     def restore(self, write: Callable[[str, float, bool], float]) -> None:
         """Put every parameter that was changed back as it was, in reverse order (an ArduPilot fence is
@@ -166,5 +190,5 @@ class FenceUpload:
         self.restored = bool(self.set) and not failed
 
     def as_dict(self) -> dict[str, Any]:
-        return {"set": dict(self.set), "before": dict(self.before), "action": self.action,
-                "restored": self.restored, "notes": list(self.notes)}  # fmt: skip
+        return {"set": dict(self.set), "kept": dict(self.kept), "before": dict(self.before),
+                "action": self.action, "restored": self.restored, "notes": list(self.notes)}  # fmt: skip

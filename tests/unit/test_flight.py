@@ -286,3 +286,35 @@ def test_an_ardupilot_fence_adds_its_bits_enables_last_and_restores_in_reverse()
         ("FENCE_TYPE", 4.0),
     ]  # fmt: skip (off first, then its old bounds)
     assert {k: session.params[k] for k in before} == before
+
+
+def test_a_tighter_fence_the_vehicle_already_has_is_kept_not_loosened() -> None:
+    flight, session, _ = _flight({**PX4_FENCE_PARAMS, "GF_MAX_HOR_DIST": 5.0}, fence=FENCE)  # mission: 6 m
+    flight._upload_fence()  # the 0 → 1 m trajectory at 2 m stays well inside 5 m
+    assert session.param_sets == [("GF_MAX_VER_DIST", 3.0)]  # the radius is not touched
+    report = flight.summary.vehicle_fence
+    assert report is not None
+    assert report["kept"] == {"GF_MAX_HOR_DIST": 5.0}
+    assert any("kept the vehicle's tighter GF_MAX_HOR_DIST = 5" in n for n in report["notes"])
+
+
+def test_a_kept_vehicle_fence_the_trajectory_leaves_refuses_the_flight_before_arming() -> None:
+    flight, session, _ = _flight({**PX4_FENCE_PARAMS, "GF_MAX_HOR_DIST": 0.5}, fence=FENCE)
+    with pytest.raises(FlightAborted, match=r"vehicle's own fence \(radius 0.5 m.*leaves it by 0.5") as err:
+        flight._upload_fence()  # the trajectory ends 1 m from home
+    assert err.value.exit_code == EXIT_PREFLIGHT
+    assert session.commands == []
+    flight.last_vehicle_msg_s = session.clock.monotonic()
+    flight.restore_vehicle_fence()  # what was set (the ceiling) goes back
+    assert session.params["GF_MAX_VER_DIST"] == 120.0
+
+
+def test_an_ardupilot_radius_counts_as_the_vehicles_own_only_when_enabled() -> None:
+    params = {"FENCE_TYPE": 2.0, "FENCE_ENABLE": 0.0, "FENCE_RADIUS": 5.0, "FENCE_ALT_MAX": 100.0,
+              "FENCE_ACTION": 1.0}  # fmt: skip
+    for enabled, radius_after in ((0.0, 6.0), (1.0, 5.0)):
+        flight, session, _ = _flight({**params, "FENCE_ENABLE": enabled}, fence=FENCE)
+        session.vehicle.autopilot = mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        flight._upload_fence()
+        assert session.params["FENCE_RADIUS"] == radius_after
+        assert session.params["FENCE_ENABLE"] == 1.0
