@@ -34,7 +34,7 @@ from gcs.vehicle import Vehicle, default_vehicle, load_vehicle
 SAMPLES_PER_PIECE = 64
 MAX_SAMPLE_TURN_RAD = 0.1  # attitude turn between flatness samples, at most (where tilt is moderate)
 MIN_SAMPLE_TURN_RAD = 0.005  # ... and the finest spacing asked for, near horizontal thrust
-MAX_FLATNESS_SAMPLES = 200_000
+MAX_FLATNESS_SAMPLES = 20_000
 SCALE_TOLERANCE = 1e-3
 MAX_FLIGHT_S = MAX_TIME_S  # the longest a scaled plan may last: as long as a mission's times may run
 _MAX_GROWTH_STEPS = 40
