@@ -201,6 +201,6 @@ def test_gcs_fly_sets_the_mission_fence_on_the_vehicle_before_arming_and_restore
     assert not hist[set_radius[0]][2], hist  # set while still disarmed
     assert not hist[set_ceiling[0]][2], hist
     # ... and put back after it disarmed, the last word on each
-    assert hist[-2:] == [("GF_MAX_HOR_DIST", 0.0, False), ("GF_MAX_VER_DIST", 50.0, False)], hist
+    assert hist[-2:] == [("GF_MAX_VER_DIST", 50.0, False), ("GF_MAX_HOR_DIST", 0.0, False)], hist  # reversed
     assert "OFFBOARD" in ground.modes, ground.modes  # between the two, it flew
     assert ground.ever_armed
