@@ -38,8 +38,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mode", choices=("attitude", "position"), default="attitude", help="setpoint type")
     p.add_argument("--rate", type=float, default=100.0, help="setpoint rate, Hz (default 100)")
     p.add_argument(
-        "--sim-speed", type=float, default=1.0, help="run the bundled vehicle this many times real time"
-    )
+        "--sim-speed", type=float, default=1.0,
+        help="the vehicle's clock runs this many times real time: the bundled vehicle is started so; with "
+        "--connect, a SITL started with a speed-up (ArduPilot --speedup K, PX4_SIM_SPEED_FACTOR=K)",
+    )  # fmt: skip
     p.add_argument("--instance", type=int, default=0, help="bundled vehicle instance (ports +i, sysid 1+i)")
     p.add_argument("--sysid", type=int, help="fly only the vehicle with this system id")
     p.add_argument(
@@ -58,6 +60,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="upload (default): a mission's cylinder fence is set on the vehicle for the flight "
                    "(PX4 GF_MAX_HOR_DIST/GF_MAX_VER_DIST, ArduPilot FENCE_*; read back, restored after "
                    "landing)")  # fmt: skip
+    p.add_argument("--failsafe", choices=("land", "keep"), default="land",
+                   help="land (default): for the flight, the vehicle lands by itself when gcs's heartbeats "
+                   "or setpoints stop (ArduPilot FS_GCS_ENABLE, FS_OPTIONS, GUID_TIMEOUT; PX4 "
+                   "COM_OBL_RC_ACT), restored after landing; keep: the vehicle's own settings")  # fmt: skip
+    p.add_argument("--ready-timeout", type=float, default=120.0,
+                   help="wait this long (s) for the vehicle to be ready to arm (default 120; a SITL "
+                   "needs about 40 s after boot)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(run=run)
 
@@ -126,6 +135,9 @@ def run(args: argparse.Namespace) -> int:
     if not (args.rate > 0 and args.sim_speed > 0 and math.isfinite(args.sim_speed)):
         sys.stderr.write("gcs fly: --rate and --sim-speed must be positive\n")
         return 2
+    if not (args.ready_timeout > 0 and math.isfinite(args.ready_timeout)):
+        sys.stderr.write("gcs fly: --ready-timeout must be positive\n")
+        return 2
     from gcs.cli.sim import read_signing_key
 
     key = read_signing_key(args.signing_key) if args.signing_key else None
@@ -145,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
     vehicle_log = log_path.with_name(log_path.stem + "-vehicle.mcap") if bundled else None
     need = int(2 * LOG_BYTES_PER_S * (traj.duration + LOG_EXTRA_S) * max(1.0, args.rate / 100.0))  # 2× margin
     _preflight_logs(log_path, default=args.log is None, vehicle_log=vehicle_log, need_bytes=need)
-    clock: Clock = ScaledClock(args.sim_speed) if bundled else WallClock()
+    clock: Clock = ScaledClock(args.sim_speed) if args.sim_speed != 1.0 else WallClock()
     sim_proc: subprocess.Popen[bytes] | None = None
     connect = args.connect or f"udpin:127.0.0.1:{API_PORT + args.instance}"
     rec = Recorder(log_path, clock=clock, metadata={"mission": mission.name, "source": mission.source})
@@ -168,6 +180,7 @@ def run(args: argparse.Namespace) -> int:
                 [sys.executable, "-m", "gcs.cli.main", "sim", "--instance", str(args.instance), "--speed",
                  str(args.sim_speed), "--record", str(vehicle_log), *sim_args],
                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                start_new_session=True,  # Ctrl-C in the terminal is gcs's to handle: land, then stop it
             )  # fmt: skip
         transport = open_transport(parse_connection(connect))
         # The bundled vehicle of --instance i is system 1 + i: fly that one, whoever else is on the port.
@@ -181,7 +194,8 @@ def run(args: argparse.Namespace) -> int:
             # A bundled vehicle starts as a process (seconds of imports, in wall time): 10 s of it, whatever
             # the clock's speed (at 5x, 10 s of flight time were 2 s: a loaded machine missed it).
             discovery_timeout_s=DISCOVERY_WALL_S * max(args.sim_speed, 1.0) if bundled else DISCOVERY_WALL_S,
-            vehicle_fence=mission.fence if upload else None,
+            vehicle_fence=mission.fence if upload else None, failsafe=args.failsafe == "land",
+            ready_timeout_s=args.ready_timeout,
         )  # fmt: skip
         tty = sys.stderr.isatty()
 
@@ -192,7 +206,7 @@ def run(args: argparse.Namespace) -> int:
 
         flight = Flight(session, traj, vehicle, options, clock, record=record, status=status)
         # Faster than real time the loop runs flat out (it may never sleep): no real-time class for it then.
-        if args.realtime == "auto" and (not bundled or args.sim_speed == 1.0):
+        if args.realtime == "auto" and args.sim_speed == 1.0:
             flight.summary.realtime = request_realtime()
             flight.event("info", flight.summary.realtime)
         try:
@@ -207,7 +221,7 @@ def run(args: argparse.Namespace) -> int:
             flight.abort(reason)  # EXIT_LOG_FAILED: the vehicle is fine; abort holds, then lands
             log.note("/events", "foxglove.Log", m.log(clock.now_ns(), "error", str(reason), "gcs.fly"))
             summary, code = flight.summary, reason.exit_code
-        flight.restore_vehicle_fence()  # once landed and disarmed; noted in the summary otherwise
+        flight.restore()  # parameters and fence, once landed and disarmed; noted in the summary otherwise
         if tty:
             sys.stderr.write("\n")
     finally:
@@ -238,7 +252,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         sys.stdout.write(
             f"result    {info['result']}\n"
-            f"tracking  RMS {info['rms_error_m'] * 100:.1f} cm, max {info['max_error_m'] * 100:.1f} cm\n"
+            f"tracking  RMS {info['rms_error_m'] * 100:.1f} cm, max {info['max_error_m'] * 100:.1f} cm"
+            " (the vehicle's reported position against the plan, every phase)\n"
+            f"{_phases_line(info['phases'])}"
+            f"{_end_line(info)}"
             f"duration  {info['duration_s']:.2f} s   setpoints {info['setpoints']}"
             f" at {info['rate_hz']:.1f} Hz, period error p50 {info['period_p50_ms']:.2f} ms,"
             f" p99 {info['period_p99_ms']:.2f} ms\n"
@@ -253,3 +270,17 @@ def run(args: argparse.Namespace) -> int:
             for note in fence["notes"]:
                 sys.stdout.write(f"          {note}\n")
     return code
+
+
+def _phases_line(phases: dict[str, dict[str, Any]]) -> str:
+    parts = [f"{name} {p['rms_error_m'] * 100:.1f}/{p['max_error_m'] * 100:.1f} cm"
+             for name, p in phases.items() if p["samples"]]  # fmt: skip
+    return f"phases    {', '.join(parts)} (RMS/max)\n" if parts else ""
+
+
+def _end_line(info: dict[str, Any]) -> str:
+    if not math.isnan(info["landing_error_m"]):
+        return f"landed    {info['landing_error_m'] * 100:.1f} cm from the final waypoint\n"
+    if not math.isnan(info["hold_error_m"]):
+        return f"holding   within {info['hold_error_m'] * 100:.1f} cm of the final waypoint\n"
+    return ""

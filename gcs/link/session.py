@@ -1,6 +1,7 @@
 """A MAVLink 2 session with one vehicle: heartbeats, commands with ACK and retries, modes, parameters.
 
-Built on pymavlink's generated ``common`` dialect directly (one codec object per session, no module-level
+Built on pymavlink's generated ``ardupilotmega`` dialect (``common`` and ArduPilot's own messages)
+directly (one codec object per session, no module-level
 dialect switching). Every message sent or received passes through ``tap(direction, msg)`` — the recorder's
 hook. Time comes from an injected clock; waits are bounded by deadlines on it.
 """
@@ -16,7 +17,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from pymavlink.dialects.v20 import common as mavlink
+
+# ArduPilot's dialect: common plus its own messages (EKF_STATUS_REPORT, ...); PX4 speaks common.
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.clock import Clock
 from gcs.link import ardupilot, px4
@@ -29,6 +32,8 @@ _SIGNING_EPOCH_S = 1420070400  # 2015-01-01, MAVLink 2 signing timestamps count 
 _MAGIC_V1, _MAGIC_V2, _IFLAG_SIGNED, _SIGNATURE_LEN = 0xFE, 0xFD, 0x01, 13
 
 Tap = Callable[[str, Any], None]
+EVENT_MSG_ID = 410  # PX4's EVENT (development dialect): its arming-check reasons, as event ids
+GCS_HEARTBEAT_PERIOD_S = 1.0  # ArduPilot's GCS failsafe and PX4's data-link loss check watch for these
 MAX_DATAGRAMS_PER_POLL = 64  # bounds one poll's work under a flood (the kernel drops what is not read)
 
 
@@ -78,6 +83,7 @@ class MavlinkSession:
         compid: int = 190,
         target_sysid: int | None = None,
         tap: Tap | None = None,
+        heartbeat_period_s: float | None = GCS_HEARTBEAT_PERIOD_S,
     ) -> None:
         self.transport = transport
         self.clock = clock
@@ -98,7 +104,12 @@ class MavlinkSession:
         self.ignored_before_vehicle = 0  # anything but a heartbeat choosing the vehicle, before one is chosen
         self.ignored_other_systems = 0
         self.ignored_other_components = 0  # our vehicle's system id, not its autopilot
-        self.statustext: deque[tuple[int, str]] = deque(maxlen=100)
+        # (our clock's time, severity, text) of the vehicle's STATUSTEXTs and (time, id, args) of its EVENTs
+        self.statustext: deque[tuple[float, int, str]] = deque(maxlen=200)
+        self.events: deque[tuple[float, int, bytes]] = deque(maxlen=200)  # PX4 EVENT, decoded by hand
+        self.heartbeat_period_s = heartbeat_period_s
+        self._next_heartbeat_s = -float("inf")
+        self.heartbeats_sent = 0
         self._inbox: deque[Any] = deque(maxlen=10000)
         self.latest: dict[str, Any] = {}
 
@@ -155,9 +166,34 @@ class MavlinkSession:
                     self.bad_data += 1
             elif isinstance(msg, mavlink.MAVLink_unknown):
                 self.unknown += 1
+                if msg.get_msgId() == EVENT_MSG_ID and len(msg.data) >= 13:  # (development.xml, not ours)
+                    self.events.append((self.clock.monotonic(), *_event_fields(bytes(msg.data))))
             else:
                 good.append(msg)
         return good
+
+    def heartbeat(self) -> None:
+        """Our HEARTBEAT (a ground station's) when one is due: every wait of the session polls, so a flight
+        sends it once a period from its first poll to its last, whatever it is doing."""
+        if self.heartbeat_period_s is None:
+            return
+        now = self.clock.monotonic()
+        if now < self._next_heartbeat_s:
+            return
+        self._next_heartbeat_s = now + self.heartbeat_period_s
+        self.heartbeats_sent += 1
+        self.send(mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3
+        ))  # fmt: skip
+
+    def recent_statustext(self, since_s: float, max_severity: int = mavlink.MAV_SEVERITY_NOTICE) -> list[str]:
+        """The vehicle's STATUSTEXTs since ``since_s`` (our clock) at ``max_severity`` or worse, oldest
+        first, repeats dropped (ArduPilot repeats its PreArm reasons every 30 s)."""
+        out: list[str] = []
+        for t, sev, text in self.statustext:
+            if t >= since_s and sev <= max_severity and text not in out:
+                out.append(text)
+        return out
 
     def poll(self, timeout_s: float = 0.0) -> list[Any]:
         """Read datagrams (waiting up to ``timeout_s`` for the first) until one holds messages from our
@@ -168,6 +204,7 @@ class MavlinkSession:
         vehicle's autopilot (its system and component id) is listened to: until a heartbeat has chosen it
         nothing else passes, and afterwards other systems and components are counted and dropped. A UDP
         link answers the sender of the last datagram that carried one of our vehicle's messages."""
+        self.heartbeat()
         wait_s = timeout_s
         for _ in range(MAX_DATAGRAMS_PER_POLL):
             data = self.transport.recv(wait_s)
@@ -212,7 +249,8 @@ class MavlinkSession:
                 )
                 v.last_heartbeat_s = now
             elif msg.get_type() == "STATUSTEXT":
-                self.statustext.append((msg.severity, msg.text))
+                self.statustext.append((now, int(msg.severity), str(msg.text)))
+
             self.latest[msg.get_type()] = msg
             self._inbox.append(msg)
             out.append(msg)
@@ -406,6 +444,13 @@ class _Codec(mavlink.MAVLink):
         self.signing.stream_timestamps[stream] = timestamp
         self.signing.timestamp = max(self.signing.timestamp, timestamp)
         return True
+
+
+def _event_fields(payload: bytes) -> tuple[int, bytes]:
+    """EVENT's id and arguments from its payload (wire order: id u32, time u32, sequence u16, destination
+    component and system, log levels u8, arguments u8[40]; MAVLink 2 trims trailing zeros)."""
+    padded = payload + bytes(max(0, 53 - len(payload)))
+    return struct.unpack_from("<I", padded)[0], padded[13:53]
 
 
 def split_frames(data: bytes) -> Iterator[bytes | None]:

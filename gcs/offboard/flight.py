@@ -1,7 +1,10 @@
-"""The flight executor: preflight → arm → take off → transfer → pre-stream → OFFBOARD → stream → land.
+"""The flight executor: streams → readiness → parameters → arm → take off → transfer → OFFBOARD → stream →
+hold the final frame → land (or hold and confirm it).
 
 It composes the plan (gcs.planning), the setpoints (flatness feed-forward plus an outer loop on the filtered
-telemetry) and the link (gcs.link). The mission frame's origin is the vehicle's LOCAL_POSITION_NED origin.
+telemetry) and the link (gcs.link). The mission frame's origin is the vehicle's LOCAL_POSITION_NED origin
+horizontally and the ground where it arms vertically (an estimator's origin is not the ground: PX4 reads
+z = +1…+2 m on it), so mission heights are heights above the arming point, as the vehicle's fence is.
 Abort rules, each with its own exit code: tracking error beyond ``max_error_m`` (hold, then land),
 heartbeat lost for more than ``heartbeat_timeout_s``, the vehicle leaving OFFBOARD (failsafe or pilot: stop
 streaming and do not fight it), Ctrl-C (hold, then land).
@@ -9,6 +12,7 @@ streaming and do not fight it), Ctrl-C (hold, then land).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from collections.abc import Callable
@@ -23,13 +27,18 @@ from gcs.errors import GcsError
 from gcs.frames import vec_from_ned, vec_to_ned
 from gcs.link import MavlinkSession, ardupilot, px4
 from gcs.link.errors import CommandRejected, LinkTimeout, ParamNotSet
+from gcs.link.flight_params import FlightParams
+from gcs.link.streams import StreamMonitor, flight_streams
 from gcs.mission.model import Fence
+from gcs.offboard import preflight
 from gcs.offboard.estimator import TelemetryFilter
+from gcs.offboard.judge import FlightJudge
 from gcs.offboard.setpoints import (
     OuterLoopGains,
     Setpoint,
     SetpointGenerator,
     attitude_target_message,
+    position_hold_message,
     position_target_message,
 )
 from gcs.offboard.thrust import ThrustModel
@@ -52,6 +61,7 @@ TELEMETRY_STALE_S = 0.5
 TIMESYNC_PERIOD_S = 0.2
 RTT_SAMPLES = 25  # the last 5 s of round trips
 MAX_LEAD_S = 0.5  # beyond this the link is too slow to fly on anyway; never predict further
+HOLD_TOLERANCE_M = 0.5  # --no-land: how far from the final frame a confirmed hold may be
 
 
 class FlightAborted(GcsError):
@@ -78,13 +88,28 @@ class FlightOptions:
     transfer_speed_mps: float = 1.0
     gains: OuterLoopGains = field(default_factory=OuterLoopGains)
     vehicle_fence: Fence | None = None  # the mission's fence, put on the vehicle for the flight
+    ready_timeout_s: float = 120.0  # readiness to arm (a SITL needs about 40 s after boot)
+    failsafe: bool = True  # set the loss failsafes to land for the flight (gcs.link.flight_params)
+    hold_confirm_s: float = 2.0  # --no-land: the hover is watched this long before success is reported
+    calibrate_hover_s: float = 2.0  # attitude mode: the hover thrust measured in the autopilot's hold
 
 
 @dataclass
 class FlightSummary:
+    """What the flight did. ``rms_error_m`` / ``max_error_m``: the vehicle's reported position against the
+    plan over every phase gcs streamed (``phases`` has each); ``*_filtered_m``: gcs's filtered estimate
+    against the setpoints on the trajectory alone; ``landing_error_m``: the horizontal distance from the
+    final waypoint where the vehicle disarmed (``hold_error_m``, 3-D, after a confirmed ``--no-land``
+    hold)."""
+
     result: str = "not flown"
     rms_error_m: float = math.nan
     max_error_m: float = math.nan
+    landing_error_m: float = math.nan
+    hold_error_m: float = math.nan
+    rms_error_filtered_m: float = math.nan
+    max_error_filtered_m: float = math.nan
+    phases: dict[str, dict[str, Any]] = field(default_factory=dict)
     duration_s: float = 0.0
     rate_hz: float = 0.0
     period_p99_ms: float = 0.0
@@ -98,26 +123,14 @@ class FlightSummary:
     realtime: str = "not asked"
     ticks_skipped: int = 0
     vehicle_fence: dict[str, Any] | None = None
+    flight_params: dict[str, Any] | None = None  # failsafes and options set for the flight, restored after
+    streams_hz: dict[str, float] = field(default_factory=dict)  # telemetry rates measured before arming
+    hover_thrust: float | None = None  # attitude mode: the normalised hover thrust flown with
+    origin_ned_m: list[float] = field(default_factory=list)  # the mission origin in the vehicle's frame
+    vehicle_messages: list[str] = field(default_factory=list)  # its warnings and errors (STATUSTEXT)
 
     def as_dict(self) -> dict[str, Any]:
-        return {
-            "result": self.result,
-            "rms_error_m": self.rms_error_m,
-            "max_error_m": self.max_error_m,
-            "duration_s": self.duration_s,
-            "rate_hz": self.rate_hz,
-            "period_p99_ms": self.period_p99_ms,
-            "period_p50_ms": self.period_p50_ms,
-            "setpoints": self.setpoints,
-            "modes": self.modes,
-            "log": self.log,
-            "autopilot": self.autopilot,
-            "params": self.params,
-            "thrust_model": self.thrust_model,
-            "realtime": self.realtime,
-            "ticks_skipped": self.ticks_skipped,
-            "vehicle_fence": self.vehicle_fence,
-        }
+        return dataclasses.asdict(self)
 
 
 Status = Callable[[str], None]
@@ -156,6 +169,12 @@ class Flight:
         self.ticks: list[float] = []
         self._boot0 = clock.monotonic()
         self.last_telemetry_s = -math.inf
+        self.judge = FlightJudge()
+        self.origin_ned = np.zeros(3)  # the mission origin in the vehicle's local frame (see _set_origin)
+        self.raw_positions: deque[np.ndarray] = deque(maxlen=50)  # the last reported positions, vehicle frame
+        self.last_pos_ned = np.full(3, math.nan)  # the last reported position, mission origin
+        self.streams = StreamMonitor(flight_streams(), clock.monotonic)
+        self.flight_params = FlightParams()
 
     # -- telemetry ---------------------------------------------------------------------------------
     def _drain(self, wait_s: float = 0.0) -> None:
@@ -170,6 +189,7 @@ class Flight:
         kind = msg.get_type()
         now = self.clock.monotonic()
         v = self.s.vehicle
+        self.streams.observe(kind)
         if v is not None and msg.get_srcSystem() == v.sysid:
             self.last_vehicle_msg_s = now
             if hasattr(msg, "time_boot_ms"):
@@ -183,9 +203,13 @@ class Flight:
         if kind == "LOCAL_POSITION_NED":
             t_v = msg.time_boot_ms / 1000.0
             self.last_telemetry_s = now
-            pos = np.array([msg.x, msg.y, msg.z])
+            raw = np.array([msg.x, msg.y, msg.z])
+            self.raw_positions.append(raw)
+            pos = raw - self.origin_ned
             vel = np.array([msg.vx, msg.vy, msg.vz])
+            self.last_pos_ned = pos
             self.filter.update(t_v, pos, vel)
+            self._judge(t_v, pos, vel)
             telemetry = {
                 "timestamp": stamp(self.clock.now_ns()),
                 "pos_ned_m": pos.tolist(),
@@ -201,6 +225,8 @@ class Flight:
                 "pose": {"position": {"x": float(pos[0]), "y": float(pos[1]), "z": float(pos[2])},
                          "orientation": dict(zip("wxyz", (float(q) for q in self._q()), strict=True))},
             })  # fmt: skip
+        elif kind == "STATUSTEXT" and msg.severity <= mavlink.MAV_SEVERITY_WARNING:
+            self.event("warning", f"vehicle: {msg.text}")
         elif (
             kind == "HEARTBEAT"
             and self.s.vehicle is not None
@@ -208,9 +234,33 @@ class Flight:
         ):
             self.summary.modes.append(self.mode)
 
+    def _judge(self, t_v: float, pos: np.ndarray, vel: np.ndarray) -> None:
+        """The reported position against the plan of the phase being streamed (gcs.offboard.judge)."""
+        ref = self.judge.reference_ned(t_v)
+        if ref is None:
+            return
+        err = float(self.judge.observe(t_v, pos) or 0.0)
+        self.record("/tracking_error", "gcs.TrackingError", {
+            "timestamp": stamp(self.clock.now_ns()), "pos_error_m": (pos - ref).tolist(), "norm_m": err,
+            "vel_error_mps": (vel - self._ref_vel(t_v)).tolist(), "phase": self.judge.phases[-1].name,
+        })  # fmt: skip
+
+    def _ref_vel(self, t_v: float) -> np.ndarray:
+        p = self.judge.phases[-1]
+        if p.final:
+            return np.zeros(3)
+        tr = p.traj
+        t = min(max(tr.start_time + t_v - p.tv0_s, tr.start_time), tr.end_time)
+        return vec_to_ned(tr.position(t, 1), tr.frame)
+
     def _q(self) -> np.ndarray:
         att = self.s.latest.get("ATTITUDE_QUATERNION")
-        return np.array([att.q1, att.q2, att.q3, att.q4]) if att is not None else np.array([1.0, 0, 0, 0])
+        if att is not None:
+            return np.array([att.q1, att.q2, att.q3, att.q4])
+        eul = self.s.latest.get("ATTITUDE")  # ArduPilot without ATTITUDE_QUATERNION: from the Euler angles
+        if eul is not None:
+            return _quat_from_euler(eul.roll, eul.pitch, eul.yaw)
+        return np.array([1.0, 0, 0, 0])
 
     @property
     def mode(self) -> str:
@@ -273,7 +323,7 @@ class Flight:
         assert v is not None
         boot_ms = int((self.clock.monotonic() - self._boot0) * 1000)
         if self.o.mode == "position":
-            msg = position_target_message(sp, boot_ms, v.sysid, v.compid)
+            msg = position_target_message(sp, boot_ms, v.sysid, v.compid, origin_ned_m=self.origin_ned)
         else:
             msg = attitude_target_message(sp, boot_ms, v.sysid, v.compid)
         self.s.send(msg)
@@ -288,18 +338,41 @@ class Flight:
         require_offboard: bool,
         track: bool,
         until: Callable[[float], bool] | None = None,
+        phase: str | None = None,
     ) -> None:
         """Stream ``gen`` for ``duration_s`` (trajectory time from 0) at the rate, on an absolute schedule.
 
         The ticks keep our clock's schedule; the trajectory time ``t`` is the vehicle's time since the start.
         ``until(t)``, when given, is polled every tick and ends the stream when true (used to switch modes
-        without a gap in the setpoints: PX4 leaves OFFBOARD when they stop).
+        without a gap in the setpoints: PX4 leaves OFFBOARD when they stop). With ``phase``, the vehicle's
+        reported positions are judged against ``gen``'s plan meanwhile (gcs.offboard.judge).
         """
         period = 1.0 / self.o.rate_hz
         t0 = self.clock.monotonic()
         tv0 = self.vehicle_time_s() + self.lead_s
         t_last = 0.0
         k = 0
+        if phase is not None:
+            self.judge.begin(phase, gen.traj, tv0, final=isinstance(gen, _Final))
+        try:
+            self._stream_loop(gen, duration_s, require_offboard, track, until, period, t0, tv0, t_last, k)
+        finally:
+            if phase is not None:
+                self.judge.end()
+
+    def _stream_loop(
+        self,
+        gen: SetpointGenerator,
+        duration_s: float,
+        require_offboard: bool,
+        track: bool,
+        until: Callable[[float], bool] | None,
+        period: float,
+        t0: float,
+        tv0: float,
+        t_last: float,
+        k: int,
+    ) -> None:
         self._drain(0.0)
         while True:
             lead = self.lead_s
@@ -326,10 +399,6 @@ class Flight:
                 err = pos - sp.pos_ned_m
                 norm = float(np.linalg.norm(err))
                 self.errors.append(norm)
-                self.record("/tracking_error", "gcs.TrackingError", {
-                    "timestamp": stamp(self.clock.now_ns()), "pos_error_m": err.tolist(), "norm_m": norm,
-                    "vel_error_mps": (vel - sp.vel_ned_mps).tolist(),
-                })  # fmt: skip
                 if norm > self.o.max_error_m:
                     raise FlightAborted(f"tracking error {norm:.2f} m at t={t:.2f} s is beyond "
                                         f"{self.o.max_error_m:g} m", EXIT_TRACKING)  # fmt: skip
@@ -343,6 +412,7 @@ class Flight:
             # arrived; the estimate is predicted to each send anyway.
             self._timesync()
             self._drain(0.0)
+            self._ask_again()
             k += 1
             now = self.clock.monotonic()
             while t0 + (k + 1) * period <= now:  # slots wholly missed are skipped, never sent in a burst
@@ -389,18 +459,27 @@ class Flight:
 
     def _run(self) -> FlightSummary:
         self.s.wait_heartbeat(timeout_s=self.o.discovery_timeout_s)
-        v = self.s.vehicle
-        assert v is not None
         self._check_autopilot()
-        self._wait(lambda: self.filter.updates > 3, 10.0, "a position estimate (LOCAL_POSITION_NED)")
+        self.streams = StreamMonitor(
+            flight_streams(attitude_target=self.o.mode == "attitude",
+                           ardupilot=self.ardupilot), self.clock.monotonic)  # fmt: skip
+        preflight.request_streams(self)
+        preflight.wait_ready(self)
         self._read_params()
+        preflight.set_flight_params(self)
         self._upload_fence()
+        preflight.set_origin(self)
         if self.ardupilot:
             self._take_off_ardupilot()
         else:
-            self.s.arm()
-            self.s.command(22, *([math.nan] * 6), math.nan, name="takeoff")  # PX4: MIS_TAKEOFF_ALT
+            if self.mode != "HOLD":  # after a disarm PX4 may sit in OFFBOARD, where arming is refused
+                self.s.set_mode_px4(*px4.HOLD)
+            self._arm()
+            self.s.command(mavlink.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 6), math.nan,
+                           name="takeoff")  # fmt: skip  # PX4: MIS_TAKEOFF_ALT above home
             self._wait(self._took_off, self.o.takeoff_timeout_s, "takeoff")
+        if self.o.mode == "attitude":
+            preflight.calibrate_hover(self)
         pos, _ = self.estimate_now()
         transfer = self.transfer_to_start(pos)
         first = transfer if transfer is not None else self.traj
@@ -411,29 +490,46 @@ class Flight:
         started = self.vehicle_time_s()  # the flight's duration is the vehicle's, like its trajectory time
         if transfer is not None:
             self._stream(self._generator(transfer), transfer.duration,
-                         require_offboard=True, track=False)  # fmt: skip
+                         require_offboard=True, track=False, phase="transfer")  # fmt: skip
         self.errors.clear()
         self.ticks.clear()
         main = self._generator(self.traj)
-        self._stream(main, self.traj.duration, require_offboard=True, track=True)
+        self._stream(main, self.traj.duration, require_offboard=True, track=True, phase="trajectory")
         self._finish_stats()
-        self._stream(main, self.o.hold_final_s, require_offboard=True, track=False)  # t clipped: final frame
+        self._stream(_Final(main), self.o.hold_final_s, require_offboard=True, track=False, phase="hold")
         self.summary.duration_s = self.vehicle_time_s() - started
-        self.summary.result = "completed"
+        self._finish_stats()
         self.land_or_hold(main)
+        self.summary.result = "completed"
         return self.summary
+
+    def _arm(self) -> None:
+        """Arm; a refusal carries the vehicle's own reasons (its STATUSTEXTs: "PreArm: …", "Arming
+        denied")."""
+        since = self.clock.monotonic() - 1.0
+        try:
+            self.s.arm()
+        except CommandRejected as exc:
+            self._wait_quietly(0.5)  # the reason may follow the ACK
+            said = self.s.recent_statustext(since)
+            why = f"; the vehicle says: {' | '.join(said[-5:])}" if said else ""
+            raise FlightAborted(f"{exc}{why}", EXIT_PREFLIGHT) from exc
+
+    def _wait_quietly(self, duration_s: float) -> None:
+        end = self.clock.monotonic() + duration_s
+        while self.clock.monotonic() < end:
+            self._drain(min(0.05, max(end - self.clock.monotonic(), 0.0)))
+
+    def _ask_again(self) -> None:
+        """While streaming: a needed telemetry stream that fell short is asked for again (without waiting)."""
+        for name, params in self.streams.interval_commands(self.streams.due_again()):
+            self.event("warning", f"{name} at {self.streams.rate_hz(name):.1f} Hz: asked again")
+            self.s.send_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, *params)
 
     def _check_autopilot(self) -> None:
         v = self.s.vehicle
         assert v is not None
         self.summary.autopilot = "PX4" if v.is_px4 else ("ArduPilot" if v.is_ardupilot else str(v.autopilot))
-        if v.is_ardupilot and self.o.mode != "position":
-            raise FlightAborted(
-                "ArduPilot vehicle: attitude targets are refused — ArduPilot reads SET_ATTITUDE_TARGET's "
-                "thrust as a climb rate (GUID_OPTIONS), not the normalised collective thrust gcs computes; "
-                "fly it with --mode position (GUIDED, position/velocity/acceleration targets)",
-                EXIT_PREFLIGHT,
-            )
         if not (v.is_px4 or v.is_ardupilot):
             raise FlightAborted("this flight needs a PX4 (OFFBOARD) or ArduPilot (GUIDED) vehicle; the "
                                 f"heartbeat says autopilot {v.autopilot}", EXIT_PREFLIGHT)  # fmt: skip
@@ -447,9 +543,13 @@ class Flight:
         return value
 
     def _read_params(self) -> None:
-        """PX4: the offboard-loss timeout bounds our period; the hover thrust makes the thrust model."""
+        """PX4: the offboard-loss timeout bounds our period; the hover thrust makes the thrust model
+        (PX4's ``MPC_THR_HOVER``, ArduPilot's ``MOT_THST_HOVER``; both measured again in the hover, see
+        preflight.calibrate_hover)."""
         if self.ardupilot:
-            return  # position targets only: no thrust model; GUIDED holds the last target without a timeout
+            if self.o.mode == "attitude":
+                self._thrust_from_hover_param("MOT_THST_HOVER")
+            return
         loss_s = self._param("COM_OF_LOSS_T")
         if loss_s is None:
             self.event("warning", "COM_OF_LOSS_T not readable: assuming PX4's default 1 s")
@@ -460,18 +560,27 @@ class Flight:
                                 f"quarter of the offboard-loss timeout, COM_OF_LOSS_T = {loss_s:g} s; "
                                 "one lost datagram would put it in failsafe", EXIT_PREFLIGHT)  # fmt: skip
         if self.o.mode == "attitude":
-            hover = self._param("MPC_THR_HOVER")
-            if hover is None:
-                self.event("warning", "MPC_THR_HOVER not readable: thrust model from the vehicle file")
-            else:
-                try:
-                    self.thrust_model = ThrustModel.from_hover(self.vehicle, hover)
-                except GcsError as exc:
-                    raise FlightAborted(str(exc), EXIT_PREFLIGHT) from exc
-            self.summary.thrust_model = (
-                f"{self.thrust_model.max_thrust_n:.3f} N at 1.0 ({self.thrust_model.source})"
+            self._thrust_from_hover_param("MPC_THR_HOVER")
+
+    def _thrust_from_hover_param(self, name: str) -> None:
+        hover = self._param(name)
+        if hover is None:
+            self.event("warning", f"{name} not readable: thrust model from the vehicle file")
+        else:
+            self.set_hover_thrust(hover, f"{name} = {hover:.4g}")
+
+    def set_hover_thrust(self, hover: float, source: str) -> None:
+        try:
+            self.thrust_model = dataclasses.replace(
+                ThrustModel.from_hover(self.vehicle, hover), source=source
             )
-            self.event("info", f"thrust model: {self.summary.thrust_model}")
+        except GcsError as exc:
+            raise FlightAborted(f"{source}: {exc}", EXIT_PREFLIGHT) from exc
+        self.summary.hover_thrust = hover
+        self.summary.thrust_model = (
+            f"{self.thrust_model.max_thrust_n:.3f} N at 1.0 ({self.thrust_model.source})"
+        )
+        self.event("info", f"thrust model: {self.summary.thrust_model}")
 
     def _upload_fence(self) -> None:
         """Before arming: the mission's fence on the vehicle (PX4 or ArduPilot parameters, each read back);
@@ -481,6 +590,14 @@ class Flight:
         wanted = vehicle_fence(self.o.vehicle_fence, self.traj.frame, ardupilot=self.ardupilot)
         up = self.fence_upload = FenceUpload(wanted)
         pos, _ = self.estimate_now()
+        radius = self.o.vehicle_fence.radius_m
+        off_m = math.hypot(float(pos[0]), float(pos[1]))
+        if radius is not None and off_m > radius:
+            raise FlightAborted(f"vehicle fence: the vehicle stands {off_m:.2f} m from the mission origin, "
+                                "outside "
+                                f"the mission's fence (radius {radius:g} m): it would refuse to arm, or fail "
+                                "safe at once; move it inside, or fly with --vehicle-fence off",
+                                EXIT_PREFLIGHT)  # fmt: skip
         try:
             up.apply(lambda name: self.s.read_param(name, retries=5, timeout_s=0.5), self._write_param,
                      home_offset_m=math.hypot(float(pos[0]), float(pos[1])))  # fmt: skip
@@ -561,8 +678,9 @@ class Flight:
         start_ned = vec_to_ned(self.traj.position(self.traj.start_time), self.traj.frame)
         alt_m = max(1.0, float(-(start_ned[2] - pos[2])))
         self.s.set_mode_ardupilot(ardupilot.GUIDED)
-        self.s.arm()
-        self.s.command(22, 0, 0, 0, math.nan, math.nan, math.nan, alt_m, name="takeoff")
+        self._arm()
+        self.s.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, alt_m,
+                       name="takeoff")  # fmt: skip
         ground_z = float(pos[2])
 
         def climbed() -> bool:
@@ -614,10 +732,12 @@ class Flight:
         return self.mode == "HOLD" and -pos[2] > 0.5 and abs(vel[2]) < 0.2
 
     def _finish_stats(self) -> None:
+        self.summary.rms_error_m, self.summary.max_error_m = self.judge.totals()
+        self.summary.phases = self.judge.by_phase()
         if self.errors:
             e = np.asarray(self.errors)
-            self.summary.rms_error_m = float(np.sqrt(np.mean(e**2)))
-            self.summary.max_error_m = float(np.max(e))
+            self.summary.rms_error_filtered_m = float(np.sqrt(np.mean(e**2)))
+            self.summary.max_error_filtered_m = float(np.max(e))
         if len(self.ticks) > 2:
             t = np.asarray(self.ticks)
             periods = np.diff(t)
@@ -627,31 +747,77 @@ class Flight:
             self.summary.period_p99_ms = float(np.percentile(err, 99))
 
     def hold(self) -> None:
+        """Stop where the vehicle is: PX4 HOLD; ArduPilot stays in GUIDED on a position-only target (its
+        LOITER
+        follows the pilot's sticks, and with none the throttle is low: a copter fell out of the sky)."""
         if self.ardupilot:
-            self.s.set_mode_ardupilot(ardupilot.LOITER)
+            if self.mode != "GUIDED":
+                self.s.set_mode_ardupilot(ardupilot.GUIDED)
+            pos, _ = self.estimate_now()
+            self._hold_at(pos)
         else:
             self.s.set_mode_px4(*px4.HOLD)
 
+    def _hold_at(self, pos_ned: np.ndarray, yaw_rad: float | None = None) -> None:
+        """ArduPilot: a position-only GUIDED target (velocity and acceleration zero: nothing to extrapolate),
+        sent a few times against loss."""
+        v = self.s.vehicle
+        assert v is not None
+        boot_ms = int((self.clock.monotonic() - self._boot0) * 1000)
+        msg = position_hold_message(pos_ned + self.origin_ned, yaw_rad, boot_ms, v.sysid, v.compid)
+        for _ in range(3):
+            self.s.send(msg)
+            self._drain(0.02)
+
+    def final_ned(self) -> np.ndarray:
+        return vec_to_ned(self.traj.position(self.traj.end_time), self.traj.frame)
+
     def land_or_hold(self, gen: SetpointGenerator | None = None) -> None:
-        """Land and wait for the disarm (or hold, ``--no-land``); with ``gen`` (a PX4 vehicle in OFFBOARD),
-        the command is given while its final setpoint keeps streaming."""
-        final = _Final(gen) if gen is not None and not self.ardupilot else None
+        """Land and wait for the disarm (or hold, ``--no-land``, and watch the hold); with ``gen`` (the
+        trajectory's generator) the vehicle is first held on its final frame: PX4 gets the command while the
+        final setpoint keeps streaming, ArduPilot a position-only target there."""
+        final = _Final(gen) if gen is not None else None
+        if final is not None and self.ardupilot:
+            yaw = float(final.setpoint(0.0).yaw_rad)
+            self._hold_at(self.final_ned(), yaw)
         if not self.o.land:
             if final is None:
                 self.hold()
-            else:
+            elif not self.ardupilot:
                 base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
                 self._command_streaming(final, mavlink.MAV_CMD_DO_SET_MODE, (base, *px4.HOLD), "HOLD",
                                         lambda: self.mode == "HOLD", 5.0)  # fmt: skip
+            if final is not None:
+                self._confirm_hold()
             return
         if self.ardupilot:
             self.s.set_mode_ardupilot(ardupilot.LAND)  # disarms on touchdown
-        elif final is None:
-            self.s.command(21, 0, 0, 0, math.nan, math.nan, math.nan, math.nan, name="land")
+        elif final is None or self.mode != "OFFBOARD":
+            self.s.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan,
+                           name="land")  # fmt: skip
         else:
             self._command_streaming(final, mavlink.MAV_CMD_NAV_LAND, (0, 0, 0, math.nan, math.nan, math.nan,
                                     math.nan), "LAND", lambda: self.mode == "AUTO.LAND", 5.0)  # fmt: skip
         self._wait(lambda: not self.armed, self.o.land_timeout_s, "landing and disarm")
+        if gen is not None:
+            self.summary.landing_error_m = float(np.linalg.norm((self.last_pos_ned - self.final_ned())[:2]))
+
+    def _confirm_hold(self) -> None:
+        """``--no-land``: the vehicle must keep the final frame on its own — still armed, in its hold mode,
+        within 0.5 m of it — for ``hold_confirm_s`` after gcs stopped commanding it."""
+        want = "GUIDED" if self.ardupilot else "HOLD"
+        end = self.clock.monotonic() + self.o.hold_confirm_s
+        worst = 0.0
+        while self.clock.monotonic() < end:
+            self._drain(0.05)
+            self._check_link()
+            err = float(np.linalg.norm(self.last_pos_ned - self.final_ned()))
+            worst = max(worst, err)
+            if self.mode != want or not self.armed or err > HOLD_TOLERANCE_M:
+                raise FlightAborted(f"the hold at the final frame did not hold: {err:.2f} m from it, mode "
+                                    f"{self.mode}, {'armed' if self.armed else 'disarmed'}",
+                                    EXIT_LEFT_OFFBOARD)  # fmt: skip
+        self.summary.hold_error_m = worst
 
     def abort(self, reason: FlightAborted) -> None:
         """After an abort: tracking, Ctrl-C, a failed log: hold, then land; otherwise leave the vehicle be."""
@@ -664,6 +830,22 @@ class Flight:
                     self.land_or_hold()
             except GcsError:
                 pass
+
+    def restore(self) -> None:
+        """After the flight: the parameters gcs set (failsafes, options, the fence) back as they were, once
+        the vehicle has disarmed and while the link is alive."""
+        fp = self.flight_params
+        if fp.set:
+            if self.armed:
+                fp.notes.append("left set: the vehicle is still armed")
+            elif self.clock.monotonic() - self.last_vehicle_msg_s > self.o.heartbeat_timeout_s:
+                fp.notes.append("left set: the link to the vehicle is lost")
+            else:
+                fp.restore(self._write_param)
+            if not fp.restored:
+                self.event("warning", f"flight parameters: {fp.notes[-1]}")
+            self.summary.flight_params = fp.as_dict()
+        self.restore_vehicle_fence()
 
 
 class _Final(SetpointGenerator):
@@ -692,3 +874,12 @@ class _Frozen(SetpointGenerator):
         self, t: float, est_pos_ned_m: np.ndarray | None = None, est_vel_ned_mps: np.ndarray | None = None
     ) -> Setpoint:
         return super().setpoint(self.traj.start_time, est_pos_ned_m, est_vel_ned_mps)
+
+
+def _quat_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """w, x, y, z of the FRD → NED rotation with ZYX Euler angles (ATTITUDE's roll, pitch, yaw)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])  # fmt: skip

@@ -28,6 +28,14 @@ FloatArray = np.ndarray
 # SET_POSITION_TARGET_LOCAL_NED type_mask: use position, velocity, acceleration, yaw and yaw rate (bit 512,
 # "force", must stay clear: PX4 rejects it).
 POSITION_MASK_ALL = 0
+# Position only, yaw (or not): velocity, acceleration and yaw rate ignored — a hold with nothing to
+# extrapolate (ArduPilot's GUIDED integrates a velocity/acceleration target until GUID_TIMEOUT).
+POSITION_MASK_HOLD = (
+    mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+)  # fmt: skip
 # SET_ATTITUDE_TARGET type_mask: use body rates, thrust and attitude (no bit set).
 ATTITUDE_MASK_ALL = 0
 
@@ -148,12 +156,32 @@ def attitude_target_message(
 
 
 def position_target_message(
-    sp: Setpoint, time_boot_ms: int, target_system: int, target_component: int
+    sp: Setpoint,
+    time_boot_ms: int,
+    target_system: int,
+    target_component: int,
+    *,
+    origin_ned_m: FloatArray | None = None,
 ) -> object:
-    """SET_POSITION_TARGET_LOCAL_NED (84) with position, velocity and acceleration, yaw and yaw rate."""
+    """SET_POSITION_TARGET_LOCAL_NED (84) with position, velocity and acceleration, yaw and yaw rate; the
+    position is the mission's plus ``origin_ned_m``, the mission origin in the vehicle's local frame."""
     p, v, a = sp.pos_ned_m, sp.vel_ned_mps, sp.acc_ned_mps2
+    if origin_ned_m is not None:
+        p = p + origin_ned_m
     return mavlink.MAVLink_set_position_target_local_ned_message(
         time_boot_ms & 0xFFFFFFFF, target_system, target_component, mavlink.MAV_FRAME_LOCAL_NED,
         POSITION_MASK_ALL, *(float(x) for x in p), *(float(x) for x in v), *(float(x) for x in a),
         sp.yaw_rad, sp.yaw_rate_radps,
+    )  # fmt: skip
+
+
+def position_hold_message(
+    pos_ned_m: FloatArray, yaw_rad: float | None, time_boot_ms: int, target_system: int, target_component: int
+) -> object:
+    """SET_POSITION_TARGET_LOCAL_NED with the position alone (and the yaw, when given): a hold."""
+    mask = POSITION_MASK_HOLD | (mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE if yaw_rad is None else 0)
+    return mavlink.MAVLink_set_position_target_local_ned_message(
+        time_boot_ms & 0xFFFFFFFF, target_system, target_component, mavlink.MAV_FRAME_LOCAL_NED, mask,
+        *(float(x) for x in pos_ned_m), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+        0.0 if yaw_rad is None else yaw_rad, 0.0,
     )  # fmt: skip

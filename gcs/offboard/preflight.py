@@ -1,0 +1,165 @@
+"""The flight's preflight steps: telemetry streams, readiness, flight parameters, the origin, hover thrust.
+
+Each takes the :class:`~gcs.offboard.flight.Flight` it prepares (its session, clock, options and summary) and
+raises ``FlightAborted`` (exit 13) with the reason when the vehicle cannot be flown: nothing has moved yet.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs.link import flight_params, readiness
+from gcs.link.errors import CommandRejected, LinkError, LinkTimeout
+from gcs.offboard.estimator import TelemetryFilter
+
+if TYPE_CHECKING:
+    from gcs.offboard.flight import Flight
+
+SHORT_STREAM_TRIES = 4  # a needed stream still short after this many requests (1 s apart) is refused
+STATUS_PERIOD_S = 1.0
+GROUND_SAMPLES = 25  # reported positions averaged for the ground height (half a second at 50 Hz)
+HOVER_STILL_MPS = 0.15  # the hover thrust is measured only while the vehicle is this still
+
+
+def _aborted(flight: Flight, message: str) -> Exception:
+    from gcs.offboard.flight import EXIT_PREFLIGHT, FlightAborted
+
+    flight.event("error", message)
+    return FlightAborted(message, EXIT_PREFLIGHT)
+
+
+def request_streams(flight: Flight) -> None:
+    """SET_MESSAGE_INTERVAL for every message the flight uses; ArduPilot's REQUEST_DATA_STREAM groups for
+    those it refuses. An unanswered request is not fatal here: the rates that arrive are what counts
+    (:func:`wait_ready`)."""
+    s, mon = flight.s, flight.streams
+    for name, params in mon.interval_commands():
+        try:
+            s.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, *params, retries=1, timeout_s=0.3,
+                      name=f"SET_MESSAGE_INTERVAL {name}")  # fmt: skip
+        except CommandRejected as exc:
+            mon.refused[name] = exc.result
+        except LinkTimeout:
+            mon.refused[name] = -1
+    v = s.vehicle
+    assert v is not None
+    if flight.ardupilot:
+        for stream_id, hz in mon.data_stream_requests():
+            s.send(mavlink.MAVLink_request_data_stream_message(v.sysid, v.compid, stream_id, hz, 1))
+            mon.fallback_sent = True
+    if mon.refused:
+        flight.event("info", f"message intervals refused or unanswered: {sorted(mon.refused)}")
+
+
+def wait_ready(flight: Flight) -> None:
+    """Wait, up to ``ready_timeout_s``, until the vehicle can arm (gcs.link.readiness) and every needed
+    stream arrives at its rate; what is still missing is shown meanwhile and is the error at the end."""
+    s, mon, clock = flight.s, flight.streams, flight.clock
+    v = s.vehicle
+    assert v is not None
+    start = clock.monotonic()
+    deadline = start + flight.o.ready_timeout_s
+    next_status = start
+    tries = {st.name: 1 for st in mon.streams}
+    while True:
+        flight._drain(0.05)
+        flight._check_link()
+        now = clock.monotonic()
+        settled = now - start >= 1.0  # a rate needs arrivals to be measured
+        short = mon.short() if settled else []
+        for st in mon.due_again() if settled else []:
+            tries[st.name] += 1
+            if tries[st.name] > SHORT_STREAM_TRIES:
+                raise _aborted(flight, f"{st.name} arrives at {mon.rate_hz(st.name):.1f} Hz after asking "
+                               f"{SHORT_STREAM_TRIES} times for {st.request_hz:g} Hz; the flight needs "
+                               f"{st.min_hz:g} Hz or more (a router in between with slower streams? raise "
+                               "them, or connect to the vehicle directly)")  # fmt: skip
+            for name, params in mon.interval_commands([st]):
+                flight.event("warning", f"{name} at {mon.rate_hz(name):.1f} Hz: asked again")
+                s.send_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, *params)
+        texts = s.recent_statustext(start - 60.0, mavlink.MAV_SEVERITY_INFO)
+        lacking = readiness.missing(s.latest, texts, px4=v.is_px4, ardupilot=v.is_ardupilot)
+        lacking += [f"{st.name} at {st.min_hz:g} Hz (now {mon.rate_hz(st.name):.1f})" for st in short]
+        if settled and not lacking:
+            break
+        if now >= next_status:
+            next_status = now + STATUS_PERIOD_S
+            flight.status(f"waiting for the vehicle ({now - start:4.0f} s): {'; '.join(lacking) or 'rates'}")
+        if now > deadline:
+            raise _aborted(flight, f"the vehicle was not ready to arm within {flight.o.ready_timeout_s:g} s: "
+                           f"still waiting for {'; '.join(lacking)}")  # fmt: skip
+    flight.summary.streams_hz = mon.rates()
+    flight.event("info", f"vehicle ready after {clock.monotonic() - start:.1f} s; telemetry "
+                 f"{flight.summary.streams_hz}")  # fmt: skip
+
+
+def set_flight_params(flight: Flight) -> None:
+    """The failsafes (and ArduPilot's attitude-thrust option) for the flight: gcs.link.flight_params."""
+    fp = flight.flight_params
+
+    def read(name: str) -> float:
+        return flight.s.read_param(name, retries=3, timeout_s=0.5)
+
+    try:
+        if flight.ardupilot:
+            changes = flight_params.ardupilot_changes(read, fp, attitude=flight.o.mode == "attitude",
+                                                      failsafe=flight.o.failsafe)  # fmt: skip
+        else:
+            changes = flight_params.px4_changes(read, fp, failsafe=flight.o.failsafe)
+        fp.apply(changes, flight._write_param)
+    except LinkError as exc:
+        flight.summary.flight_params = fp.as_dict()
+        raise _aborted(flight, f"flight parameters: {exc} (--failsafe keep flies with the vehicle's own "
+                       "failsafes)") from exc  # fmt: skip
+    for note in fp.notes:
+        flight.event("info", f"flight parameters: {note}")
+    flight.summary.params.update(fp.before)
+    flight.summary.flight_params = fp.as_dict()
+
+
+def set_origin(flight: Flight) -> None:
+    """The mission origin: the local origin horizontally, the ground the vehicle stands on vertically (the
+    mean of its last reported heights), so mission heights are above the arming point. The filter starts
+    again in the new frame."""
+    raw = list(flight.raw_positions)[-GROUND_SAMPLES:]
+    if not raw:
+        raise _aborted(flight, "no position reported before arming")
+    ground_z = float(np.mean([p[2] for p in raw]))
+    flight.origin_ned = np.array([0.0, 0.0, ground_z])
+    flight.summary.origin_ned_m = flight.origin_ned.tolist()
+    flight.filter = TelemetryFilter()
+    flight._wait(lambda: flight.filter.updates > 3, 5.0, "a position estimate after setting the origin")
+    if abs(ground_z) > 0.05:
+        flight.event("info", f"mission heights are above the ground the vehicle stands on: its local z there "
+                     f"is {ground_z:+.2f} m")  # fmt: skip
+
+
+def calibrate_hover(flight: Flight) -> None:
+    """Attitude mode: the hover thrust measured in the autopilot's own hover after take-off. Both autopilots
+    stream their thrust setpoint (ATTITUDE_TARGET, the same normalised thrust gcs sends): its median over
+    ``calibrate_hover_s`` while the vehicle is still is the thrust that holds this vehicle today (PX4 SIH:
+    0.487-0.490 where MPC_THR_HOVER says 0.5; ArduCopter SITL 0.37 where a fresh MOT_THST_HOVER says 0.39,
+    learnt only slowly in flight). Without it the parameter's value is flown."""
+    if flight.o.calibrate_hover_s <= 0:
+        return
+    flight.status("measuring the hover thrust")
+    samples: list[float] = []
+    last = None
+    end = flight.clock.monotonic() + 4.0 * flight.o.calibrate_hover_s  # bounded: stillness may not come
+    while flight.clock.monotonic() < end and len(samples) < 20 * flight.o.calibrate_hover_s:
+        flight._drain(0.05)
+        flight._check_link()
+        msg = flight.s.latest.get("ATTITUDE_TARGET")
+        _, vel = flight.estimate_now()
+        if msg is not None and msg is not last and float(np.linalg.norm(vel)) < HOVER_STILL_MPS:
+            samples.append(float(msg.thrust))
+        last = msg
+    if len(samples) < 10:
+        flight.event("warning", "hover thrust not measured (no ATTITUDE_TARGET while still): the "
+                     "parameter's value is flown")  # fmt: skip
+        return
+    hover = float(np.median(samples))
+    flight.set_hover_thrust(hover, f"measured in the hover: {hover:.4f} ({len(samples)} samples)")
