@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.link import flight_params, readiness
+from gcs.link import flight_params, px4, readiness
 from gcs.link.errors import CommandRejected, LinkError, LinkTimeout
 from gcs.offboard.estimator import TelemetryFilter
 
@@ -21,6 +21,7 @@ if TYPE_CHECKING:
 SHORT_STREAM_TRIES = 4  # a needed stream still short after this many requests (1 s apart) is refused
 STATUS_PERIOD_S = 1.0
 GROUND_SAMPLES = 25  # reported positions averaged for the ground height (half a second at 50 Hz)
+HOLD_RETRY_S = 2.0
 HOVER_STILL_MPS = 0.15  # the hover thrust is measured only while the vehicle is this still
 
 
@@ -62,7 +63,7 @@ def wait_ready(flight: Flight) -> None:
     assert v is not None
     start = clock.monotonic()
     deadline = start + flight.o.ready_timeout_s
-    next_status = start
+    next_status = next_hold = start
     tries = {st.name: 1 for st in mon.streams}
     while True:
         flight._drain(0.05)
@@ -80,6 +81,11 @@ def wait_ready(flight: Flight) -> None:
             for name, params in mon.interval_commands([st]):
                 flight.event("warning", f"{name} at {mon.rate_hz(name):.1f} Hz: asked again")
                 s.send_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, *params)
+        if v.is_px4 and not v.armed and flight.mode != "HOLD" and now >= next_hold:
+            # PX4's pre-arm bit is "can arm in this mode": after an offboard flight it sits in OFFBOARD, where
+            # it cannot without a stream. HOLD is accepted once it has a position estimate.
+            next_hold = now + HOLD_RETRY_S
+            s.send_command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *px4.HOLD)
         texts = s.recent_statustext(start - 60.0, mavlink.MAV_SEVERITY_INFO)
         lacking = readiness.missing(s.latest, texts, px4=v.is_px4, ardupilot=v.is_ardupilot)
         lacking += [f"{st.name} at {st.min_hz:g} Hz (now {mon.rate_hz(st.name):.1f})" for st in short]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import socket
 import subprocess
@@ -157,3 +158,34 @@ def test_killing_the_vehicle_ends_gcs_fly_with_the_link_lost_code(tmp_path: Path
     assert "heartbeat lost" in summary["result"]
     assert inspect(log).finished
     assert check(log).ok
+
+
+def test_ctrl_c_lands_the_bundled_vehicle_before_stopping_it(tmp_path: Path) -> None:
+    """A terminal's Ctrl-C reaches gcs fly's whole process group: the bundled vehicle it started must not die
+    with it in mid-air (it did: its log ended armed, in OFFBOARD, 2 m up). gcs holds, lands, then stops it."""
+    instance = _free_instance(30)
+    watcher = Watcher(instance)
+    log = tmp_path / "ctrl-c.mcap"
+    fly = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli.main", "fly", str(REPO / "missions" / "square.yaml"), "--instance",
+         str(instance), "--log", str(log), "--json"],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )  # fmt: skip
+    try:
+        assert watcher.wait(lambda: watcher.mode == "OFFBOARD", 60), watcher.history
+        os.killpg(fly.pid, signal.SIGINT)  # the terminal's way: the whole foreground group
+        assert watcher.wait(lambda: watcher.mode == "AUTO.LAND", 10), watcher.history
+        assert watcher.wait(lambda: fly.poll() is not None, 90), watcher.history  # watching until gcs ends
+        out, err = fly.communicate(timeout=10)
+    finally:
+        _stop(fly)
+        watcher.close()
+    assert fly.returncode == 130, err
+    summary = json.loads(out)
+    assert summary["result"].startswith("aborted: interrupted"), summary
+    # The vehicle's own log: it ends disarmed, on the ground — it landed before gcs stopped it.
+    assert not watcher.armed, watcher.history  # its last heartbeat before gcs stopped it: disarmed
+    truth = [r for r in iter_records(log.with_name("ctrl-c-vehicle.mcap")) if r.topic == "/sim/truth"]
+    assert truth, "the vehicle recorded no truth"
+    last = truth[-1].decoded()
+    assert last["pos_m"][2] > -0.1, last  # NED: on the ground
