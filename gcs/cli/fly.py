@@ -20,6 +20,7 @@ from gcs.errors import GcsError, InfeasibleTrajectory
 from gcs.feasibility import mission_vehicle, plan_feasible
 from gcs.mission import load_mission
 from gcs.planning.fence import check_fence
+from gcs.vehicle import Vehicle
 
 API_PORT = 14540
 DISCOVERY_WALL_S = 10.0  # how long gcs fly waits for the vehicle's first heartbeat (s of wall time)
@@ -69,6 +70,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "needs about 40 s after boot)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(run=run)
+
+
+def vehicle_model(vehicle: Vehicle, *, bundled: bool, named: bool) -> str:
+    """What the setpoints' model is, for the summary. Its air drag enters the flatness feed-forward as the
+    file says. Measured on ArduCopter SITL (square, attitude mode): with the default file's drag the copter
+    leads by up to 20 cm on a 2.4 m/s leg, without it it lags by as much — the real drag is between, and
+    only an estimate of it in flight fixes that (the next issue's disturbance estimation)."""
+    where = (
+        "the bundled vehicle" if bundled else ("the mission's vehicle file" if named else "the default file")
+    )
+    return f"{vehicle.name} ({where}), drag {vehicle.linear_drag_coeff:g} N·s/m in the feed-forward"
 
 
 def _default_log(mission_name: str) -> Path:
@@ -204,7 +216,10 @@ def run(args: argparse.Namespace) -> int:
                 sys.stderr.write("\r" + line)
                 sys.stderr.flush()
 
+        model = vehicle_model(vehicle, bundled=bundled, named=mission.vehicle_path is not None)
         flight = Flight(session, traj, vehicle, options, clock, record=record, status=status)
+        flight.summary.vehicle_model = model
+        flight.event("info", f"vehicle model: {model}")
         # Faster than real time the loop runs flat out (it may never sleep): no real-time class for it then.
         if args.realtime == "auto" and args.sim_speed == 1.0:
             flight.summary.realtime = request_realtime()

@@ -126,6 +126,7 @@ class FlightSummary:
     flight_params: dict[str, Any] | None = None  # failsafes and options set for the flight, restored after
     streams_hz: dict[str, float] = field(default_factory=dict)  # telemetry rates measured before arming
     hover_thrust: float | None = None  # attitude mode: the normalised hover thrust flown with
+    vehicle_model: str = ""  # which model the setpoints used (gcs.cli.fly.flown_vehicle)
     origin_ned_m: list[float] = field(default_factory=list)  # the mission origin in the vehicle's frame
     vehicle_messages: list[str] = field(default_factory=list)  # its warnings and errors (STATUSTEXT)
 
@@ -175,6 +176,7 @@ class Flight:
         self.last_pos_ned = np.full(3, math.nan)  # the last reported position, mission origin
         self.streams = StreamMonitor(flight_streams(), clock.monotonic)
         self.flight_params = FlightParams()
+        self.mode_before: int | None = None  # the vehicle's mode (custom_mode) before the flight, disarmed
 
     # -- telemetry ---------------------------------------------------------------------------------
     def _drain(self, wait_s: float = 0.0) -> None:
@@ -460,6 +462,9 @@ class Flight:
     def _run(self) -> FlightSummary:
         self.s.wait_heartbeat(timeout_s=self.o.discovery_timeout_s)
         self._check_autopilot()
+        v = self.s.vehicle
+        assert v is not None
+        self.mode_before = None if v.armed else v.custom_mode
         self.streams = StreamMonitor(
             flight_streams(attitude_target=self.o.mode == "attitude",
                            ardupilot=self.ardupilot), self.clock.monotonic)  # fmt: skip
@@ -833,10 +838,13 @@ class Flight:
 
     def restore(self) -> None:
         """After the flight: the parameters gcs set (failsafes, options, the fence) back as they were, once
-        the vehicle has disarmed and while the link is alive."""
+        the vehicle has disarmed and while the link is alive. After a confirmed ``--no-land`` hold the
+        failsafes go back in the air: the vehicle was asked to stay, and a GCS failsafe of gcs's would land
+        it once gcs's heartbeats stop (the fence stays until the user lands it)."""
         fp = self.flight_params
+        hovering = not self.o.land and not math.isnan(self.summary.hold_error_m)
         if fp.set:
-            if self.armed:
+            if self.armed and not hovering:
                 fp.notes.append("left set: the vehicle is still armed")
             elif self.clock.monotonic() - self.last_vehicle_msg_s > self.o.heartbeat_timeout_s:
                 fp.notes.append("left set: the link to the vehicle is lost")
@@ -846,6 +854,30 @@ class Flight:
                 self.event("warning", f"flight parameters: {fp.notes[-1]}")
             self.summary.flight_params = fp.as_dict()
         self.restore_vehicle_fence()
+        self._restore_mode()
+
+    def _restore_mode(self) -> None:
+        """Landed and disarmed: the mode the vehicle was in before the flight (PX4 would otherwise sit in
+        OFFBOARD, the last mode chosen; ArduPilot in LAND). OFFBOARD itself is never restored: HOLD
+        instead."""
+        v = self.s.vehicle
+        want = self.mode_before
+        if v is None or want is None or self.armed or not self.o.land:
+            return
+        if self.clock.monotonic() - self.last_vehicle_msg_s > self.o.heartbeat_timeout_s:
+            return
+        try:
+            if self.ardupilot:
+                if v.custom_mode != want:
+                    self.s.set_mode_ardupilot(want)
+            else:
+                main, sub = px4.decode(want)
+                if (main, sub) == px4.OFFBOARD:
+                    main, sub = px4.HOLD
+                if v.custom_mode != px4.custom_mode(main, sub):
+                    self.s.set_mode_px4(main, sub)
+        except GcsError as exc:
+            self.event("warning", f"mode not restored: {exc}")
 
 
 class _Final(SetpointGenerator):
