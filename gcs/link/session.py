@@ -166,8 +166,9 @@ class MavlinkSession:
                     self.bad_data += 1
             elif isinstance(msg, mavlink.MAVLink_unknown):
                 self.unknown += 1
-                if msg.get_msgId() == EVENT_MSG_ID and len(msg.data) >= 13:  # (development.xml, not ours)
-                    self.events.append((self.clock.monotonic(), *_event_fields(bytes(msg.data))))
+                event = _event_payload(bytes(msg.get_msgbuf()))  # (development.xml, not our dialect)
+                if event is not None:
+                    self.events.append((self.clock.monotonic(), *_event_fields(event)))
             else:
                 good.append(msg)
         return good
@@ -180,20 +181,24 @@ class MavlinkSession:
         now = self.clock.monotonic()
         if now < self._next_heartbeat_s:
             return
-        self._next_heartbeat_s = now + self.heartbeat_period_s
+        period = self.heartbeat_period_s  # on a schedule: late polls do not stretch the period
+        nxt = self._next_heartbeat_s + period
+        self._next_heartbeat_s = nxt if now - nxt < period else now + period
         self.heartbeats_sent += 1
         self.send(mavlink.MAVLink_heartbeat_message(
             mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3
         ))  # fmt: skip
 
     def recent_statustext(self, since_s: float, max_severity: int = mavlink.MAV_SEVERITY_NOTICE) -> list[str]:
-        """The vehicle's STATUSTEXTs since ``since_s`` (our clock) at ``max_severity`` or worse, oldest
-        first, repeats dropped (ArduPilot repeats its PreArm reasons every 30 s)."""
-        out: list[str] = []
+        """The vehicle's STATUSTEXTs since ``since_s`` (our clock) at ``max_severity`` or worse, in the order
+        of their last saying, repeats dropped (ArduPilot repeats its current PreArm reasons every 30 s: the
+        last one is the latest reason, not the first one ever said)."""
+        last: dict[str, float] = {}
         for t, sev, text in self.statustext:
-            if t >= since_s and sev <= max_severity and text not in out:
-                out.append(text)
-        return out
+            if t >= since_s and sev <= max_severity:
+                last.pop(text, None)
+                last[text] = t
+        return list(last)
 
     def poll(self, timeout_s: float = 0.0) -> list[Any]:
         """Read datagrams (waiting up to ``timeout_s`` for the first) until one holds messages from our
@@ -444,6 +449,16 @@ class _Codec(mavlink.MAVLink):
         self.signing.stream_timestamps[stream] = timestamp
         self.signing.timestamp = max(self.signing.timestamp, timestamp)
         return True
+
+
+def _event_payload(frame: bytes) -> bytes | None:
+    """The payload of a MAVLink 2 frame of EVENT (id 410), or None (pymavlink hands unknown messages over
+    as the whole frame, with id -2)."""
+    if len(frame) < 10 or frame[0] != _MAGIC_V2:
+        return None
+    if int.from_bytes(frame[7:10], "little") != EVENT_MSG_ID:
+        return None
+    return frame[10 : 10 + frame[1]]
 
 
 def _event_fields(payload: bytes) -> tuple[int, bytes]:

@@ -50,7 +50,8 @@ def flight_streams(*, attitude_target: bool = False, ardupilot: bool = False) ->
         Stream("HOME_POSITION", m.MAVLINK_MSG_ID_HOME_POSITION, 0.5, 0.0, None),
     ]
     if ardupilot:
-        streams.append(Stream("EKF_STATUS_REPORT", m.MAVLINK_MSG_ID_EKF_STATUS_REPORT, 2.0, 0.0, ds[1]))
+        extra3 = m.MAV_DATA_STREAM_EXTRA3  # where ArduCopter sends it
+        streams.append(Stream("EKF_STATUS_REPORT", m.MAVLINK_MSG_ID_EKF_STATUS_REPORT, 2.0, 0.0, extra3))
     else:
         streams.append(Stream("ESTIMATOR_STATUS", m.MAVLINK_MSG_ID_ESTIMATOR_STATUS, 2.0, 0.0, None))
     if attitude_target:

@@ -178,7 +178,7 @@ PARAMS = {
 def _flights_then_faults(kind: str, sitl: Sitl, tmp_path: Path) -> None:
     ap = kind == "arducopter"
     name = "arducopter" if ap else "px4"
-    sitl.wait_ready()
+    # No rig readiness wait: the first gcs fly starts right after boot and must wait for the vehicle itself.
     before = sitl.read_params(PARAMS[name])
     obs = Observer(sitl, ardupilot_=ap)
     try:
