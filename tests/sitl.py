@@ -275,6 +275,7 @@ class Sitl:
         self._log_file: Any = None
         self._t_start = 0.0
         self._final_tail: list[str] = []
+        self._kept_param_link: _Link | None = None
 
     # --- subclass hooks -------------------------------------------------------------------------------
     def ports(self, n: int) -> dict[str, tuple[int, int]]:
@@ -437,6 +438,9 @@ class Sitl:
     def stop(self) -> int | None:
         """SIGTERM to the process group, up to 5 s, then SIGKILL; then remove the directory and release the
         instance. Safe to call twice. Returns the exit status (negative: killed by that signal)."""
+        if self._kept_param_link is not None:
+            self._kept_param_link.close()
+            self._kept_param_link = None
         proc = self.proc
         if proc is not None:
             pgid = proc.pid
@@ -602,10 +606,21 @@ class Sitl:
         deadline = time.monotonic() + timeout_s
         link = self._param_link()
         try:
+            if link is self._kept_param_link:
+                # PX4 broadcasts every PARAM_SET's value on every link, slowly on this one (100 kB/s, one
+                # at a time): wait for the backlog to end (2 s without one) so an answer is not an old value.
+                quiet_since = time.monotonic()
+                while time.monotonic() - quiet_since < 2.0 and time.monotonic() < deadline:
+                    if any(m.get_type() == "PARAM_VALUE" for m in link.recv(0.1)):
+                        quiet_since = time.monotonic()
             last_ask = 0.0
-            while len(values) < len(wanted):
+            settled_at = None  # all answered: listen a second more and keep the latest (a broadcast of an
+            # earlier PARAM_SET may still be on its way, and come before the answer)
+            while settled_at is None or time.monotonic() < settled_at + 1.0:
+                if settled_at is None and len(values) == len(wanted):
+                    settled_at = time.monotonic()
                 now = time.monotonic()
-                if now > deadline:
+                if now > deadline and settled_at is None:
                     missing = [n for n in wanted if n not in values]
                     raise self._fail(f"no PARAM_VALUE for {missing} within {timeout_s:.0f} s")
                 if now - last_ask >= 1.0:
@@ -619,7 +634,8 @@ class Sitl:
                     if name in wanted:
                         values[name] = self._param_value(float(msg.param_value), int(msg.param_type))
         finally:
-            link.close()
+            if link is not self._kept_param_link:
+                link.close()
         return values
 
     def _param_value(self, value: float, param_type: int) -> float:
@@ -971,7 +987,11 @@ class Px4Sitl(Sitl):
             self._common_update(msg, state)
 
     def _param_link(self) -> _Link:
-        return _Link.udp_to(self.link_ports(self._n())["rig_local"])
+        # One socket for the SITL's life: PX4's UDP link answers the first address that spoke to it, so a
+        # second read from a new port would go unanswered.
+        if self._kept_param_link is None:
+            self._kept_param_link = _Link.udp_to(self.link_ports(self._n())["rig_local"])
+        return self._kept_param_link
 
     def _param_value(self, value: float, param_type: int) -> float:
         if param_type in (mavlink2.MAV_PARAM_TYPE_INT32, mavlink2.MAV_PARAM_TYPE_UINT32):
