@@ -1,10 +1,10 @@
 """ArduCopter's flight modes: HEARTBEAT ``custom_mode`` is the mode number itself (ArduCopter's mode.h).
 
-gcs flies ArduPilot in GUIDED with SET_POSITION_TARGET_LOCAL_NED (position, velocity and acceleration
-feed-forward, yaw, yaw rate), takes off with MAV_CMD_NAV_TAKEOFF (the altitude in param 7: ArduPilot has no
-takeoff-altitude parameter), holds in LOITER and lands in LAND, which disarms on touchdown. Attitude targets
-are refused: ArduPilot reads SET_ATTITUDE_TARGET's thrust as a climb rate unless GUID_OPTIONS says otherwise,
-and never as PX4's normalised collective thrust that gcs's attitude mode computes.
+gcs flies ArduPilot in GUIDED: SET_POSITION_TARGET_LOCAL_NED (position, velocity and acceleration
+feed-forward, yaw, yaw rate) or, with ``GUID_OPTIONS`` bit 3 set for the flight, SET_ATTITUDE_TARGET with a
+normalised thrust (gcs.link.flight_params). It takes off with MAV_CMD_NAV_TAKEOFF (the altitude in param 7:
+ArduPilot has no takeoff-altitude parameter), holds in GUIDED on a position-only target (LOITER follows the
+pilot's sticks) and lands in LAND, which disarms on touchdown.
 """
 
 from __future__ import annotations

@@ -527,9 +527,9 @@ class Flight:
 
     def _ask_again(self) -> None:
         """While streaming: a needed telemetry stream that fell short is asked for again (without waiting)."""
-        for name, params in self.streams.interval_commands(self.streams.due_again()):
-            self.event("warning", f"{name} at {self.streams.rate_hz(name):.1f} Hz: asked again")
-            self.s.send_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, *params)
+        due = self.streams.due_again()
+        if due:
+            preflight.ask_again(self, due)
 
     def _check_autopilot(self) -> None:
         v = self.s.vehicle

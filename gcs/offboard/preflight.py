@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.link import flight_params, px4, readiness
 from gcs.link.errors import CommandRejected, LinkError, LinkTimeout
+from gcs.link.streams import Stream
 from gcs.offboard.estimator import TelemetryFilter
 
 if TYPE_CHECKING:
@@ -55,6 +56,24 @@ def request_streams(flight: Flight) -> None:
         flight.event("info", f"message intervals refused or unanswered: {sorted(mon.refused)}")
 
 
+def ask_again(flight: Flight, due: list[Stream]) -> None:
+    """Ask again for streams that fell short, without waiting for an answer (the flight may be streaming):
+    SET_MESSAGE_INTERVAL, or REQUEST_DATA_STREAM for its group where an ArduPilot refused the interval
+    (its fallback is fire-and-forget: a lost request or a rebooted vehicle would otherwise never recover)."""
+    mon, s = flight.streams, flight.s
+    v = s.vehicle
+    assert v is not None
+    by_name = {st.name: st for st in due}
+    for name, params in mon.interval_commands(due):
+        st = by_name[name]
+        flight.event("warning", f"{name} at {mon.rate_hz(name):.1f} Hz: asked again")
+        if name in mon.refused and flight.ardupilot and st.data_stream is not None:
+            hz = max(1, round(st.request_hz))
+            s.send(mavlink.MAVLink_request_data_stream_message(v.sysid, v.compid, st.data_stream, hz, 1))
+        else:
+            s.send_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, *params)
+
+
 def wait_ready(flight: Flight) -> None:
     """Wait, up to ``ready_timeout_s``, until the vehicle can arm (gcs.link.readiness) and every needed
     stream arrives at its rate; what is still missing is shown meanwhile and is the error at the end."""
@@ -78,9 +97,7 @@ def wait_ready(flight: Flight) -> None:
                                f"{SHORT_STREAM_TRIES} times for {st.request_hz:g} Hz; the flight needs "
                                f"{st.min_hz:g} Hz or more (a router in between with slower streams? raise "
                                "them, or connect to the vehicle directly)")  # fmt: skip
-            for name, params in mon.interval_commands([st]):
-                flight.event("warning", f"{name} at {mon.rate_hz(name):.1f} Hz: asked again")
-                s.send_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, *params)
+            ask_again(flight, [st])
         if v.is_px4 and not v.armed and flight.mode != "HOLD" and now >= next_hold:
             # PX4's pre-arm bit is "can arm in this mode": after an offboard flight it sits in OFFBOARD, where
             # it cannot without a stream. HOLD is accepted once it has a position estimate.
@@ -153,12 +170,15 @@ def calibrate_hover(flight: Flight) -> None:
         return
     flight.status("measuring the hover thrust")
     samples: list[float] = []
-    last = None
-    end = flight.clock.monotonic() + 4.0 * flight.o.calibrate_hover_s  # bounded: stillness may not come
+    last = first = flight.s.latest.get("ATTITUDE_TARGET")
+    start = flight.clock.monotonic()
+    end = start + 4.0 * flight.o.calibrate_hover_s  # bounded: stillness may not come
     while flight.clock.monotonic() < end and len(samples) < 20 * flight.o.calibrate_hover_s:
         flight._drain(0.05)
         flight._check_link()
         msg = flight.s.latest.get("ATTITUDE_TARGET")
+        if msg is first and flight.clock.monotonic() - start > 1.0:
+            break  # the vehicle does not stream its thrust setpoint here (the bundled one only echoes ours)
         _, vel = flight.estimate_now()
         if msg is not None and msg is not last and float(np.linalg.norm(vel)) < HOVER_STILL_MPS:
             samples.append(float(msg.thrust))

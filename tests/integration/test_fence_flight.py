@@ -137,7 +137,10 @@ def test_the_vehicle_fails_safe_when_a_flight_crosses_its_geofence(tmp_path: Pat
         fly = subprocess.Popen(
             [sys.executable, "-m", "gcs.cli.main", "fly", str(REPO / "missions" / "square.yaml"), "--connect",
              f"udpin:127.0.0.1:{API + instance}", "--log", str(tmp_path / "fence.mcap"), "--json",
-             "--vehicle-fence", "off"],  # the mission's own (8 m) fence would replace the one set here
+             "--vehicle-fence", "off",  # the mission's own (8 m) fence would replace the one set here
+             # The vehicle's heartbeat says it left OFFBOARD up to a second after it did, while the plan
+             # runs on: the default 1 m abort would race it (exit 10 or 12 by the heartbeat's phase).
+             "--max-error", "5"],
             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
         assert ground.wait(lambda: ground.mode == "OFFBOARD", 60), ground.modes

@@ -1,10 +1,11 @@
 """`gcs fly` against an ArduCopter-speaking peer: GUIDED, position targets, takeoff altitude in param 7, LAND.
 
-No ArduPilot SITL is installable here (C++, not on PyPI or Debian), so the vehicle is a small scripted peer
-that speaks ArduCopter's side of the protocol over a real UDP socket — its heartbeat (autopilot 3, mode
-numbers in custom_mode), DO_SET_MODE with the mode in param 2, arming only in GUIDED/LOITER, NAV_TAKEOFF
-only in GUIDED, armed, with a positive param 7 — and a point mass that follows the position targets. It
-records everything it is sent, so the tests check what gcs did on the wire.
+The real ArduCopter SITL is flown in test_fly_sitl.py; this scripted peer checks what gcs puts on the wire
+in the cases a SITL cannot show cheaply (a vehicle without parameters, exact message counts). It speaks
+ArduCopter's side of the protocol over a real UDP socket — its heartbeat (autopilot 3, mode numbers in
+custom_mode), DO_SET_MODE with the mode in param 2, arming only in GUIDED/LOITER, NAV_TAKEOFF only in
+GUIDED, armed, with a positive param 7 — and a point mass that follows the position targets. It records
+everything it is sent, so the tests check what gcs did on the wire.
 """
 
 from __future__ import annotations
@@ -219,11 +220,12 @@ def test_ardupilot_flies_in_guided_with_position_targets(tmp_path: Path) -> None
     assert summary["vehicle_fence"]["restored"] is True
 
 
-def test_attitude_mode_is_refused_on_ardupilot_before_arming(tmp_path: Path) -> None:
+def test_attitude_mode_without_guid_options_is_refused_on_ardupilot_before_arming(tmp_path: Path) -> None:
+    """Attitude targets need GUID_OPTIONS bit 3 (thrust as thrust); a vehicle that does not answer for it is
+    not flown in attitude mode (its thrust would be read as a climb rate)."""
     res, peer = _fly(tmp_path, "--mode", "attitude")
     assert res.returncode == 13, res.stderr + res.stdout
-    assert "ArduPilot" in res.stderr
-    assert "--mode position" in res.stderr
+    assert "GUID_OPTIONS" in res.stderr
     assert "Traceback" not in res.stderr
     assert not peer.ever_armed
     assert not [c for c, _, _ in peer.commands if c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]
