@@ -197,9 +197,10 @@ def test_ardupilot_flies_in_guided_with_position_targets(tmp_path: Path) -> None
     assert summary["result"] == "completed"
     assert summary["autopilot"] == "ArduPilot"
     assert summary["modes"].index("GUIDED") < summary["modes"].index("LAND")
-    # GUIDED first (ArduCopter arms and takes off in it), then LAND at the end; never PX4's OFFBOARD
+    # GUIDED first (ArduCopter arms and takes off in it), then LAND at the end, then back to the mode it
+    # was in before the flight; never PX4's OFFBOARD
     assert peer.modes_requested[0] == GUIDED
-    assert peer.modes_requested[-1] == LAND
+    assert peer.modes_requested[-2:] == [LAND, STABILIZE]
     takeoffs = [p for c, p, r in peer.commands if c == mavlink.MAV_CMD_NAV_TAKEOFF and r == 0]
     assert len(takeoffs) == 1
     assert abs(takeoffs[0][6] - 2.0) < 0.05

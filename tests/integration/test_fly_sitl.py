@@ -94,8 +94,16 @@ class Observer:
         self.ardupilot = ardupilot_
         self.sysid = sitl.sysid
         port = _port(sitl.observer_connection)
-        if ardupilot_:
-            self.sock = socket.create_connection(("127.0.0.1", port), timeout=5.0)
+        if ardupilot_:  # right after boot the SITL may not listen yet: bounded retries
+            deadline = time.monotonic() + 30.0
+            while True:
+                try:
+                    self.sock = socket.create_connection(("127.0.0.1", port), timeout=5.0)
+                    break
+                except ConnectionRefusedError:
+                    if time.monotonic() > deadline:
+                        raise
+                    time.sleep(0.2)
         else:
             self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self.sock.bind(("127.0.0.1", port))
