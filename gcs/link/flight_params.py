@@ -78,12 +78,7 @@ class FlightParams:
             self.notes.append(f"{c.name} = {c.value:g} (was {self.before[c.name]:g}): {c.why}")
 
     def restore(self, write: Callable[[str, float, bool], float]) -> None:
-        failed = []
-        for name in reversed(list(self.set)):
-            try:
-                write(name, self.before[name], self.is_int[name])
-            except (LinkTimeout, ParamNotSet) as exc:
-                failed.append(str(exc))
+        failed = put_back(list(self.set), self.before, self.is_int.__getitem__, write)
         if failed:
             self.notes.append(f"not restored: {'; '.join(failed)}")
         self.restored = bool(self.set) and not failed
@@ -91,6 +86,23 @@ class FlightParams:
     def as_dict(self) -> dict[str, Any]:
         return {"set": dict(self.set), "before": dict(self.before), "restored": self.restored,
                 "notes": list(self.notes)}  # fmt: skip
+
+
+def put_back(
+    names: list[str],
+    before: dict[str, float],
+    is_int: Callable[[str], bool],
+    write: Callable[[str, float, bool], float],
+) -> list[str]:
+    """Write ``before`` back for ``names`` in reverse order, each tried even when another fails; the
+    failures' messages."""
+    failed = []
+    for name in reversed(names):
+        try:
+            write(name, before[name], is_int(name))
+        except (LinkTimeout, ParamNotSet) as exc:
+            failed.append(str(exc))
+    return failed
 
 
 def _read_all(read: Callable[[str], float], names: list[str], into: dict[str, float]) -> None:

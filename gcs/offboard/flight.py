@@ -62,6 +62,10 @@ TIMESYNC_PERIOD_S = 0.2
 RTT_SAMPLES = 25  # the last 5 s of round trips
 MAX_LEAD_S = 0.5  # beyond this the link is too slow to fly on anyway; never predict further
 HOLD_TOLERANCE_M = 0.5  # --no-land: how far from the final frame a confirmed hold may be
+# An estimator reset: the reported position jumps this far from where its own velocity puts it within one
+# report (at most RESET_MAX_GAP_S apart) — 0.25 m in 20 ms would take 1,250 m/s² of real motion.
+RESET_JUMP_M = 0.25
+RESET_MAX_GAP_S = 0.2
 
 
 class FlightAborted(GcsError):
@@ -129,6 +133,7 @@ class FlightSummary:
     vehicle_model: str = ""  # which model the setpoints used (gcs.cli.fly.flown_vehicle)
     origin_ned_m: list[float] = field(default_factory=list)  # the mission origin in the vehicle's frame
     vehicle_messages: list[str] = field(default_factory=list)  # its warnings and errors (STATUSTEXT)
+    estimator_resets: list[list[float]] = field(default_factory=list)  # local-frame jumps followed, NED m
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -174,6 +179,8 @@ class Flight:
         self.origin_ned = np.zeros(3)  # the mission origin in the vehicle's local frame (see _set_origin)
         self.raw_positions: deque[np.ndarray] = deque(maxlen=50)  # the last reported positions, vehicle frame
         self.last_pos_ned = np.full(3, math.nan)  # the last reported position, mission origin
+        self._last_report: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, raw pos, vel), vehicle
+        self.resets: list[list[float]] = []  # the local-frame jumps followed (estimator resets), NED m
         self.streams = StreamMonitor(flight_streams(), clock.monotonic)
         self.flight_params = FlightParams()
         self.mode_before: int | None = None  # the vehicle's mode (custom_mode) before the flight, disarmed
@@ -206,9 +213,10 @@ class Flight:
             t_v = msg.time_boot_ms / 1000.0
             self.last_telemetry_s = now
             raw = np.array([msg.x, msg.y, msg.z])
+            vel = np.array([msg.vx, msg.vy, msg.vz])
+            self._follow_reset(t_v, raw, vel)
             self.raw_positions.append(raw)
             pos = raw - self.origin_ned
-            vel = np.array([msg.vx, msg.vy, msg.vz])
             self.last_pos_ned = pos
             self.filter.update(t_v, pos, vel)
             self._judge(t_v, pos, vel)
@@ -235,6 +243,24 @@ class Flight:
             and (not self.summary.modes or self.summary.modes[-1] != self.mode)
         ):
             self.summary.modes.append(self.mode)
+
+    def _follow_reset(self, t_v: float, raw: np.ndarray, vel: np.ndarray) -> None:
+        """An estimator reset moves the vehicle's local frame under it (PX4's EKF on a GPS or height
+        reset, ArduPilot's EKF lane switch): the reported position jumps where the vehicle did not move.
+        The mission origin moves with the frame, so the plan stays where it was over the ground and the
+        vehicle's position targets (in its new frame) too; each jump is an event and in the summary."""
+        last = self._last_report
+        if last is not None and 0.0 < t_v - last[0] <= RESET_MAX_GAP_S:
+            jump = raw - (last[1] + 0.5 * (last[2] + vel) * (t_v - last[0]))
+            if float(np.linalg.norm(jump)) > RESET_JUMP_M:
+                self.origin_ned = self.origin_ned + jump
+                self.raw_positions.clear()  # the ground height is taken in the new frame only
+                self.resets.append([float(x) for x in jump])
+                self.summary.estimator_resets = list(self.resets)
+                self.event("warning", f"estimator reset: the vehicle's local frame jumped by "
+                           f"{np.round(jump, 2).tolist()} m; the mission origin follows it")  # fmt: skip
+        if last is None or t_v > last[0]:
+            self._last_report = (t_v, raw, vel)
 
     def _judge(self, t_v: float, pos: np.ndarray, vel: np.ndarray) -> None:
         """The reported position against the plan of the phase being streamed (gcs.offboard.judge)."""
@@ -518,6 +544,9 @@ class Flight:
             self._wait_quietly(0.5)  # the reason may follow the ACK
             said = self.s.recent_statustext(since)
             why = f"; the vehicle says: {' | '.join(said[-5:])}" if said else ""
+            events = [f"0x{eid:08x}" for t, eid, _ in self.s.events if t >= since]
+            if events:  # PX4's reasons as event ids (their text needs PX4's event metadata)
+                why += f"; its EVENTs: {', '.join(dict.fromkeys(events))}"
             raise FlightAborted(f"{exc}{why}", EXIT_PREFLIGHT) from exc
 
     def _wait_quietly(self, duration_s: float) -> None:
@@ -661,16 +690,23 @@ class Flight:
         kind = mavlink.MAV_PARAM_TYPE_INT32 if is_int else mavlink.MAV_PARAM_TYPE_REAL32
         return self.s.set_param(name, value, param_type=kind, retries=5, timeout_s=0.5)
 
+    def _restore_blocked(self, *, in_air_ok: bool) -> str | None:
+        """Why parameters cannot be put back now (still armed, the link lost), or None."""
+        if self.armed and not in_air_ok:
+            return "left set: the vehicle is still armed"
+        if self.clock.monotonic() - self.last_vehicle_msg_s > self.o.heartbeat_timeout_s:
+            return "left set: the link to the vehicle is lost"
+        return None
+
     def restore_vehicle_fence(self) -> None:
         """After the flight: the fence parameters as they were before it — once the vehicle has disarmed (a
         vehicle still in the air keeps the mission's fence) and while the link is alive."""
         up = self.fence_upload
         if up is None or not up.set:
             return
-        if self.armed:
-            up.notes.append("left set: the vehicle is still armed")
-        elif self.clock.monotonic() - self.last_vehicle_msg_s > self.o.heartbeat_timeout_s:
-            up.notes.append("left set: the link to the vehicle is lost")
+        blocked = self._restore_blocked(in_air_ok=False)
+        if blocked is not None:
+            up.notes.append(blocked)
         else:
             up.restore(self._write_param)
         if not up.restored:
@@ -844,10 +880,9 @@ class Flight:
         fp = self.flight_params
         hovering = not self.o.land and not math.isnan(self.summary.hold_error_m)
         if fp.set:
-            if self.armed and not hovering:
-                fp.notes.append("left set: the vehicle is still armed")
-            elif self.clock.monotonic() - self.last_vehicle_msg_s > self.o.heartbeat_timeout_s:
-                fp.notes.append("left set: the link to the vehicle is lost")
+            blocked = self._restore_blocked(in_air_ok=hovering)
+            if blocked is not None:
+                fp.notes.append(blocked)
             else:
                 fp.restore(self._write_param)
             if not fp.restored:

@@ -151,7 +151,8 @@ def set_origin(flight: Flight) -> None:
     if not raw:
         raise _aborted(flight, "no position reported before arming")
     ground_z = float(np.mean([p[2] for p in raw]))
-    flight.origin_ned = np.array([0.0, 0.0, ground_z])
+    # x, y: the local origin, moved by any estimator reset seen since (Flight._follow_reset)
+    flight.origin_ned = np.array([flight.origin_ned[0], flight.origin_ned[1], ground_z])
     flight.summary.origin_ned_m = flight.origin_ned.tolist()
     flight.filter = TelemetryFilter()
     flight._wait(lambda: flight.filter.updates > 3, 5.0, "a position estimate after setting the origin")

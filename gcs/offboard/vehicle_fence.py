@@ -19,7 +19,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from gcs.link.errors import LinkError, LinkTimeout, ParamNotSet
+from gcs.link.errors import LinkError
+from gcs.link.flight_params import put_back
 from gcs.mission.model import Fence
 
 RADIUS = "GF_MAX_HOR_DIST"
@@ -178,13 +179,7 @@ class FenceUpload:
         disabled before its bounds change), each tried even when another fails; only after the vehicle has
         disarmed (see Flight). ``restored`` when all of them were confirmed."""
         w = self.wanted
-        failed = []
-        for name in reversed(list(self.set)):
-            is_int = name in w.int_params or name in w.or_bits
-            try:
-                write(name, self.before[name], is_int)
-            except (LinkTimeout, ParamNotSet) as exc:
-                failed.append(str(exc))
+        failed = put_back(list(self.set), self.before, lambda n: n in w.int_params or n in w.or_bits, write)
         if failed:
             self.notes.append(f"not restored: {'; '.join(failed)}")
         self.restored = bool(self.set) and not failed

@@ -131,12 +131,14 @@ class ScriptedSession:
         self.label: Callable[[], str] = lambda: "outside"
         self.log: list[tuple[str, float, str, Any]] = []  # (phase, time, "send" | "mode" | "command", what)
         self.statustext: deque[tuple[float, int, str]] = deque(maxlen=200)
+        self.events: deque[tuple[float, int, bytes]] = deque(maxlen=200)
         self.pending_text: list[tuple[float, int, str]] = []  # (arrives at, severity, text)
         self.arm_result: int | None = None  # a MAV_RESULT: the arm command is refused with it
         self.acked: set[int] = set()
         self.reported: np.ndarray | None = None
         self.reported_vel = np.zeros(3)
         self.report_offset = np.zeros(3)
+        self._offset_reported = np.zeros(3)
         self.ground_z = 0.0
         self._touchdown = False
         self._last_report_s = -math.inf
@@ -154,6 +156,12 @@ class ScriptedSession:
             self.statustext.append((now, severity, text))
         if self.reported is None or now <= self._last_report_s:
             return []
+        if self._touchdown or not np.array_equal(self.report_offset, self._offset_reported):
+            # A landing drift or a hover offset builds up over time, not between two reports (a jump there
+            # would be an estimator reset to the flight): the next report comes 0.3 s later.
+            self.clock.advance(0.3)
+            now = self.clock.monotonic()
+            self._offset_reported = self.report_offset.copy()
         self._last_report_s = now
         if self._touchdown:
             self.reported = np.array([*(self.reported[:2] + TOUCHDOWN_NE), self.ground_z])
