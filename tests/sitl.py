@@ -604,7 +604,15 @@ class Sitl:
         wanted = list(dict.fromkeys(names))
         values: dict[str, float] = {}
         deadline = time.monotonic() + timeout_s
-        link = self._param_link()
+        while True:  # right after start the SITL may not listen yet: bounded retries
+            try:
+                link = self._param_link()
+                break
+            except ConnectionRefusedError:
+                if time.monotonic() > deadline:
+                    why = f"its parameter link refused the connection for {timeout_s:.0f} s"
+                    raise self._fail(why) from None
+                time.sleep(0.2)
         try:
             if link is self._kept_param_link:
                 # PX4 broadcasts every PARAM_SET's value on every link, slowly on this one (100 kB/s, one

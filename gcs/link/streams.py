@@ -76,6 +76,11 @@ class StreamMonitor:
         if q is not None:
             q.append(self.now())
 
+    def seen(self, name: str) -> bool:
+        """Whether the message ever arrived (ArduPilot sends no LOCAL_POSITION_NED before its EKF has an
+        origin, whatever is asked: that is readiness, not a rate)."""
+        return bool(self._arrivals.get(name))
+
     def rate_hz(self, name: str) -> float:
         """Messages per second over the last ``RATE_WINDOW_S`` (0 when fewer than two arrived)."""
         q = self._arrivals.get(name)

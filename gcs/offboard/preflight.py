@@ -91,7 +91,7 @@ def wait_ready(flight: Flight) -> None:
         settled = now - start >= 1.0  # a rate needs arrivals to be measured
         short = mon.short() if settled else []
         for st in mon.due_again() if settled else []:
-            tries[st.name] += 1
+            tries[st.name] += mon.seen(st.name)  # one that never came is the vehicle not ready yet
             if tries[st.name] > SHORT_STREAM_TRIES:
                 raise _aborted(flight, f"{st.name} arrives at {mon.rate_hz(st.name):.1f} Hz after asking "
                                f"{SHORT_STREAM_TRIES} times for {st.request_hz:g} Hz; the flight needs "
@@ -105,8 +105,9 @@ def wait_ready(flight: Flight) -> None:
             s.send_command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *px4.HOLD)
         texts = s.recent_statustext(start - 60.0, mavlink.MAV_SEVERITY_INFO)
         lacking = readiness.missing(s.latest, texts, px4=v.is_px4, ardupilot=v.is_ardupilot)
-        lacking += [f"{st.name} at {st.min_hz:g} Hz (now {mon.rate_hz(st.name):.1f})" for st in short]
-        if settled and not lacking:
+        lacking += [f"{st.name} at {st.min_hz:g} Hz (now {mon.rate_hz(st.name):.1f})" for st in short
+                    if mon.seen(st.name)]  # fmt: skip
+        if settled and not lacking and not short:
             break
         if now >= next_status:
             next_status = now + STATUS_PERIOD_S

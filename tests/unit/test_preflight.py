@@ -530,3 +530,17 @@ def test_wait_ready_asks_again_with_the_data_stream_fallback_when_the_interval_w
     assert not streaming[0]
     preflight.wait_ready(h.flight)  # today: FlightAborted after 3 more refused SET_MESSAGE_INTERVALs
     assert streaming[0]
+
+
+def test_a_position_that_has_not_come_yet_is_waited_for_not_refused() -> None:
+    # ArduPilot sends no LOCAL_POSITION_NED before its EKF has an origin, whatever is asked: for the first
+    # 10 s after boot nothing comes; that is the vehicle not ready, not a stream too slow.
+    s = session(ARDUPILOT, AP_GUIDED)
+    s.every(50.0, at_rest(), start_s=10.0)
+    s.every(2.0, AP_PREARM_OK)
+    h = Harness(s)
+    preflight.request_streams(h.flight)
+    preflight.wait_ready(h.flight)
+    assert s.clock.monotonic() >= 10.0
+    assert h.flight.summary.streams_hz["LOCAL_POSITION_NED"] == pytest.approx(50.0, abs=3.0)
+    assert len(s.interval_commands_for(32)) >= 8  # still asked for, once a second, while it did not come
