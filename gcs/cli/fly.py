@@ -262,6 +262,8 @@ def run(args: argparse.Namespace) -> int:
         info["log_error"] = str(log.failed)
     if session is not None:
         info["link"] = session.counters()  # what gcs received and dropped (other systems, bad data, ...)
+        # the vehicle's own warnings and errors, as it said them last (PreArm reasons, failsafes, ...)
+        info["vehicle_messages"] = session.recent_statustext(-math.inf, max_severity=4)[-20:]
     if args.json:
         sys.stdout.write(json.dumps(info) + "\n")
     else:

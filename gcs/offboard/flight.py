@@ -132,7 +132,7 @@ class FlightSummary:
     hover_thrust: float | None = None  # attitude mode: the normalised hover thrust flown with
     vehicle_model: str = ""  # which model the setpoints used (gcs.cli.fly.flown_vehicle)
     origin_ned_m: list[float] = field(default_factory=list)  # the mission origin in the vehicle's frame
-    vehicle_messages: list[str] = field(default_factory=list)  # its warnings and errors (STATUSTEXT)
+    vehicle_messages: list[str] = field(default_factory=list)  # its warnings and errors (STATUSTEXT, CLI)
     estimator_resets: list[list[float]] = field(default_factory=list)  # local-frame jumps followed, NED m
 
     def as_dict(self) -> dict[str, Any]:

@@ -151,6 +151,8 @@ def test_the_vehicle_fails_safe_when_a_flight_crosses_its_geofence(tmp_path: Pat
         assert fly.returncode == EXIT_LEFT_OFFBOARD, err
         summary = json.loads(out)
         assert summary["result"].startswith("aborted: the vehicle left OFFBOARD (now AUTO.LAND)"), summary
+        # ... and the user is told why, in the vehicle's own words
+        assert "Failsafe: geofence breach, land" in summary["vehicle_messages"], summary["vehicle_messages"]
     finally:
         if fly is not None:
             _stop(fly)
