@@ -21,7 +21,8 @@ PX4
   manual control input that a companion-driven vehicle often lacks, and then PX4 holds in the air; gcs asks
   for 4 (Land) for the flight unless the user chose Land, Return or Terminate already.
 
-With ``--failsafe keep`` nothing is changed; what the vehicle would do is still read and reported.
+With ``--failsafe keep`` the failsafes are left as they are (what the vehicle would do is still read and
+reported); ArduPilot's attitude mode still sets ``GUID_OPTIONS`` bit 3, without which it cannot fly.
 """
 
 from __future__ import annotations
