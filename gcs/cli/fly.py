@@ -63,7 +63,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "landing)")  # fmt: skip
     p.add_argument("--failsafe", choices=("land", "keep"), default="land",
                    help="land (default): for the flight, the vehicle lands by itself when gcs's heartbeats "
-                   "or setpoints stop (ArduPilot FS_GCS_ENABLE, FS_OPTIONS, GUID_TIMEOUT; PX4 "
+                   "or setpoints stop (ArduPilot FS_GCS_ENABLE, GUID_TIMEOUT; PX4 "
                    "COM_OBL_RC_ACT), restored after landing; keep: the vehicle's own failsafes")  # fmt: skip
     p.add_argument("--ready-timeout", type=float, default=120.0,
                    help="wait this long (s) for the vehicle to be ready to arm (default 120; a SITL "
