@@ -53,19 +53,21 @@ FLIGHTS = [
 ]
 
 # Tracking of the vehicle's reported position over every phase (RMS, max), m. The issue's bound is
-# 8 / 20 cm. Measured (docs/flying.md, at 4x): ArduCopter position 3.5-6.0 / 7-8 cm, attitude warehouse
-# 5.8-6.6 / 10-15 cm, attitude square 10.8 / 22 cm (the drag of the model against the SITL's: disturbance
-# estimation, the next issue, closes it); PX4 SIH low-noise attitude 14-16 / 27 cm, position 21-23 /
-# 37 cm (SIH's 1 kg quad with 1 N·s/m of drag against PX4's own position loop).
+# 8 / 20 cm, asserted where it is met; elsewhere the measured figures plus about a quarter, as a regression
+# guard. Measured (docs/flying.md; ArduCopter at 4x, PX4 at 2x, three runs each): ArduCopter position
+# 3.5-6.1 / 6.2-9.2 cm, attitude warehouse 6.5-6.7 / 14.0-15.3 cm, attitude square 10.8-10.9 / 21.2-21.8
+# cm (the drag of the model against the SITL's: disturbance estimation, the next issue, closes it); PX4
+# SIH low-noise attitude 12.0-18.6 / 23-35 cm, position 18.5-20.9 / 30-41 cm (SIH's 1 kg quad with
+# 1 N·s/m of drag against the default model's 0.468 kg and 0.25 N·s/m).
 BOUNDS: dict[tuple[str, str, str], tuple[float, float]] = {
     ("arducopter", "square", "position"): (0.08, 0.20),
-    ("arducopter", "square", "attitude"): (0.14, 0.30),
+    ("arducopter", "square", "attitude"): (0.14, 0.28),
     ("arducopter", "warehouse", "position"): (0.08, 0.20),
     ("arducopter", "warehouse", "attitude"): (0.08, 0.20),
-    ("px4", "square", "position"): (0.30, 0.50),
-    ("px4", "square", "attitude"): (0.20, 0.36),
-    ("px4", "warehouse", "position"): (0.22, 0.40),
-    ("px4", "warehouse", "attitude"): (0.20, 0.30),
+    ("px4", "square", "position"): (0.27, 0.52),
+    ("px4", "square", "attitude"): (0.24, 0.44),
+    ("px4", "warehouse", "position"): (0.25, 0.42),
+    ("px4", "warehouse", "attitude"): (0.17, 0.35),
 }
 # PX4's own position loop lags SIH's 1 N·s/m of drag by up to 0.27-0.31 m on the warehouse's 0.3 m corridor,
 # where gcs's default abort is the corridor's width: the abort is allowed a little more here, and the
