@@ -137,6 +137,8 @@ class _FlightLog:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pymavlink.dialects.v20 import common as mavlink
+
     from gcs.link import MavlinkSession, open_transport, parse_connection
     from gcs.offboard.flight import EXIT_INTERRUPTED, EXIT_LOG_FAILED, Flight, FlightAborted, FlightOptions
     from gcs.offboard.realtime import request_realtime
@@ -257,13 +259,13 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"gcs fly: {log.failed} (what was written: gcs log repair {log_path})\n")
         code = code or EXIT_LOG_FAILED
     summary.log = str(log_path)
+    if session is not None:  # the vehicle's own warnings and errors, as it said them last
+        summary.vehicle_messages = session.recent_statustext(-math.inf, mavlink.MAV_SEVERITY_WARNING)[-20:]
     info = summary.as_dict()
     if log.failed is not None:
         info["log_error"] = str(log.failed)
     if session is not None:
         info["link"] = session.counters()  # what gcs received and dropped (other systems, bad data, ...)
-        # the vehicle's own warnings and errors, as it said them last (PreArm reasons, failsafes, ...)
-        info["vehicle_messages"] = session.recent_statustext(-math.inf, max_severity=4)[-20:]
     if args.json:
         sys.stdout.write(json.dumps(info) + "\n")
     else:

@@ -31,7 +31,7 @@ ESTIMATOR_NEEDED = (
     mavlink.ESTIMATOR_ATTITUDE | mavlink.ESTIMATOR_VELOCITY_HORIZ | mavlink.ESTIMATOR_VELOCITY_VERT
     | mavlink.ESTIMATOR_POS_HORIZ_ABS | mavlink.ESTIMATOR_POS_VERT_ABS
 )  # fmt: skip
-PREARM_PREFIXES = ("PreArm", "Arm:", "Preflight", "Arming denied", "Preflight Fail")
+PREARM_PREFIXES = ("PreArm", "Arm:", "Preflight", "Arming denied")  # "Preflight Fail: …" too
 
 
 def prearm_ok(sys_status: Any, *, px4: bool) -> bool | None:

@@ -69,7 +69,6 @@ class StreamMonitor:
         self._asked_s: dict[str, float] = {}
         self.requests = 0  # SET_MESSAGE_INTERVAL commands sent (every stream, every time)
         self.refused: dict[str, int] = {}  # name → the MAV_RESULT of a refused interval request
-        self.fallback_sent = False
 
     def observe(self, name: str) -> None:
         q = self._arrivals.get(name)

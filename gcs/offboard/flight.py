@@ -64,6 +64,7 @@ MAX_LEAD_S = 0.5  # beyond this the link is too slow to fly on anyway; never pre
 HOLD_TOLERANCE_M = 0.5  # --no-land: how far from the final frame a confirmed hold may be
 # An estimator reset: the reported position jumps this far from where its own velocity puts it within one
 # report (at most RESET_MAX_GAP_S apart) — 0.25 m in 20 ms would take 1,250 m/s² of real motion.
+STREAM_CHECK_PERIOD_S = 0.5  # the setpoint loop's look at the telemetry rates
 RESET_JUMP_M = 0.25
 RESET_MAX_GAP_S = 0.2
 
@@ -180,9 +181,9 @@ class Flight:
         self.raw_positions: deque[np.ndarray] = deque(maxlen=50)  # the last reported positions, vehicle frame
         self.last_pos_ned = np.full(3, math.nan)  # the last reported position, mission origin
         self._last_report: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, raw pos, vel), vehicle
-        self.resets: list[list[float]] = []  # the local-frame jumps followed (estimator resets), NED m
         self.streams = StreamMonitor(flight_streams(), clock.monotonic)
         self.flight_params = FlightParams()
+        self._next_stream_check_s = -math.inf
         self.mode_before: int | None = None  # the vehicle's mode (custom_mode) before the flight, disarmed
 
     # -- telemetry ---------------------------------------------------------------------------------
@@ -255,8 +256,7 @@ class Flight:
             if float(np.linalg.norm(jump)) > RESET_JUMP_M:
                 self.origin_ned = self.origin_ned + jump
                 self.raw_positions.clear()  # the ground height is taken in the new frame only
-                self.resets.append([float(x) for x in jump])
-                self.summary.estimator_resets = list(self.resets)
+                self.summary.estimator_resets.append([float(x) for x in jump])
                 self.event("warning", f"estimator reset: the vehicle's local frame jumped by "
                            f"{np.round(jump, 2).tolist()} m; the mission origin follows it")  # fmt: skip
         if last is None or t_v > last[0]:
@@ -264,22 +264,16 @@ class Flight:
 
     def _judge(self, t_v: float, pos: np.ndarray, vel: np.ndarray) -> None:
         """The reported position against the plan of the phase being streamed (gcs.offboard.judge)."""
-        ref = self.judge.reference_ned(t_v)
+        ref = self.judge.reference(t_v)
         if ref is None:
             return
-        err = float(self.judge.observe(t_v, pos) or 0.0)
+        d_pos = pos - ref[0]
+        err = float(np.linalg.norm(d_pos))
+        self.judge.add(err)
         self.record("/tracking_error", "gcs.TrackingError", {
-            "timestamp": stamp(self.clock.now_ns()), "pos_error_m": (pos - ref).tolist(), "norm_m": err,
-            "vel_error_mps": (vel - self._ref_vel(t_v)).tolist(), "phase": self.judge.phases[-1].name,
+            "timestamp": stamp(self.clock.now_ns()), "pos_error_m": d_pos.tolist(), "norm_m": err,
+            "vel_error_mps": (vel - ref[1]).tolist(), "phase": self.judge.active,
         })  # fmt: skip
-
-    def _ref_vel(self, t_v: float) -> np.ndarray:
-        p = self.judge.phases[-1]
-        if p.final:
-            return np.zeros(3)
-        tr = p.traj
-        t = min(max(tr.start_time + t_v - p.tv0_s, tr.start_time), tr.end_time)
-        return vec_to_ned(tr.position(t, 1), tr.frame)
 
     def _q(self) -> np.ndarray:
         att = self.s.latest.get("ATTITUDE_QUATERNION")
@@ -555,7 +549,12 @@ class Flight:
             self._drain(min(0.05, max(end - self.clock.monotonic(), 0.0)))
 
     def _ask_again(self) -> None:
-        """While streaming: a needed telemetry stream that fell short is asked for again (without waiting)."""
+        """While streaming: a needed telemetry stream that fell short is asked for again (without waiting);
+        looked at twice a second, not on every tick of the setpoint loop."""
+        now = self.clock.monotonic()
+        if now < self._next_stream_check_s:
+            return
+        self._next_stream_check_s = now + STREAM_CHECK_PERIOD_S
         due = self.streams.due_again()
         if due:
             preflight.ask_again(self, due)
@@ -690,13 +689,17 @@ class Flight:
         kind = mavlink.MAV_PARAM_TYPE_INT32 if is_int else mavlink.MAV_PARAM_TYPE_REAL32
         return self.s.set_param(name, value, param_type=kind, retries=5, timeout_s=0.5)
 
-    def _restore_blocked(self, *, in_air_ok: bool) -> str | None:
-        """Why parameters cannot be put back now (still armed, the link lost), or None."""
+    def _put_back(self, changes: FlightParams | FenceUpload, what: str, *, in_air_ok: bool) -> None:
+        """Restore ``changes`` unless the vehicle is still armed (and ``in_air_ok`` is not) or the link is
+        lost; why not, or what failed, is noted and an event."""
         if self.armed and not in_air_ok:
-            return "left set: the vehicle is still armed"
-        if self.clock.monotonic() - self.last_vehicle_msg_s > self.o.heartbeat_timeout_s:
-            return "left set: the link to the vehicle is lost"
-        return None
+            changes.notes.append("left set: the vehicle is still armed")
+        elif self.clock.monotonic() - self.last_vehicle_msg_s > self.o.heartbeat_timeout_s:
+            changes.notes.append("left set: the link to the vehicle is lost")
+        else:
+            changes.restore(self._write_param)
+        if not changes.restored:
+            self.event("warning", f"{what}: {changes.notes[-1]}")
 
     def restore_vehicle_fence(self) -> None:
         """After the flight: the fence parameters as they were before it — once the vehicle has disarmed (a
@@ -704,13 +707,7 @@ class Flight:
         up = self.fence_upload
         if up is None or not up.set:
             return
-        blocked = self._restore_blocked(in_air_ok=False)
-        if blocked is not None:
-            up.notes.append(blocked)
-        else:
-            up.restore(self._write_param)
-        if not up.restored:
-            self.event("warning", f"vehicle fence: {up.notes[-1]}")
+        self._put_back(up, "vehicle fence", in_air_ok=False)
         self.summary.vehicle_fence = up.as_dict()
 
     def _take_off_ardupilot(self) -> None:
@@ -880,13 +877,7 @@ class Flight:
         fp = self.flight_params
         hovering = not self.o.land and not math.isnan(self.summary.hold_error_m)
         if fp.set:
-            blocked = self._restore_blocked(in_air_ok=hovering)
-            if blocked is not None:
-                fp.notes.append(blocked)
-            else:
-                fp.restore(self._write_param)
-            if not fp.restored:
-                self.event("warning", f"flight parameters: {fp.notes[-1]}")
+            self._put_back(fp, "flight parameters", in_air_ok=hovering)
             self.summary.flight_params = fp.as_dict()
         self.restore_vehicle_fence()
         self._restore_mode()

@@ -41,22 +41,38 @@ class FlightJudge:
     def end(self) -> None:
         self._active = None
 
-    def reference_ned(self, t_vehicle_s: float) -> np.ndarray | None:
+    def reference(self, t_vehicle_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """The active phase's planned position and velocity (NED) at a vehicle time, or None outside the
+        phases; a hold's is the final frame at rest."""
         p = self._active
         if p is None:
             return None
         tr = p.traj
-        t = tr.end_time if p.final else min(max(tr.start_time + t_vehicle_s - p.tv0_s, tr.start_time),
-                                            tr.end_time)  # fmt: skip
-        return vec_to_ned(tr.position(t), tr.frame)
+        if p.final:
+            return vec_to_ned(tr.position(tr.end_time), tr.frame), np.zeros(3)
+        t = min(max(tr.start_time + t_vehicle_s - p.tv0_s, tr.start_time), tr.end_time)
+        return vec_to_ned(tr.position(t), tr.frame), vec_to_ned(tr.position(t, 1), tr.frame)
+
+    def reference_ned(self, t_vehicle_s: float) -> np.ndarray | None:
+        ref = self.reference(t_vehicle_s)
+        return None if ref is None else ref[0]
+
+    def add(self, error_m: float) -> None:
+        """One measured error, to the active phase."""
+        if self._active is not None:
+            self._active.errors_m.append(error_m)
+
+    @property
+    def active(self) -> str | None:
+        return None if self._active is None else self._active.name
 
     def observe(self, t_vehicle_s: float, pos_ned_m: np.ndarray) -> float | None:
         """The error of one reported position (mission-origin NED), or None outside the phases."""
         ref = self.reference_ned(t_vehicle_s)
-        if ref is None or self._active is None:
+        if ref is None:
             return None
         err = float(np.linalg.norm(np.asarray(pos_ned_m) - ref))
-        self._active.errors_m.append(err)
+        self.add(err)
         return err
 
     def all_errors(self) -> np.ndarray:

@@ -51,7 +51,6 @@ def request_streams(flight: Flight) -> None:
     if flight.ardupilot:
         for stream_id, hz in mon.data_stream_requests():
             s.send(mavlink.MAVLink_request_data_stream_message(v.sysid, v.compid, stream_id, hz, 1))
-            mon.fallback_sent = True
     if mon.refused:
         flight.event("info", f"message intervals refused or unanswered: {sorted(mon.refused)}")
 

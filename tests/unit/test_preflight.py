@@ -374,7 +374,6 @@ def test_request_streams_asks_every_flight_stream_at_its_interval() -> None:
         assert asked[st.msg_id][2:] == (0.0,) * 5
     assert s.sent == []  # PX4: no REQUEST_DATA_STREAM
     assert h.flight.streams.refused == {}
-    assert not h.flight.streams.fallback_sent
 
 
 def test_request_streams_falls_back_to_data_streams_for_what_ardupilot_refuses() -> None:
@@ -397,7 +396,6 @@ def test_request_streams_falls_back_to_data_streams_for_what_ardupilot_refuses()
     # EXTENDED_STATUS (2) at SYS_STATUS's 2 Hz, POSITION (6) at LOCAL_POSITION_NED's 50 Hz, EXTRA3 (12) at
     # EKF_STATUS_REPORT's 2 Hz; HOME_POSITION is in no group; EXTRA1 (10): nothing in it refused
     assert got == [(2, 2, 1, 1, 1), (6, 50, 1, 1, 1), (12, 2, 1, 1, 1)]
-    assert mon.fallback_sent
     assert any("refused or unanswered" in e and "HOME_POSITION" in e for e in h.said("info"))
     for m in msgs:
         m.pack(apm.MAVLink(None))  # valid on the wire
