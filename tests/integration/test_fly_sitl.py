@@ -233,7 +233,7 @@ def _flights_then_faults(kind: str, sitl: Sitl, tmp_path: Path) -> None:
         assert s["_returncode"] == 0, s["_stderr"][-400:]
         assert s["result"] == "completed", s
         exited = time.monotonic()
-        assert obs.wait(lambda: time.monotonic() - exited > 10.0 / speed, 30)
+        obs.wait(lambda: False, 10.0 / speed)  # watched, 10 s (vehicle) after gcs exited
         obs.wait(lambda: False, 0.5)  # a fresh position
         final = _final_ned("warehouse") + np.array([0.0, 0.0, s["origin_ned_m"][2]])
         assert obs.armed, obs.history
@@ -255,7 +255,7 @@ def _flights_then_faults(kind: str, sitl: Sitl, tmp_path: Path) -> None:
             ground_z = float(obs.pos_ned[2])  # PX4's local z on the ground is not 0
             up = lambda: ground_z - obs.pos_ned[2] > 1.0  # noqa: E731
             assert obs.wait(lambda: obs.mode == streaming and obs.armed and up(), 120), obs.history
-            assert obs.wait(lambda: False, 4.0 / speed) is False  # 4 s into the stream
+            obs.wait(lambda: False, 4.0 / speed)  # watched, 4 s (vehicle) into the stream
             fly.send_signal(signal.SIGKILL)
             fly.wait(timeout=10)
         finally:
