@@ -232,7 +232,6 @@ def _flights_then_faults(kind: str, sitl: Sitl, tmp_path: Path) -> None:
         s = _run(_fly(sitl, speed, "warehouse", "attitude", tmp_path / "no-land.mcap", "--no-land"))
         assert s["_returncode"] == 0, s["_stderr"][-400:]
         assert s["result"] == "completed", s
-        exited = time.monotonic()
         obs.wait(lambda: False, 10.0 / speed)  # watched, 10 s (vehicle) after gcs exited
         obs.wait(lambda: False, 0.5)  # a fresh position
         final = _final_ned("warehouse") + np.array([0.0, 0.0, s["origin_ned_m"][2]])
