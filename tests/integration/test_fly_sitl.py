@@ -54,10 +54,10 @@ FLIGHTS = [
 
 # Tracking of the vehicle's reported position over every phase (RMS, max), m. The issue's bound is
 # 8 / 20 cm, asserted where it is met; elsewhere the measured figures plus about a quarter, as a regression
-# guard. Measured (docs/flying.md; ArduCopter at 4x, PX4 at 2x, three runs each): ArduCopter position
+# guard. Measured (docs/flying.md; ArduCopter at 4x, PX4 at 2x, four runs each): ArduCopter position
 # 3.5-6.1 / 6.2-9.2 cm, attitude warehouse 6.5-6.7 / 14.0-15.3 cm, attitude square 10.8-10.9 / 21.2-21.8
 # cm (the drag of the model against the SITL's: disturbance estimation, the next issue, closes it); PX4
-# SIH low-noise attitude 12.0-18.6 / 23-35 cm, position 18.5-20.9 / 30-41 cm (SIH's 1 kg quad with
+# SIH low-noise attitude 12.0-19.4 / 23-35 cm, position 18.5-20.9 / 30-41 cm (SIH's 1 kg quad with
 # 1 N·s/m of drag against the default model's 0.468 kg and 0.25 N·s/m).
 BOUNDS: dict[tuple[str, str, str], tuple[float, float]] = {
     ("arducopter", "square", "position"): (0.08, 0.20),
