@@ -13,7 +13,9 @@ Newton-Euler (eqs. 3-6) with the rotor gyroscopic term of eq. 9 and linear drag 
     I·ω̇ = τ − ω × (I·ω + h_r),   h_r = −I_r·(Ω1 − Ω2 + Ω3 − Ω4)·e_z   (rotors 1, 3 spin CCW from above)
     q̇ = ½ q ⊗ (0, ω),   Ω̇_i = (Ω_cmd,i − Ω_i) / τ_m
 
-Commands are clipped to [Ω_min, Ω_max]; disarmed (``step(None)``) every rotor is at 0 at once.
+Commands are clipped to [Ω_min, Ω_max]; disarmed (``step(None)``) every rotor is at 0 at once. With a
+:class:`BatterySag` the rotor speed a command gives falls as sqrt(s), s the thrust scale after so much
+armed time, so thrust and reaction torque for a command fall by s (the controller is not told).
 Ground: the plane z = 0 (NED, z >= 0 is below ground). The vehicle cannot sink below it; touching it
 kills the downward velocity, and while the upward thrust component is below the weight it rests there:
 velocity and body rates zero, attitude levelled to its yaw, ``landed`` true. Enough thrust lifts it off.
@@ -25,6 +27,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -91,6 +95,37 @@ class Wind:
             self._i = i + 3
         s, g = self.steady, self.gust
         return (s[0] + g[0], s[1] + g[1], s[2] + g[2])
+
+
+class WindModel(Protocol):
+    """What :class:`Dynamics` needs of a wind: the air velocity (world NED, m/s) before the first step and
+    over each step (``advance`` is called once per physics step). :class:`Wind` and
+    ``sim.wind.ScenarioWind`` are two."""
+
+    @property
+    def steady(self) -> Sequence[float]: ...
+
+    def advance(self, dt: float) -> Sequence[float]: ...
+
+
+@dataclass(frozen=True)
+class BatterySag:
+    """A sagging battery: the thrust (and reaction torque) the motors give for a command is scaled by
+    s(t) = 1 − ``fraction``·min(1, t/``over_s``), t the armed (motors running) time; ``over_s`` = 0 sags
+    at once. The physics realises it as rotor speeds sqrt(s) times the command's."""
+
+    fraction: float
+    over_s: float = 60.0
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.fraction < 1.0 and math.isfinite(self.over_s) and self.over_s >= 0.0):
+            raise ValueError(f"BatterySag: fraction in [0, 1) and over_s >= 0 expected, got {self}")
+
+    def thrust_scale(self, armed_s: float) -> float:
+        """s after ``armed_s`` seconds of armed time."""
+        if self.over_s <= 0.0 or armed_s >= self.over_s:
+            return 1.0 - self.fraction
+        return 1.0 - self.fraction * armed_s / self.over_s
 
 
 def rotation_matrix(q: Sequence[float]) -> list[list[float]]:
@@ -175,21 +210,31 @@ class Dynamics:
     """Rigid body + rotors of :mod:`sim.dynamics`, integrated with fixed-step RK4 (default 1 kHz).
 
     ``step(rotor_cmd)`` advances one step with the commanded rotor speeds (rad/s, rotors 1-4, clipped to
-    [Ω_min, Ω_max], held over the step) or ``None`` for motors off. ``wind`` supplies the air velocity.
+    [Ω_min, Ω_max], held over the step) or ``None`` for motors off. ``wind`` supplies the air velocity,
+    ``battery`` (optional) scales the rotors' response to commands with the armed time ``armed_s``.
     """
 
-    def __init__(self, params: VehicleParams, *, dt: float = 0.001, wind: Wind | None = None) -> None:
+    def __init__(
+        self,
+        params: VehicleParams,
+        *,
+        dt: float = 0.001,
+        wind: WindModel | None = None,
+        battery: BatterySag | None = None,
+    ) -> None:
         if not dt > 0:
             raise ValueError(f"dt: must be > 0, got {dt}")
         self.params = params
         self.dt = float(dt)
         self.wind = wind
+        self.battery = battery
+        self.armed_s = 0.0
         self._rk4 = _make_rk4(params)
         self._om_min = params.rotor_speed_min_radps
         self._om_max = params.rotor_speed_max_radps
         tau = params.motor_time_constant_s
         self._decay = math.exp(-self.dt / tau) if tau > 0 else 0.0
-        self.air: tuple[float, float, float] = wind.steady if wind is not None else (0.0, 0.0, 0.0)  # type: ignore[assignment]
+        self.air: Sequence[float] = tuple(wind.steady) if wind is not None else (0.0, 0.0, 0.0)
         self.steps = 0
         self.t0 = 0.0
         self.reset()
@@ -204,7 +249,8 @@ class Dynamics:
         rotor_speed_radps: Sequence[float] = (0.0, 0.0, 0.0, 0.0),
         t_s: float = 0.0,
     ) -> None:
-        """Set the state; on or below the ground with too little thrust it starts landed."""
+        """Set the state; on or below the ground with too little thrust it starts landed. The battery (if
+        any) starts full: ``armed_s`` = 0."""
         q = [float(v) for v in q_wxyz]
         n = math.sqrt(sum(v * v for v in q))
         self.s: list[float] = [
@@ -220,6 +266,7 @@ class Dynamics:
             )
         self.t0 = float(t_s)
         self.steps = 0
+        self.armed_s = 0.0
         self.armed = any(self.s[13:17])
         self.landed = False
         self._contact()
@@ -278,6 +325,10 @@ class Dynamics:
             self.armed = True
             lo, hi = self._om_min, self._om_max
             c = [lo if v < lo else hi if v > hi else v for v in rotor_cmd]
+            if self.battery is not None:
+                r = math.sqrt(self.battery.thrust_scale(self.armed_s))
+                c = [r * v for v in c]
+            self.armed_s += self.dt
         if self.wind is not None:
             self.air = self.wind.advance(self.dt)
         if self.landed and not self._lifts(c):

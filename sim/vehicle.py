@@ -12,17 +12,22 @@ physics stays at 1/dt. The estimate then runs up to (n − 1)·dt ahead of the t
 ``estimate.t_s`` is the instant it refers to. With n = 1 (every step, 1 kHz) the estimate and the truth
 always refer to the same instant; tracking is about the same (3.4–3.9 cm RMS on the test trajectory,
 depending on the noise draw) and the vehicle runs 24× instead of 35× real time (``benchmarks/sim.py``).
+
+``sensor_latency_s`` delays the position/velocity fixes: a fix taken (of the truth) at tick t is fused
+at the first control tick at or after t + latency (the latency is rounded to whole control ticks), as if
+it were of then — uncompensated, so the estimate lags the truth. The noise draws do not change.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 
 import numpy as np
 
 from sim.controller import Controller
-from sim.dynamics import Dynamics, Wind, rotation_matrix
+from sim.dynamics import BatterySag, Dynamics, WindModel, rotation_matrix
 from sim.estimator import Estimator, EstimatorConfig
 from sim.interfaces import Estimate, MotorsOff, Target, TruthState
 from sim.params import ControllerGains, VehicleParams
@@ -37,28 +42,37 @@ class SimVehicle:
         params: VehicleParams,
         gains: ControllerGains | None,
         rng: np.random.Generator,
-        wind: Wind | None = None,
+        wind: WindModel | None = None,
         dt: float = 0.001,
         *,
         sensors: SensorConfig | None = None,
         estimator: EstimatorConfig | None = None,
         control_decimation: int = 2,
+        battery: BatterySag | None = None,
+        sensor_latency_s: float = 0.0,
     ) -> None:
         if control_decimation < 1:
             raise ValueError(f"control_decimation: must be >= 1, got {control_decimation}")
+        if not (math.isfinite(sensor_latency_s) and sensor_latency_s >= 0.0):
+            raise ValueError(f"sensor_latency_s: must be a finite number >= 0, got {sensor_latency_s}")
         self.params = params
         self.gains = gains if gains is not None else ControllerGains()
         self.dt = float(dt)
         self.decimation = int(control_decimation)
         ctrl_dt = self.dt * self.decimation
         self.sensor_config = sensors if sensors is not None else SensorConfig()
-        self.dynamics = Dynamics(params, dt=self.dt, wind=wind)
+        self.dynamics = Dynamics(params, dt=self.dt, wind=wind, battery=battery)
         self.sensors = Sensors(self.sensor_config, rng)
         self.estimator = Estimator(self.sensor_config, ctrl_dt, estimator, params.gravity_mps2)
         self.controller = Controller(params, self.gains, dt=ctrl_dt)
         # fixes arrive on control ticks: their period is rounded to whole ticks
         ticks = max(1, round(1.0 / (self.sensor_config.pos_rate_hz * ctrl_dt)))
         self._fix_steps = ticks * self.decimation
+        self._latency_steps = round(sensor_latency_s / ctrl_dt) * self.decimation
+        self.sensor_latency_s = self._latency_steps * self.dt  # as applied (whole control ticks)
+        self._fixes: deque[tuple[int, tuple[tuple[float, float, float], tuple[float, float, float]]]] = (
+            deque()
+        )
         self._ctrl_dt = ctrl_dt
         self._cmd: list[float] | None = None
         self._gyro: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -87,6 +101,7 @@ class SimVehicle:
         self._cmd = [h] * 4 if hovering else None
         self._k = 0
         self._kf_step = 0
+        self._fixes.clear()
         self._truth = self._estimate = None
 
     @property
@@ -118,8 +133,10 @@ class SimVehicle:
         k = self._k
         if k % self.decimation == 0:
             est = self.estimator
-            if k % self._fix_steps == 0:  # a fix taken now, fused into the estimate of now
-                p, v = self.sensors.position(dyn)
+            if k % self._fix_steps == 0:  # a fix taken now, fused into the estimate of now (or later)
+                self._fixes.append((k + self._latency_steps, self.sensors.position(dyn)))
+            while self._fixes and self._fixes[0][0] <= k:
+                p, v = self._fixes.popleft()[1]
                 est.update(p, v)
             q = dyn.s[6:10]
             R = rotation_matrix(q)
