@@ -11,6 +11,7 @@ from types import FrameType
 
 from sim.mavlink import load_key
 from sim.runner import SimConfig, run
+from sim.scenario import ScenarioError, add_scenario_arguments, scenario_from_args
 
 
 def _speed(text: str) -> float:
@@ -35,6 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the noise generators")
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="initial parameter")
     p.add_argument("--quiet", action="store_true", help="no status line")
+    add_scenario_arguments(p)
     return p
 
 
@@ -63,6 +65,11 @@ def main(argv: list[str] | None = None) -> int:
         if not sep:
             print(f"python -m sim: --param expects NAME=VALUE, got {item!r}", file=sys.stderr)
             return 2
+    try:
+        scenario = scenario_from_args(args)  # --vehicle is one of its options
+    except ScenarioError as exc:
+        print(f"python -m sim: {exc}", file=sys.stderr)
+        return 2
     config = SimConfig(
         instance=args.instance,
         bind=args.bind,
@@ -70,9 +77,9 @@ def main(argv: list[str] | None = None) -> int:
         duration_s=args.duration,
         signing_key=key,
         require_signing=args.require_signing,
-        vehicle_file=args.vehicle,
         seed=args.seed,
         params=params,
+        scenario=scenario,
         status_interval_s=0.0 if args.quiet else 1.0,
     )
     stop = threading.Event()

@@ -14,14 +14,17 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, fields, is_dataclass
-from typing import Any, Protocol, TextIO
+from dataclasses import dataclass, field, fields, is_dataclass, replace
+from typing import TYPE_CHECKING, Any, Protocol, TextIO
 
 import numpy as np
 
 from sim import autopilot as ap
 from sim.endpoint import Endpoint, EndpointConfig, MavlinkHook
 from sim.interfaces import AttitudeTarget, Estimate, MotorsOff, Target, TruthState
+
+if TYPE_CHECKING:
+    from sim.scenario import Scenario
 
 
 class Vehicle(Protocol):
@@ -71,7 +74,12 @@ class SpeedClock:
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Everything ``python -m sim`` takes on its command line."""
+    """Everything ``python -m sim`` takes on its command line.
+
+    ``scenario`` (``sim.scenario.Scenario``, e.g. ``load_scenario(path)``): how the flown vehicle differs
+    from its model; None (the default) is exactly the vehicle without scenarios. ``vehicle_file``, when
+    set, wins over the scenario's ``vehicle``.
+    """
 
     instance: int = 0
     bind: str = "127.0.0.1"
@@ -88,6 +96,7 @@ class SimConfig:
     truth_rate_hz: float = 50.0
     status_interval_s: float = 1.0  # real seconds between status lines (0 = none)
     params: dict[str, float] = field(default_factory=dict)  # initial parameter overrides by name
+    scenario: Scenario | None = None
 
     def endpoint_config(self) -> EndpointConfig:
         return EndpointConfig(
@@ -202,9 +211,14 @@ class KinematicVehicle:
 
 # ----- building the simulation ------------------------------------------------------------------------------
 def _vehicle_params_and_gains(config: SimConfig) -> tuple[Any, Any]:
+    """The parameters the physics flies (the vehicle file, the scenario's motor lag) and the gains."""
     from sim import params as sp
 
-    vp = sp.load_params(config.vehicle_file) if config.vehicle_file else sp.default_params()
+    scenario = config.scenario
+    path = config.vehicle_file or (scenario.vehicle if scenario is not None else None)
+    vp = sp.load_params(path) if path else sp.default_params()
+    if scenario is not None and scenario.motor_time_constant_s is not None:
+        vp = replace(vp, motor_time_constant_s=scenario.motor_time_constant_s)
     return vp, sp.ControllerGains()
 
 
@@ -218,14 +232,28 @@ def make_vehicle(config: SimConfig) -> tuple[Vehicle, str]:
             raise
         return KinematicVehicle(dt=config.dt_s), "kinematic stand-in (sim.vehicle missing)"
     vp, gains = _vehicle_params_and_gains(config)
-    rng = np.random.default_rng(config.seed)
-    vehicle: Vehicle = SimVehicle(vp, gains, rng, wind=None, dt=config.dt_s)
-    return vehicle, f"SimVehicle {getattr(vp, 'name', '')}".strip()
+    rng = np.random.default_rng(config.seed)  # the sensors'; a scenario's parts have their own
+    desc = f"SimVehicle {getattr(vp, 'name', '')}".strip()
+    sc = config.scenario
+    if sc is None:
+        return SimVehicle(vp, gains, rng, wind=None, dt=config.dt_s), desc
+    vehicle: Vehicle = SimVehicle(
+        vp,
+        gains,
+        rng,
+        wind=sc.make_wind(config.seed),
+        dt=config.dt_s,
+        battery=sc.battery,
+        sensor_latency_s=sc.sensor_latency_s,
+    )
+    what = sc.describe()
+    return vehicle, f"{desc}; {what}" if what else desc
 
 
 def vehicle_params(config: SimConfig) -> dict[str, ap.Param]:
     """Parameters describing the vehicle and its controller, served over MAVLink (read-only in effect:
-    the physics reads its file and gains once at start)."""
+    the physics reads its file and gains once at start). A scenario's ``hover_thrust_error`` serves
+    ``MPC_THR_HOVER`` as true × (1 + error); nothing else of a scenario is served."""
     out: dict[str, ap.Param] = {}
     try:
         vp, gains = _vehicle_params_and_gains(config)
@@ -234,6 +262,8 @@ def vehicle_params(config: SimConfig) -> dict[str, ap.Param]:
     hover = getattr(vp, "hover_thrust_norm", None)
     if hover is None:
         hover = vp.mass_kg * vp.gravity_mps2 / vp.max_thrust_n
+    if config.scenario is not None:
+        hover *= 1.0 + config.scenario.hover_thrust_error
     out["MPC_THR_HOVER"] = ap.Param(float(hover), ap.REAL32, "hover thrust, normalised 0..1")
     out["SIM_MASS_KG"] = ap.Param(float(vp.mass_kg), ap.REAL32, "vehicle mass, kg")
     out["SIM_THRUST_MAX_N"] = ap.Param(float(vp.max_thrust_n), ap.REAL32, "collective thrust at 1.0, N")
