@@ -124,6 +124,12 @@ class SimVehicle:
         return self._estimate
 
     @property
+    def rotor_command_radps(self) -> list[float] | None:
+        """The controller's last rotor speed commands (rad/s; None: motors off), before the physics'
+        clipping and battery."""
+        return None if self._cmd is None else list(self._cmd)
+
+    @property
     def landed(self) -> bool:
         return self.dynamics.landed
 
