@@ -37,6 +37,8 @@ def read_signing_key(path: Path) -> bytes:
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    from sim.scenario import add_scenario_arguments
+
     p = sub.add_parser("sim", help="run the bundled simulated vehicle (PX4-like MAVLink over UDP)",
                        description=__doc__)  # fmt: skip
     p.add_argument(
@@ -52,14 +54,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--vehicle", type=Path, help="vehicle file (default: the packaged 0.468 kg quadrotor)")
     p.add_argument("--seed", type=int, default=0, help="seed of sensor noise and wind")
     p.add_argument(
-        "--record", type=Path, help="write ground truth, estimate and all MAVLink to this MCAP file"
+        "--record", type=Path, help="write ground truth, estimate, wind and all MAVLink to this MCAP file"
     )
+    add_scenario_arguments(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from sim.runner import SimConfig
     from sim.runner import run as run_sim
+    from sim.scenario import ScenarioError, scenario_from_args
 
     if not (args.speed > 0 and math.isfinite(args.speed)):
         sys.stderr.write(f"gcs sim: --speed must be a positive number, got {args.speed}\n")
@@ -68,14 +72,19 @@ def run(args: argparse.Namespace) -> int:
     if args.require_signing and key is None:
         sys.stderr.write("gcs sim: --require-signing needs --signing-key\n")
         return 2
+    try:
+        scenario = scenario_from_args(args)  # --vehicle is one of its options
+    except ScenarioError as exc:
+        sys.stderr.write(f"gcs sim: {exc}\n")
+        return 2
     config = SimConfig(
         instance=args.instance,
         bind=args.bind,
         duration_s=args.duration,
         signing_key=key,
         require_signing=args.require_signing,
-        vehicle_file=str(args.vehicle) if args.vehicle else None,
         seed=args.seed,
+        scenario=scenario,
     )
     status = sys.stderr if sys.stderr.isatty() else None  # a one-line status, refreshed, on a terminal
     try:
@@ -98,6 +107,10 @@ def run(args: argparse.Namespace) -> int:
                          "(another vehicle on these ports? try --instance N)\n")  # fmt: skip
         return 1
     return 0
+
+
+def _vector(v: Any) -> list[float]:
+    return [float(x) for x in v]
 
 
 class _RecordingHooks:
@@ -174,6 +187,23 @@ class _RecordingHooks:
                 "body_rate_radps": [float(x) for x in est.omega_frd_radps],
                 "cov_diag": [float(x) for x in est.cov_diag],
             }, t_ns)  # fmt: skip
+            self._wind(t_ns)
         if not hasattr(self, "_tf_done"):
             self._write("/tf", "foxglove.FrameTransform", m.ned_in_map(t_ns), t_ns)
             self._tf_done = True
+
+    def _wind(self, t_ns: int) -> None:
+        """The air the vehicle flies in (``/sim/wind``), when its scenario has any wind."""
+        from gcs.clock import stamp
+
+        wind = getattr(getattr(self.sim.vehicle, "dynamics", None), "wind", None)
+        if wind is None or not hasattr(wind, "air_ned_mps"):
+            return
+        self._write("/sim/wind", "gcs.Wind", {
+            "timestamp": stamp(t_ns),
+            "air_vel_mps": _vector(wind.air_ned_mps),
+            "mean_mps": _vector(wind.mean_ned_mps),
+            "turbulence_mps": _vector(wind.turbulence_ned_mps),
+            "gust_mps": _vector(wind.gust_ned_mps),
+            "frame": "ned",
+        }, t_ns)  # fmt: skip
