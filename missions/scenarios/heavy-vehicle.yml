@@ -1,0 +1,17 @@
+# gcs vehicle file (docs/flatness.md format), read by gcs and by the bundled simulator. Derived from
+# sim/data/default.yaml (the 0.468 kg Luukkonen 2011 quadrotor); everything 30 % heavier: mass and inertia
+# × 1.3 (a payload distributed like the airframe), same rotors and drag.
+# Write exponents with a decimal point (2.98e-6, not 3e-6): YAML 1.1 readers take "3e-6" for a string.
+name: heavy
+mass_kg: 0.6084                                 # m, kg (0.468 × 1.3)
+inertia_kgm2: [6.3128e-3, 6.3128e-3, 1.14413e-2] # [Ix, Iy, Iz], kg·m² (default × 1.3), principal
+arm_length_m: 0.225                             # l, m, rotor axis to centre of mass
+thrust_factor: 2.98e-6                          # b, N·s²/rad²: rotor thrust b·Ω²
+drag_factor: 1.14e-7                            # d, N·m·s²/rad²: rotor reaction torque d·Ω²
+rotor_inertia_kgm2: 3.357e-5                    # I_r, kg·m², one rotor about its axis (gyroscopic term, eq. 9)
+rotor_speed_min_radps: 100.0                    # Ω_min, rad/s: idle; min thrust 4·b·Ω_min² = 0.12 N
+rotor_speed_max_radps: 1000.0                   # Ω_max, rad/s: max thrust 4·b·Ω_max² = 11.9 N, thrust/weight 2.0
+motor_time_constant_s: 0.02                     # first-order lag commanded → actual rotor speed, s
+linear_drag_coeff: 0.25                         # k, N·s/m: isotropic air drag −k·v, world frame
+gravity_mps2: 9.81                              # g, m/s²
+# Hover: every rotor at sqrt(m·g / 4b) = 707.6 rad/s; hover thrust 0.501 of full (default 0.385).
