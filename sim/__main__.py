@@ -32,8 +32,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--remote", default="127.0.0.1", help="host the links send to until a peer talks")
     p.add_argument("--signing-key", metavar="FILE", help="file with a 32-byte key as 64 hex characters")
     p.add_argument("--require-signing", action="store_true", help="reject unsigned messages (needs a key)")
-    p.add_argument("--vehicle", metavar="FILE", help="vehicle YAML (default: the bundled 0.468 kg model)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the noise generators")
+    p.add_argument(
+        "--vehicle",
+        metavar="FILE",
+        help="vehicle YAML (default: the bundled 0.468 kg model; wins over a scenario's)",
+    )
+    p.add_argument(
+        "--seed", type=int, default=0, help="seed of the noise generators (sensors, a scenario's wind)"
+    )
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="initial parameter")
     p.add_argument("--quiet", action="store_true", help="no status line")
     add_scenario_arguments(p)

@@ -51,8 +51,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--signing-key", type=Path, help="file with the 32-byte MAVLink 2 key as 64 hex characters"
     )
     p.add_argument("--require-signing", action="store_true", help="reject unsigned commands and setpoints")
-    p.add_argument("--vehicle", type=Path, help="vehicle file (default: the packaged 0.468 kg quadrotor)")
-    p.add_argument("--seed", type=int, default=0, help="seed of sensor noise and wind")
+    p.add_argument(
+        "--vehicle",
+        type=Path,
+        help="vehicle file (default: the packaged 0.468 kg quadrotor; wins over a scenario's)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and of a scenario's wind")
     p.add_argument(
         "--record", type=Path, help="write ground truth, estimate, wind and all MAVLink to this MCAP file"
     )
