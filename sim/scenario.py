@@ -33,12 +33,13 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import yaml
 
 from sim.dynamics import BatterySag
+from sim.params import load_params
 from sim.wind import FT_PER_M, OneCosineGusts, ScenarioWind
 
 TURBULENCE_STREAM = 0
@@ -151,7 +152,7 @@ def scenario_rng(seed: int, stream: int) -> np.random.Generator:
 class _Rule:
     """What a key accepts: ``kind`` number | vector3 | path | choice, numeric bounds, the CLI option."""
 
-    kind: str
+    kind: Literal["number", "vector3", "path", "choice"]
     low: float = -math.inf
     low_open: bool = False
     high: float = math.inf
@@ -334,8 +335,6 @@ def _resolve_vehicle(value: Any, base_dir: Path, locate: Locator) -> Any:
 
 def check_vehicle_file(path: str, where: str) -> None:
     """Refuse a vehicle file that is missing or invalid (``where`` prefixes the message)."""
-    from sim.params import load_params
-
     try:
         load_params(path)
     except FileNotFoundError:

@@ -153,7 +153,7 @@ class DrydenTurbulence:
 
     def __init__(
         self, scales: DrydenScales, mean_ned_mps: Sequence[float], h: float, rng: np.random.Generator
-    ):
+    ) -> None:
         s, V = scales, scales.airspeed_mps
         self.scales = scales
         self.h = float(h)
