@@ -31,6 +31,7 @@ from gcs.link.flight_params import FlightParams
 from gcs.link.streams import StreamMonitor, flight_streams
 from gcs.mission.model import Fence
 from gcs.offboard import preflight
+from gcs.offboard.disturbance import Correction, DisturbanceConfig, DisturbanceFilter
 from gcs.offboard.estimator import TelemetryFilter
 from gcs.offboard.judge import FlightJudge
 from gcs.offboard.setpoints import (
@@ -67,6 +68,9 @@ HOLD_TOLERANCE_M = 0.5  # --no-land: how far from the final frame a confirmed ho
 STREAM_CHECK_PERIOD_S = 0.5  # the setpoint loop's look at the telemetry rates
 RESET_JUMP_M = 0.25
 RESET_MAX_GAP_S = 0.2
+# A disturbance the model cannot explain: beyond max_disturbance_mps2 (OuterLoopGains) for this long, the
+# flight is a tracking abort (a broken propeller, a wrong vehicle, a storm), not a fight with the vehicle.
+DISTURBANCE_ABORT_S = 0.5
 
 
 class FlightAborted(GcsError):
@@ -97,6 +101,9 @@ class FlightOptions:
     failsafe: bool = True  # set the loss failsafes to land for the flight (gcs.link.flight_params)
     hold_confirm_s: float = 2.0  # --no-land: the hover is watched this long before success is reported
     calibrate_hover_s: float = 2.0  # attitude mode: the hover thrust measured in the autopilot's hold
+    estimate_disturbance: bool = True  # attitude mode: fly the observer's disturbance, thrust scale, drag
+    drag_known: bool = False  # the vehicle file describes the vehicle's air drag (else none is assumed)
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
 
 
 @dataclass
@@ -135,6 +142,7 @@ class FlightSummary:
     origin_ned_m: list[float] = field(default_factory=list)  # the mission origin in the vehicle's frame
     vehicle_messages: list[str] = field(default_factory=list)  # its warnings and errors (STATUSTEXT, CLI)
     estimator_resets: list[list[float]] = field(default_factory=list)  # local-frame jumps followed, NED m
+    disturbance: dict[str, Any] | None = None  # attitude mode: what the observer found (Flight._estimated)
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -164,7 +172,10 @@ class Flight:
         self.clock = clock
         self.record = record or (lambda topic, schema, msg: None)
         self.status = status or (lambda line: None)
-        self.filter = TelemetryFilter()
+        self.filter = self.new_filter()
+        self._beyond_since_s: float | None = None  # vehicle time the disturbance went beyond its bound
+        self._last_correction: Correction | None = None  # the observer's, when released (see _release)
+        self._estimates: list[tuple[float, float, float, float]] = []  # (t, |d|, s, c) while commanding
         self.vclock = VehicleClock()  # trajectory time and the estimate follow the vehicle's clock
         self.rtts_s: deque[float] = deque(maxlen=RTT_SAMPLES)  # TIMESYNC round trips, newest last
         self._next_timesync_s = -math.inf
@@ -185,6 +196,84 @@ class Flight:
         self.flight_params = FlightParams()
         self._next_stream_check_s = -math.inf
         self.mode_before: int | None = None  # the vehicle's mode (custom_mode) before the flight, disarmed
+
+    # -- the estimate ------------------------------------------------------------------------------
+    @property
+    def observing(self) -> bool:
+        """Attitude mode with the disturbance observer (position mode: the vehicle closes its loops)."""
+        return self.o.mode == "attitude" and self.o.estimate_disturbance
+
+    def new_filter(self) -> TelemetryFilter | DisturbanceFilter:
+        """The telemetry filter: the disturbance observer in attitude mode (its drag prior the vehicle
+        file's when that describes the vehicle, else none), the constant-acceleration filter otherwise."""
+        if not self.observing:
+            return TelemetryFilter(self.o.disturbance.pos_sigma_m, self.o.disturbance.vel_sigma_mps)
+        drag = self.vehicle.linear_drag_coeff / self.vehicle.mass_kg if self.o.drag_known else 0.0
+        return DisturbanceFilter(self.o.disturbance, drag_prior_per_s=drag, drag_known=self.o.drag_known,
+                                 gravity_mps2=self.vehicle.gravity_mps2)  # fmt: skip
+
+    @property
+    def feedforward_drag_n_per_mps(self) -> float:
+        """The drag the setpoints assume before the observer has an estimate (or without one)."""
+        return self.vehicle.linear_drag_coeff if self.o.drag_known else 0.0
+
+    def _release(self) -> None:
+        """gcs stops commanding (the autopilot holds or lands): the observer returns to its free model.
+        Its last estimate stays in the setpoints streamed until the vehicle's heartbeat shows the switch
+        (up to a second: the autopilot flies meanwhile, and what it does is not our command's result)."""
+        f = self.filter
+        if isinstance(f, DisturbanceFilter) and f.engaged:
+            self._estimated()
+            self._last_correction = f.correction()
+            f.release(self.vehicle_time_s())
+
+    def _observe_disturbance(self, t_v: float) -> None:
+        """After each report while commanding: log the estimate, and abort beyond the documented bound."""
+        f = self.filter
+        if not isinstance(f, DisturbanceFilter) or not f.engaged:
+            return
+        d = f.disturbance_ned_mps2
+        d_norm = float(np.linalg.norm(d))
+        self._estimates.append((t_v, d_norm, f.thrust_scale, f.drag_per_mass_per_s))
+        self.record("/estimate/disturbance", "gcs.Disturbance", {
+            "timestamp": stamp(self.clock.now_ns()), "disturbance_ned_mps2": d.tolist(),
+            "thrust_scale": f.thrust_scale, "hover_thrust": self.thrust_model.hover_norm / f.thrust_scale,
+            "drag_n_per_mps": f.drag_per_mass_per_s * self.vehicle.mass_kg,
+            "disturbance_sd_mps2": f.std["disturbance_mps2"], "thrust_scale_sd": f.std["thrust_scale"],
+        })  # fmt: skip
+        bound = self.o.gains.max_disturbance_mps2
+        lo, hi = f.cfg.scale_range
+        if d_norm <= bound and lo < f.thrust_scale < hi:
+            self._beyond_since_s = None
+            return
+        if self._beyond_since_s is None:
+            self._beyond_since_s = t_v
+        elif t_v - self._beyond_since_s >= DISTURBANCE_ABORT_S:
+            raise FlightAborted(f"a disturbance the model cannot explain: {d_norm:.2f} m/s² (bound "
+                                f"{bound:g}), thrust scale {f.thrust_scale:.2f} (bound {lo:g}–{hi:g}) for "
+                                f"{DISTURBANCE_ABORT_S:g} s", EXIT_TRACKING)  # fmt: skip
+
+    def _estimated(self) -> None:
+        """The observer's findings into the summary: the last estimate, the largest disturbance, the hover
+        thrust it implies and how long the thrust scale took to settle (within 2 % of its final value)."""
+        f = self.filter
+        if not isinstance(f, DisturbanceFilter) or not self._estimates:
+            return
+        est = np.asarray(self._estimates)
+        final_s = float(est[-1, 2])
+        off = np.nonzero(np.abs(est[:, 2] - final_s) > 0.02 * final_s)[0]
+        t0 = f.engaged_at_s if f.engaged_at_s is not None else float(est[0, 0])
+        settled = float(est[off[-1] + 1, 0] - t0) if off.size and off[-1] + 1 < len(est) else 0.0
+        self.summary.disturbance = {
+            "disturbance_ned_mps2": f.disturbance_ned_mps2.tolist(),
+            "max_disturbance_mps2": float(np.max(est[:, 1])),
+            "thrust_scale": final_s,
+            "hover_thrust": self.thrust_model.hover_norm / final_s,
+            "drag_n_per_mps": f.drag_per_mass_per_s * self.vehicle.mass_kg,
+            "drag_prior_n_per_mps": self.feedforward_drag_n_per_mps,
+            "thrust_scale_settling_s": settled if off.size else 0.0,
+            "commanded_s": float(est[-1, 0] - t0),
+        }
 
     # -- telemetry ---------------------------------------------------------------------------------
     def _drain(self, wait_s: float = 0.0) -> None:
@@ -221,6 +310,7 @@ class Flight:
             self.last_pos_ned = pos
             self.filter.update(t_v, pos, vel)
             self._judge(t_v, pos, vel)
+            self._observe_disturbance(t_v)
             telemetry = {
                 "timestamp": stamp(self.clock.now_ns()),
                 "pos_ned_m": pos.tolist(),
@@ -382,6 +472,23 @@ class Flight:
             if phase is not None:
                 self.judge.end()
 
+    def _correction(self, engage: bool) -> Correction | None:
+        """The observer's estimate while gcs commands the vehicle (in its offboard mode, in the air). It
+        engages (resets) on the first tick of a phase that requires the offboard mode (``engage``) and is
+        released when the vehicle leaves that mode (a land or hold command streamed until it switches)."""
+        f = self.filter
+        if not isinstance(f, DisturbanceFilter):
+            return None
+        if self.mode != self.offboard_mode:
+            self._release()
+            return None
+        if not f.engaged:
+            if not engage:
+                return self._last_correction
+            f.engage(self.vehicle_time_s())
+            self._estimates.clear()
+        return f.correction()
+
     def _stream_loop(
         self,
         gen: SetpointGenerator,
@@ -413,9 +520,16 @@ class Flight:
             # Without fresh telemetry the estimate is an extrapolation: fly the feed-forward alone and judge
             # nothing until the link-loss rule decides (a frozen or vanished vehicle is not a tracking error).
             fresh = self.clock.monotonic() - self.last_telemetry_s < TELEMETRY_STALE_S
+            corr = self._correction(require_offboard)
             pos, vel = self.estimate_now(lead)
-            sp = gen.setpoint(min(t, duration_s), pos, vel) if fresh else gen.setpoint(min(t, duration_s))
+            if fresh:
+                sp = gen.setpoint(min(t, duration_s), pos, vel, corr)
+            else:
+                sp = gen.setpoint(min(t, duration_s), correction=corr)
             self._send(sp)
+            if corr is not None and sp.specific_thrust_ned is not None:
+                assert isinstance(self.filter, DisturbanceFilter)
+                self.filter.command(self.vehicle_time_s() + lead, sp.specific_thrust_ned, sp.saturated)
             self.ticks.append(self.clock.monotonic())
             if track and fresh:
                 err = pos - sp.pos_ned_m
@@ -729,7 +843,8 @@ class Flight:
 
     def _generator(self, traj: Trajectory) -> SetpointGenerator:
         return SetpointGenerator(traj, self.vehicle, self.o.gains, attitude=self.o.mode == "attitude",
-                                 thrust_model=self.thrust_model)  # fmt: skip
+                                 thrust_model=self.thrust_model,
+                                 drag_n_per_mps=self.feedforward_drag_n_per_mps)  # fmt: skip
 
     def _switch_to_offboard(self, gen: SetpointGenerator, timeout_s: float = 5.0) -> None:
         """DO_SET_MODE OFFBOARD while the setpoints keep streaming; confirmed by the heartbeat."""
@@ -770,6 +885,7 @@ class Flight:
         return self.mode == "HOLD" and -pos[2] > 0.5 and abs(vel[2]) < 0.2
 
     def _finish_stats(self) -> None:
+        self._estimated()
         self.summary.rms_error_m, self.summary.max_error_m = self.judge.totals()
         self.summary.phases = self.judge.by_phase()
         if self.errors:
@@ -786,8 +902,9 @@ class Flight:
 
     def hold(self) -> None:
         """Stop where the vehicle is: PX4 HOLD; ArduPilot stays in GUIDED on a position-only target (its
-        LOITER
-        follows the pilot's sticks, and with none the throttle is low: a copter fell out of the sky)."""
+        LOITER follows the pilot's sticks, and with none the throttle is low: a copter fell out of the
+        sky)."""
+        self._release()
         if self.ardupilot:
             if self.mode != "GUIDED":
                 self.s.set_mode_ardupilot(ardupilot.GUIDED)
@@ -799,6 +916,7 @@ class Flight:
     def _hold_at(self, pos_ned: np.ndarray, yaw_rad: float | None = None) -> None:
         """ArduPilot: a position-only GUIDED target (velocity and acceleration zero: nothing to extrapolate),
         sent a few times against loss."""
+        self._release()
         v = self.s.vehicle
         assert v is not None
         boot_ms = int((self.clock.monotonic() - self._boot0) * 1000)
@@ -823,6 +941,7 @@ class Flight:
                 self.hold()
             elif not self.ardupilot:
                 base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                self._release()  # the autopilot's from the command on
                 self._command_streaming(final, mavlink.MAV_CMD_DO_SET_MODE, (base, *px4.HOLD), "HOLD",
                                         lambda: self.mode == "HOLD", 5.0)  # fmt: skip
             if final is not None:
@@ -834,6 +953,7 @@ class Flight:
             self.s.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan,
                            name="land")  # fmt: skip
         else:
+            self._release()  # the autopilot's from the command on
             self._command_streaming(final, mavlink.MAV_CMD_NAV_LAND, (0, 0, 0, math.nan, math.nan, math.nan,
                                     math.nan), "LAND", lambda: self.mode == "AUTO.LAND", 5.0)  # fmt: skip
         self._wait(lambda: not self.armed, self.o.land_timeout_s, "landing and disarm")
@@ -910,28 +1030,28 @@ class _Final(SetpointGenerator):
     """The setpoint at the end of ``gen``'s trajectory, whatever the time asked (landing, hold)."""
 
     def __init__(self, gen: SetpointGenerator) -> None:
-        super().__init__(
-            gen.traj, gen.vehicle, gen.gains, attitude=gen.attitude, thrust_model=gen.thrust_model
-        )
+        super().__init__(gen.traj, gen.vehicle, gen.gains, attitude=gen.attitude,
+                         thrust_model=gen.thrust_model, drag_n_per_mps=gen.drag_n_per_mps)  # fmt: skip
 
     def setpoint(
-        self, t: float, est_pos_ned_m: np.ndarray | None = None, est_vel_ned_mps: np.ndarray | None = None
-    ) -> Setpoint:
-        return super().setpoint(self.traj.end_time, est_pos_ned_m, est_vel_ned_mps)
+        self, t: float, est_pos_ned_m: np.ndarray | None = None, est_vel_ned_mps: np.ndarray | None = None,
+        correction: Correction | None = None,
+    ) -> Setpoint:  # fmt: skip
+        return super().setpoint(self.traj.end_time, est_pos_ned_m, est_vel_ned_mps, correction)
 
 
 class _Frozen(SetpointGenerator):
     """The setpoint at trajectory time 0 of ``gen``, whatever the time asked (pre-streaming, mode switch)."""
 
     def __init__(self, gen: SetpointGenerator) -> None:
-        super().__init__(
-            gen.traj, gen.vehicle, gen.gains, attitude=gen.attitude, thrust_model=gen.thrust_model
-        )
+        super().__init__(gen.traj, gen.vehicle, gen.gains, attitude=gen.attitude,
+                         thrust_model=gen.thrust_model, drag_n_per_mps=gen.drag_n_per_mps)  # fmt: skip
 
     def setpoint(
-        self, t: float, est_pos_ned_m: np.ndarray | None = None, est_vel_ned_mps: np.ndarray | None = None
-    ) -> Setpoint:
-        return super().setpoint(self.traj.start_time, est_pos_ned_m, est_vel_ned_mps)
+        self, t: float, est_pos_ned_m: np.ndarray | None = None, est_vel_ned_mps: np.ndarray | None = None,
+        correction: Correction | None = None,
+    ) -> Setpoint:  # fmt: skip
+        return super().setpoint(self.traj.start_time, est_pos_ned_m, est_vel_ned_mps, correction)
 
 
 def _quat_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:

@@ -116,11 +116,13 @@ def _scale(a: Vec, k: float) -> Vec:
 
 def attitude(
     vel_mps: Vec, acc_mps2: Vec, jerk_mps3: Vec, yaw_rad: float, yaw_rate_radps: float, vehicle: Vehicle,
-    frame: str,
+    frame: str, drag_n_per_mps: float | None = None,
 ) -> Attitude:  # fmt: skip
-    """:func:`gcs.flatness.flat_state` (heading ``"auto"``, no gyroscopic term) for one sample."""
+    """:func:`gcs.flatness.flat_state` (heading ``"auto"``, no gyroscopic term) for one sample;
+    ``drag_n_per_mps`` in place of the vehicle file's linear drag when given."""
     sgn = 1.0 if frame == "enu" else -1.0
-    m, g, kd = vehicle.mass_kg, vehicle.gravity_mps2, vehicle.linear_drag_coeff
+    m, g = vehicle.mass_kg, vehicle.gravity_mps2
+    kd = vehicle.linear_drag_coeff if drag_n_per_mps is None else drag_n_per_mps
     f: Vec = (
         m * acc_mps2[0] + kd * vel_mps[0],
         m * acc_mps2[1] + kd * vel_mps[1],

@@ -14,7 +14,6 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from gcs.link import flight_params, px4, readiness
 from gcs.link.errors import CommandRejected, LinkError, LinkTimeout
 from gcs.link.streams import Stream
-from gcs.offboard.estimator import TelemetryFilter
 
 if TYPE_CHECKING:
     from gcs.offboard.flight import Flight
@@ -154,7 +153,7 @@ def set_origin(flight: Flight) -> None:
     # x, y: the local origin, moved by any estimator reset seen since (Flight._follow_reset)
     flight.origin_ned = np.array([flight.origin_ned[0], flight.origin_ned[1], ground_z])
     flight.summary.origin_ned_m = flight.origin_ned.tolist()
-    flight.filter = TelemetryFilter()
+    flight.filter = flight.new_filter()
     flight._wait(lambda: flight.filter.updates > 3, 5.0, "a position estimate after setting the origin")
     if abs(ground_z) > 0.05:
         flight.event("info", f"mission heights are above the ground the vehicle stands on: its local z there "

@@ -58,7 +58,12 @@ def _every_kind(t: int) -> list[tuple[str, str, dict[str, object]]]:
         }),
         ("/tracking_error", "gcs.TrackingError", {
             "timestamp": stamp(t), "pos_error_m": [0.1, 0.0, 0.0], "norm_m": 0.1,
-            "vel_error_mps": [0.0, 0.0, 0.0],
+            "vel_error_mps": [0.0, 0.0, 0.0], "phase": "trajectory",
+        }),
+        ("/estimate/disturbance", "gcs.Disturbance", {
+            "timestamp": stamp(t), "disturbance_ned_mps2": [0.4, -0.1, 0.0], "thrust_scale": 0.97,
+            "hover_thrust": 0.4, "drag_n_per_mps": 0.2, "disturbance_sd_mps2": [0.1, 0.1, 0.1],
+            "thrust_scale_sd": 0.01,
         }),
         ("/sim/truth", "gcs.GroundTruth", {
             "timestamp": stamp(t), "pos_m": [1.0, 2.0, 3.0], "vel_mps": [0.0, 0.0, 0.0], "q_wxyz": list(q),

@@ -234,6 +234,17 @@ TRACKING_ERROR: Json = {
     "pos_error_m": [0.3, -0.4, 0.0],
     "norm_m": 0.5,
     "vel_error_mps": [0.0, 0.1, 0.0],
+    "phase": "trajectory",
+}
+
+DISTURBANCE: Json = {
+    "timestamp": time(),
+    "disturbance_ned_mps2": [0.5, -0.2, 0.1],
+    "thrust_scale": 0.95,
+    "hover_thrust": 0.52,
+    "drag_n_per_mps": 0.2,
+    "disturbance_sd_mps2": [0.1, 0.1, 0.05],
+    "thrust_scale_sd": 0.01,
 }
 
 GROUND_TRUTH: Json = {
@@ -353,6 +364,11 @@ EXAMPLES: dict[str, tuple[list[Json], list[Json]]] = {
     "gcs.TrackingError": (
         [TRACKING_ERROR],
         [{**TRACKING_ERROR, "norm_m": -0.1}, dropped(TRACKING_ERROR, "vel_error_mps")],
+    ),
+    "gcs.Disturbance": (
+        [DISTURBANCE],
+        [{**DISTURBANCE, "thrust_scale": 0.0}, dropped(DISTURBANCE, "hover_thrust"),
+         {**DISTURBANCE, "disturbance_ned_mps2": [0.0, 0.0]}],
     ),
     "gcs.GroundTruth": (
         [GROUND_TRUTH, {**GROUND_TRUTH, "frame": "ned"}],
