@@ -1,7 +1,7 @@
 """Scenario wind (world NED, m/s): a steady mean, Dryden turbulence and discrete "1-cosine" gusts.
 
-**Dryden turbulence**, the continuous model of MIL-F-8785C (§3.7.2) / MIL-HDBK-1797 (App. A) in its
-low-altitude form, as shaping filters of white noise::
+**Dryden turbulence**, the continuous model of MIL-F-8785C / MIL-HDBK-1797 in its low-altitude form,
+as shaping filters of white noise::
 
     H_u(s) = σ_u·sqrt(2·L_u/(π·V)) / (1 + (L_u/V)·s)
     H_v(s) = σ_v·sqrt(L_v/(π·V)) · (1 + √3·(L_v/V)·s) / (1 + (L_v/V)·s)²       (H_w: the same with L_w, σ_w)
