@@ -18,7 +18,7 @@ import select
 import socket
 import struct
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -166,8 +166,13 @@ class Endpoint:
         *,
         wall_time: Callable[[], float] = time.time,
         on_mavlink: MavlinkHook | None = None,
+        attitude_setpoint: Callable[[], tuple[Sequence[float], float] | None] | None = None,
     ) -> None:
         self.autopilot = autopilot
+        # The vehicle controller's own attitude and normalised thrust setpoint while the autopilot flies
+        # (HOLD, take-off, landing): streamed as ATTITUDE_TARGET as PX4 does, so a ground station can see
+        # the thrust that holds the vehicle today (not the MPC_THR_HOVER parameter).
+        self._attitude_setpoint = attitude_setpoint
         self.config = config or EndpointConfig()
         self.counters = Counters()
         self.on_mavlink = on_mavlink
@@ -640,7 +645,14 @@ class Endpoint:
     def _attitude_target(self, link: _Link) -> Any:
         t = self.autopilot.last_target
         if not isinstance(t, AttitudeTarget):
-            return None
+            own = self._attitude_setpoint() if self._attitude_setpoint is not None else None
+            if own is None or not self.autopilot.armed:
+                return None
+            q_own, thrust_own = own
+            return link.mav.attitude_target_encode(self.time_boot_ms, mh.ATT_IGNORE_ROLL_RATE
+                                                   | mh.ATT_IGNORE_PITCH_RATE | mh.ATT_IGNORE_YAW_RATE,
+                                                   [float(c) for c in q_own], 0.0, 0.0, 0.0,
+                                                   float(thrust_own))  # fmt: skip
         mask = 0
         q = [1.0, 0.0, 0.0, 0.0]
         if t.q_wxyz is None:

@@ -306,7 +306,11 @@ class Simulation:
                 raise ValueError(f"unknown parameter {name!r}")
             self.autopilot.params[name].value = float(value)
         self.endpoint = Endpoint(
-            self.autopilot, self.config.endpoint_config(), wall_time=wall_time, on_mavlink=on_mavlink
+            self.autopilot,
+            self.config.endpoint_config(),
+            wall_time=wall_time,
+            on_mavlink=on_mavlink,
+            attitude_setpoint=self._controller_setpoint,
         )
         self.on_truth = on_truth
         self._next_truth = 0.0
@@ -316,6 +320,15 @@ class Simulation:
     @property
     def t_s(self) -> float:
         return self.vehicle.t_s
+
+    def _controller_setpoint(self) -> tuple[tuple[float, ...], float] | None:
+        """The vehicle controller's last attitude setpoint and its thrust normalised by the vehicle's full
+        thrust (what PX4's ATTITUDE_TARGET says in HOLD); None for a vehicle without one."""
+        ctrl = getattr(self.vehicle, "controller", None)
+        params = getattr(self.vehicle, "params", None)
+        if ctrl is None or params is None or ctrl.rotor_cmd is None:
+            return None
+        return tuple(ctrl.q_sp), float(ctrl.thrust_sp_n) / float(params.max_thrust_n)
 
     def close(self) -> None:
         self.endpoint.close()

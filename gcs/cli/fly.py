@@ -20,7 +20,7 @@ from gcs.errors import GcsError, InfeasibleTrajectory
 from gcs.feasibility import mission_vehicle, plan_feasible
 from gcs.mission import load_mission
 from gcs.planning.fence import check_fence
-from gcs.vehicle import Vehicle
+from gcs.vehicle import Vehicle, load_vehicle
 
 API_PORT = 14540
 DISCOVERY_WALL_S = 10.0  # how long gcs fly waits for the vehicle's first heartbeat (s of wall time)
@@ -68,19 +68,52 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ready-timeout", type=float, default=120.0,
                    help="wait this long (s) for the vehicle to be ready to arm (default 120; a SITL "
                    "needs about 40 s after boot)")  # fmt: skip
+    p.add_argument("--vehicle", type=Path,
+                   help="the vehicle file that describes this vehicle (mass, thrust, drag): its drag enters "
+                   "the feed-forward and the bundled vehicle flies it; without one (nor the mission's "
+                   "vehicle:) gcs plans with the default file and assumes no drag, which the disturbance "
+                   "observer then finds")  # fmt: skip
+    p.add_argument("--observer", choices=("on", "off"), default="on",
+                   help="on (default): attitude mode flies the disturbance observer's estimate of the "
+                   "disturbance, thrust scale and drag; off: the PD outer loop alone")  # fmt: skip
+    p.add_argument("--scenario", type=Path,
+                   help="bundled vehicle: a scenario file (wind, battery sag, another vehicle, ...; "
+                   "docs/sim.md) it flies")  # fmt: skip
+    p.add_argument("--sim-arg", action="append", default=[], metavar="ARG",
+                   help="bundled vehicle: one more argument for `gcs sim` (repeat it: --sim-arg=--wind "
+                   "--sim-arg=0,3,0)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(run=run)
 
 
-def vehicle_model(vehicle: Vehicle, *, bundled: bool, named: bool) -> str:
-    """What the setpoints' model is, for the summary. Its air drag enters the flatness feed-forward as the
-    file says. Measured on ArduCopter SITL (square, attitude mode): with the default file's drag the copter
-    leads by up to 20 cm on a 2.4 m/s leg, without it it lags by as much — the real drag is between, and
-    only an estimate of it in flight fixes that (the next issue's disturbance estimation)."""
-    where = (
-        "the bundled vehicle" if bundled else ("the mission's vehicle file" if named else "the default file")
-    )
-    return f"{vehicle.name} ({where}), drag {vehicle.linear_drag_coeff:g} N·s/m in the feed-forward"
+def vehicle_model(vehicle: Vehicle, *, where: str, drag_known: bool, observer: bool) -> str:
+    """What the setpoints' model is, for the summary. The file's air drag enters the feed-forward only when
+    the file describes the vehicle (``--vehicle``, the mission's ``vehicle:``, the bundled vehicle flying
+    its own file): measured on ArduCopter SITL (square, attitude mode), the default file's drag made the
+    copter lead by up to 20 cm on a 2.4 m/s leg, none made it lag by as much. Otherwise none is assumed and
+    the disturbance observer estimates it in flight."""
+    drag = f"drag {vehicle.linear_drag_coeff:g} N·s/m from the file" if drag_known else "no drag assumed"
+    found = "; the disturbance observer corrects it in flight" if observer else "; no observer"
+    return f"{vehicle.name} ({where}), {drag}{found}"
+
+
+def _scenario_vehicle(args: argparse.Namespace) -> bool:
+    """Whether the bundled vehicle is told to fly a vehicle file of its own (a scenario's or a --sim-arg),
+    checked before anything starts: a bad scenario is a located error (exit 2)."""
+    named = any(a == "--vehicle" or a.startswith("--vehicle=") for a in args.sim_arg)
+    if args.scenario is None:
+        return named
+    from sim.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+    except ScenarioError as exc:
+        raise FlyUsageError(f"--scenario: {exc}") from None
+    return named or scenario.vehicle is not None
+
+
+class FlyUsageError(GcsError):
+    exit_code = 2
 
 
 def _default_log(mission_name: str) -> Path:
@@ -158,8 +191,16 @@ def run(args: argparse.Namespace) -> int:
     if args.require_signing and key is None:
         sys.stderr.write("gcs fly: --require-signing needs --signing-key\n")
         return 2
+    bundled = args.connect is None
+    if not bundled and (args.scenario is not None or args.sim_arg):
+        raise FlyUsageError("--scenario and --sim-arg are for the bundled vehicle; with --connect the "
+                            "vehicle is what it is")  # fmt: skip
     mission = load_mission(args.mission)
-    vehicle = mission_vehicle(mission)
+    model_file = args.vehicle or mission.vehicle_path
+    vehicle = load_vehicle(args.vehicle) if args.vehicle else mission_vehicle(mission)
+    own_vehicle = bundled and _scenario_vehicle(args)
+    # The file describes the vehicle when the user says so, or when the bundled vehicle flies that file.
+    drag_known = model_file is not None or (bundled and not own_vehicle)
     traj, report = plan_feasible(mission, vehicle)
     check_fence(traj, mission.fence)  # a trajectory leaving the mission's fence is not flown (exit 3)
     if not report.feasible:
@@ -167,7 +208,6 @@ def run(args: argparse.Namespace) -> int:
     corridor = mission.planner.corridor
     max_error = args.max_error or (corridor.width_m if corridor and corridor.width_m else 1.0)
     log_path = args.log or _default_log(mission.name)
-    bundled = args.connect is None
     vehicle_log = log_path.with_name(log_path.stem + "-vehicle.mcap") if bundled else None
     need = int(2 * LOG_BYTES_PER_S * (traj.duration + LOG_EXTRA_S) * max(1.0, args.rate / 100.0))  # 2× margin
     _preflight_logs(log_path, default=args.log is None, vehicle_log=vehicle_log, need_bytes=need)
@@ -190,6 +230,10 @@ def run(args: argparse.Namespace) -> int:
         if vehicle_log is not None:
             sim_args = ["--signing-key", str(args.signing_key)] if key is not None else []
             sim_args += ["--require-signing"] if args.require_signing else []
+            if model_file is not None and not own_vehicle:  # the bundled vehicle is the one described
+                sim_args += ["--vehicle", str(model_file)]
+            sim_args += ["--scenario", str(args.scenario)] if args.scenario is not None else []
+            sim_args += list(args.sim_arg)
             sim_proc = subprocess.Popen(
                 [sys.executable, "-m", "gcs.cli.main", "sim", "--instance", str(args.instance), "--speed",
                  str(args.sim_speed), "--record", str(vehicle_log), *sim_args],
@@ -209,7 +253,8 @@ def run(args: argparse.Namespace) -> int:
             # the clock's speed (at 5x, 10 s of flight time were 2 s: a loaded machine missed it).
             discovery_timeout_s=DISCOVERY_WALL_S * max(args.sim_speed, 1.0) if bundled else DISCOVERY_WALL_S,
             vehicle_fence=mission.fence if upload else None, failsafe=args.failsafe == "land",
-            ready_timeout_s=args.ready_timeout,
+            ready_timeout_s=args.ready_timeout, estimate_disturbance=args.observer == "on",
+            drag_known=drag_known,
         )  # fmt: skip
         tty = sys.stderr.isatty()
 
@@ -218,7 +263,11 @@ def run(args: argparse.Namespace) -> int:
                 sys.stderr.write("\r" + line)
                 sys.stderr.flush()
 
-        model = vehicle_model(vehicle, bundled=bundled, named=mission.vehicle_path is not None)
+        where = ("--vehicle" if args.vehicle else "the mission's vehicle file" if mission.vehicle_path
+                 else "the default file")  # fmt: skip
+        where += ", flown by the bundled vehicle" if bundled and not own_vehicle else ""
+        model = vehicle_model(vehicle, where=where, drag_known=drag_known,
+                              observer=args.observer == "on" and args.mode == "attitude")  # fmt: skip
         flight = Flight(session, traj, vehicle, options, clock, record=record, status=status)
         flight.summary.vehicle_model = model
         flight.event("info", f"vehicle model: {model}")

@@ -59,15 +59,17 @@ class DisturbanceConfig:
     vel_sigma_mps: float = 0.05
     accel_psd: float = 0.5  # unmodelled acceleration (attitude lag, noise) while commanding, m²/s³
     free_jerk_psd: float = 20.0  # the constant-acceleration model while not commanding, m²/s⁵
-    disturbance_psd: float = 1.0  # d_x, d_y's random walk, (m/s²)²/s
+    disturbance_psd: float = 10.0  # d_x, d_y random walk, (m/s²)²/s (gusts: see docs/flying.md)
     disturbance_z_psd: float = 0.5  # d_z's noise, (m/s²)²/s (mean-reverting, see below)
     disturbance_z_tau_s: float = 2.0  # d_z reverts to 0 with this time constant: lasting is s
     scale_psd: float = 0.003  # s's random walk, 1/s
     drag_psd: float = 0.03  # c's random walk, 1/s³
     disturbance_prior_mps2: float = 0.5  # σ of d at engage
     scale_prior: float = 0.1  # σ of s at engage (1 ± 0.1 after the hover thrust is measured or read)
-    drag_prior_per_s: float = 1.0  # σ of c at engage without a vehicle file that describes the drag
-    drag_known_prior_per_s: float = 0.05  # σ of c at engage when the vehicle file describes the drag
+    # σ of c at engage, whether or not a vehicle file gives its mean: files are often wrong (measured on the
+    # square with the bundled vehicle flying 3× the file's drag, RMS / max: σ 0.3 /s 7.1 / 14.8 cm, 0.5
+    # 5.4 / 11.9, 1.0 3.2 / 6.9; with the file right, 1.0 costs nothing: 1.0 / 2.4 cm against 1.1 / 2.5)
+    drag_prior_sd_per_s: float = 1.0
     input_delay_s: float = 0.0  # the vehicle realises a command this much after it arrives
     scale_range: tuple[float, float] = (0.5, 2.0)
     drag_range_per_s: tuple[float, float] = (0.0, 3.0)
@@ -84,21 +86,19 @@ class Correction:
 
 class DisturbanceFilter:
     """Position, velocity, disturbance, thrust scale and drag from position/velocity reports and the
-    commands gcs sent. ``drag_prior_per_s``: c's prior mean (the vehicle file's k/m, or 0);
-    ``drag_known``: whether that prior comes from a file that describes the vehicle (a narrower prior)."""
+    commands gcs sent. ``drag_prior_per_s``: c's prior mean (the vehicle file's k/m when the file
+    describes the vehicle, else 0)."""
 
     def __init__(
         self,
         config: DisturbanceConfig | None = None,
         *,
         drag_prior_per_s: float = 0.0,
-        drag_known: bool = False,
         gravity_mps2: float = 9.81,
     ) -> None:
         self.cfg = config or DisturbanceConfig()
         self.g = gravity_mps2
         self.drag0 = float(drag_prior_per_s)
-        self.drag_known = drag_known
         self.kf = KalmanFilter(dim_x=N_STATES, dim_z=6)
         self.kf.H = np.zeros((6, N_STATES))
         self.kf.H[0:3, P] = np.eye(3)
@@ -115,16 +115,17 @@ class DisturbanceFilter:
         self._inputs: deque[tuple[float, Input, bool]] = deque()
 
     # -- commands ----------------------------------------------------------------------------------
-    def engage(self, t: float) -> None:
-        """gcs starts commanding (in the air): d to 0, s to 1, c to its prior, with their prior spreads."""
+    def engage(self, t: float, disturbance_ned_mps2: FloatArray | None = None) -> None:
+        """gcs starts commanding (in the air): d to ``disturbance_ned_mps2`` (what the autopilot leaned
+        against in its hover; default 0), s to 1, c to its prior, with their prior spreads."""
         x = self.kf.x
-        x[D] = 0.0
+        x[D] = 0.0 if disturbance_ned_mps2 is None else disturbance_ned_mps2
         x[S] = 1.0
         x[C] = self.drag0
         cfg = self.cfg
-        drag_sd = cfg.drag_known_prior_per_s if self.drag_known else cfg.drag_prior_per_s
         d_sd = cfg.disturbance_prior_mps2
-        self._reset_states(((6, d_sd), (7, d_sd), (8, d_sd), (S, cfg.scale_prior), (C, drag_sd)))
+        c_sd = cfg.drag_prior_sd_per_s
+        self._reset_states(((6, d_sd), (7, d_sd), (8, d_sd), (S, cfg.scale_prior), (C, c_sd)))
         self.engaged = True
         self.engaged_at_s = t
         self._inputs.clear()
@@ -245,7 +246,7 @@ class DisturbanceFilter:
             kf.x[P] = pos_ned_m
             kf.x[V] = vel_ned_mps
             kf.P = np.diag([self.cfg.pos_sigma_m**2] * 3 + [self.cfg.vel_sigma_mps**2] * 3 + [4.0] * 3
-                           + [self.cfg.scale_prior**2, self.cfg.drag_prior_per_s**2])  # fmt: skip
+                           + [self.cfg.scale_prior**2, self.cfg.drag_prior_sd_per_s**2])  # fmt: skip
             self.t = t
             self.updates = 1
             return

@@ -175,6 +175,7 @@ class Flight:
         self.filter = self.new_filter()
         self._beyond_since_s: float | None = None  # vehicle time the disturbance went beyond its bound
         self._last_correction: Correction | None = None  # the observer's, when released (see _release)
+        self.hover_disturbance_ned_mps2 = np.zeros(3)  # what the autopilot leaned against in its hover
         self._estimates: list[tuple[float, float, float, float]] = []  # (t, |d|, s, c) while commanding
         self.vclock = VehicleClock()  # trajectory time and the estimate follow the vehicle's clock
         self.rtts_s: deque[float] = deque(maxlen=RTT_SAMPLES)  # TIMESYNC round trips, newest last
@@ -209,7 +210,7 @@ class Flight:
         if not self.observing:
             return TelemetryFilter(self.o.disturbance.pos_sigma_m, self.o.disturbance.vel_sigma_mps)
         drag = self.vehicle.linear_drag_coeff / self.vehicle.mass_kg if self.o.drag_known else 0.0
-        return DisturbanceFilter(self.o.disturbance, drag_prior_per_s=drag, drag_known=self.o.drag_known,
+        return DisturbanceFilter(self.o.disturbance, drag_prior_per_s=drag,
                                  gravity_mps2=self.vehicle.gravity_mps2)  # fmt: skip
 
     @property
@@ -485,7 +486,7 @@ class Flight:
         if not f.engaged:
             if not engage:
                 return self._last_correction
-            f.engage(self.vehicle_time_s())
+            f.engage(self.vehicle_time_s(), self.hover_disturbance_ned_mps2)
             self._estimates.clear()
         return f.correction()
 
@@ -626,6 +627,10 @@ class Flight:
         if not self.ardupilot:  # GUIDED follows targets at once; PX4 wants them streaming before OFFBOARD
             self._stream(hold_start, self.o.prestream_s, require_offboard=False, track=False)
             self._switch_to_offboard(hold_start)
+            # From where the vehicle is now: in gusts the autopilot's own hold wanders (measured: 16-23 cm
+            # in 3 m/s of wind with 2 m/s gusts), and a transfer from where it was would start that far off.
+            pos, _ = self.estimate_now()
+            transfer = self.transfer_to_start(pos)
         started = self.vehicle_time_s()  # the flight's duration is the vehicle's, like its trajectory time
         if transfer is not None:
             self._stream(self._generator(transfer), transfer.duration,

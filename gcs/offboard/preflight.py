@@ -161,15 +161,19 @@ def set_origin(flight: Flight) -> None:
 
 
 def calibrate_hover(flight: Flight) -> None:
-    """Attitude mode: the hover thrust measured in the autopilot's own hover after take-off. Both autopilots
-    stream their thrust setpoint (ATTITUDE_TARGET, the same normalised thrust gcs sends): its median over
-    ``calibrate_hover_s`` while the vehicle is still is the thrust that holds this vehicle today (PX4 SIH:
-    0.487-0.490 where MPC_THR_HOVER says 0.5; ArduCopter SITL 0.37 where a fresh MOT_THST_HOVER says 0.39,
-    learnt only slowly in flight). Without it the parameter's value is flown."""
+    """Attitude mode: the hover thrust and the steady disturbance measured in the autopilot's own hover after
+    take-off. Both autopilots (and the bundled vehicle) stream their attitude and thrust setpoint
+    (ATTITUDE_TARGET, the same normalised thrust gcs sends) while they hold: while the vehicle is still, the
+    vertical part of that thrust is the thrust that holds this vehicle today (PX4 SIH: 0.487-0.490 where
+    MPC_THR_HOVER says 0.5; ArduCopter SITL 0.37 where a fresh MOT_THST_HOVER says 0.39, learnt only slowly
+    in flight), and the tilt it holds is the horizontal force it leans against (wind): the disturbance
+    observer starts from it instead of learning it after gcs takes over. Medians over
+    ``calibrate_hover_s``; without the stream the parameter's value is flown and the observer starts from
+    no disturbance."""
     if flight.o.calibrate_hover_s <= 0:
         return
     flight.status("measuring the hover thrust")
-    samples: list[float] = []
+    samples: list[tuple[float, float, float]] = []  # thrust · (vertical, north, east) of body −z
     last = first = flight.s.latest.get("ATTITUDE_TARGET")
     start = flight.clock.monotonic()
     end = start + 4.0 * flight.o.calibrate_hover_s  # bounded: stillness may not come
@@ -178,14 +182,32 @@ def calibrate_hover(flight: Flight) -> None:
         flight._check_link()
         msg = flight.s.latest.get("ATTITUDE_TARGET")
         if msg is first and flight.clock.monotonic() - start > 1.0:
-            break  # the vehicle does not stream its thrust setpoint here (the bundled one only echoes ours)
+            break  # the vehicle does not stream its thrust setpoint here
         _, vel = flight.estimate_now()
         if msg is not None and msg is not last and float(np.linalg.norm(vel)) < HOVER_STILL_MPS:
-            samples.append(float(msg.thrust))
+            samples.append(_thrust_components(msg))
         last = msg
     if len(samples) < 10:
         flight.event("warning", "hover thrust not measured (no ATTITUDE_TARGET while still): the "
                      "parameter's value is flown")  # fmt: skip
         return
-    hover = float(np.median(samples))
+    med = np.median(np.asarray(samples), axis=0)
+    hover = float(med[0])
     flight.set_hover_thrust(hover, f"measured in the hover: {hover:.4f} ({len(samples)} samples)")
+    # Still: 0 = f + g·e_z + d with f = −(thrust · g / hover) · z_body, so d_xy = (g / hover) · thrust · z_b
+    g = flight.vehicle.gravity_mps2
+    lean = np.array([med[1], med[2], 0.0]) * (g / hover)
+    flight.hover_disturbance_ned_mps2 = lean
+    flight.event("info", f"hover: leaning against {np.round(lean, 3).tolist()} m/s² (NED) in the "
+                 "autopilot's hold; the disturbance observer starts from it")  # fmt: skip
+
+
+def _thrust_components(msg: object) -> tuple[float, float, float]:
+    """ATTITUDE_TARGET's normalised thrust along up, and (signed) the north and east components of its
+    body z axis (FRD → NED quaternion q1..q4 = w, x, y, z): thrust · (cos tilt, z_n, z_e)."""
+    w, x, y, z = (float(c) for c in msg.q)  # type: ignore[attr-defined]
+    z_n = 2 * (x * z + w * y)  # the third column of the rotation matrix
+    z_e = 2 * (y * z - w * x)
+    z_d = 1 - 2 * (x * x + y * y)
+    thrust = float(msg.thrust)  # type: ignore[attr-defined]
+    return thrust * z_d, thrust * z_n, thrust * z_e

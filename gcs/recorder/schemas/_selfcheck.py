@@ -247,6 +247,15 @@ DISTURBANCE: Json = {
     "thrust_scale_sd": 0.01,
 }
 
+WIND: Json = {
+    "timestamp": time(),
+    "air_vel_mps": [0.5, 3.2, -0.1],
+    "mean_mps": [0.0, 3.0, 0.0],
+    "turbulence_mps": [0.3, 0.2, -0.1],
+    "gust_mps": [0.2, 0.0, 0.0],
+    "frame": "ned",
+}
+
 GROUND_TRUTH: Json = {
     "timestamp": time(),
     "pos_m": [1.0, 2.0, 3.0],
@@ -367,8 +376,20 @@ EXAMPLES: dict[str, tuple[list[Json], list[Json]]] = {
     ),
     "gcs.Disturbance": (
         [DISTURBANCE],
-        [{**DISTURBANCE, "thrust_scale": 0.0}, dropped(DISTURBANCE, "hover_thrust"),
-         {**DISTURBANCE, "disturbance_ned_mps2": [0.0, 0.0]}],
+        [
+            {**DISTURBANCE, "thrust_scale": 0.0},
+            dropped(DISTURBANCE, "hover_thrust"),
+            {**DISTURBANCE, "disturbance_ned_mps2": [0.0, 0.0]},
+        ],
+    ),
+    "gcs.Wind": (
+        [WIND],
+        [
+            {**WIND, "frame": "flu"},
+            {**WIND, "gust_mps": [0.0, 0.0]},
+            dropped(WIND, "mean_mps"),
+            {**WIND, "extra": 1},
+        ],
     ),
     "gcs.GroundTruth": (
         [GROUND_TRUTH, {**GROUND_TRUTH, "frame": "ned"}],
