@@ -27,3 +27,15 @@ def name(custom: int) -> str:
             return "HOLD"
         return f"AUTO.{AUTO_SUB.get(sub, sub)}"
     return MAIN.get(main, f"UNKNOWN({main}.{sub})")
+
+
+# Offboard attitude setpoints: PX4 v1.15's multicopter attitude controller takes the quaternion and thrust
+# and, of the body rates, only the yaw rate as feed-forward; roll and pitch follow a proportional law with
+# these gains (1/s), so the tilt lags the setpoint by about 1/gain.
+ATTITUDE_GAIN_PARAMS = ("MC_ROLL_P", "MC_PITCH_P")
+
+
+def attitude_lag_s(gains_per_s: list[float]) -> float:
+    """The tilt's first-order lag behind an attitude setpoint, from the roll and pitch P gains."""
+    good = [g for g in gains_per_s if g > 0]
+    return 1.0 / (sum(good) / len(good)) if good else 0.0

@@ -5,15 +5,19 @@ its file — mass (another battery), hover thrust (a mis-set ``MPC_THR_HOVER``, 
 wind — and a PD outer loop alone leaves a position error of Δa/kp for a steady force error (0.3 m for 13 %
 of the weight). This filter estimates, in the world frame (NED, mission origin):
 
-    ṗ = v,    v̇ = s·u + g·e_z + d − c·v
+    ṗ = v,    v̇ = s·u + g·e_z + d − c·v_ref
 
 where ``u`` is the specific thrust gcs commanded (N/kg, NED: the normalised thrust sent × the thrust model's
 full thrust / the model mass, along the commanded body −z), known, piecewise constant between setpoints,
 applied at the vehicle time the setpoint reaches it; ``s`` the **thrust scale** (true thrust / the thrust
 model's: 1/s is how far the hover thrust is off); ``c`` the **linear drag per mass** (1/s; air drag
-−k·v with c = k/m); ``d`` the **disturbance acceleration** (m/s²: wind's force, anything else). d, s and c
-are random walks; the filter is an EKF (the model is bilinear in s·u and c·v) over filterpy's
-``KalmanFilter``, 11 states, measured position and velocity (LOCAL_POSITION_NED).
+−k·v with c = k/m) on the **reference** velocity gcs flies, known with the command; ``d`` the
+**disturbance acceleration** (m/s²: wind's force, anything else). With the estimated velocity instead the
+model is bilinear (c·v) and the extended filter biased: on a noisy 2.1 m/s circle with the drag exactly
+known, ĉ drifted from 0.53 to 1.8 /s in 16 s while d̂ = (ĉ − c)·v grew to 2.5 m/s² to hide it; noise-free
+it stayed exact. The vehicle tracks the reference to a few cm/s, and c·(v − v_ref) is then a small extra
+damping the outer loop absorbs. Given the inputs the model is linear: a Kalman filter (filterpy's
+``KalmanFilter``), 11 states, measured position and velocity (LOCAL_POSITION_NED).
 
 While gcs is not commanding (the autopilot's own take-off, hold, landing) ``u`` is unknown: the filter is
 then the constant-acceleration filter of :mod:`gcs.offboard.estimator` (d is the acceleration, white-jerk
@@ -45,7 +49,8 @@ P, V, D = slice(0, 3), slice(3, 6), slice(6, 9)
 S, C = 9, 10
 MAX_SUBSTEP_S = 0.01  # the mean and covariance are propagated in steps no longer than this
 FREE_ACCEL_PRIOR_MPS2 = 1.0  # σ of the acceleration when the autopilot takes over
-Input = tuple[float, float, float] | None  # specific thrust commanded (NED, N/kg), None: not commanding
+# (specific thrust commanded, NED N/kg; the reference velocity, NED m/s); None: not commanding
+Input = tuple[float, float, float, float, float, float] | None
 
 
 @dataclass(frozen=True)
@@ -138,11 +143,16 @@ class DisturbanceFilter:
             p[:, i] = 0.0
             p[i, i] = sd * sd
 
-    def command(self, t_apply: float, specific_thrust_ned: FloatArray, saturated: bool = False) -> None:
-        """A command that the vehicle applies from vehicle time ``t_apply`` (s) on."""
+    def command(
+        self, t_apply: float, specific_thrust_ned: FloatArray, vel_ref_ned_mps: FloatArray,
+        saturated: bool = False,
+    ) -> None:  # fmt: skip
+        """A command that the vehicle applies from vehicle time ``t_apply`` (s) on, flying the reference
+        velocity ``vel_ref_ned_mps`` (the drag's regressor)."""
         if not self.engaged:
             return
-        u = (float(specific_thrust_ned[0]), float(specific_thrust_ned[1]), float(specific_thrust_ned[2]))
+        u = (float(specific_thrust_ned[0]), float(specific_thrust_ned[1]), float(specific_thrust_ned[2]),
+             float(vel_ref_ned_mps[0]), float(vel_ref_ned_mps[1]), float(vel_ref_ned_mps[2]))  # fmt: skip
         self._push(t_apply + self.cfg.input_delay_s, u, saturated)
 
     def release(self, t: float) -> None:
@@ -198,19 +208,17 @@ class DisturbanceFilter:
             x[P] += x[V] * dt + 0.5 * acc * dt * dt
             x[V] += acc * dt
             return x
-        s, c = x[S], x[C]
         x[8] *= math.exp(-dt / self.cfg.disturbance_z_tau_s)
-        acc = s * np.asarray(u) + x[D] - c * x[V]
+        uv = np.asarray(u)
+        acc = x[S] * uv[:3] + x[D] - x[C] * uv[3:]
         acc[2] += self.g
-        v_mid = x[V] + 0.5 * acc * dt
-        acc_mid = s * np.asarray(u) + x[D] - c * v_mid
-        acc_mid[2] += self.g
         x[P] += x[V] * dt + 0.5 * acc * dt * dt
-        x[V] += acc_mid * dt
+        x[V] += acc * dt
         return x
 
-    def _transition(self, x: FloatArray, dt: float, u: Input) -> tuple[FloatArray, FloatArray]:
-        """Φ ≈ I + A·dt + A²·dt²/2 of the model linearised at ``x``, and the discretised process noise."""
+    def _transition(self, dt: float, u: Input) -> tuple[FloatArray, FloatArray]:
+        """Φ ≈ I + A·dt + A²·dt²/2 of the model (linear in the state for given inputs), and the
+        discretised process noise."""
         cfg = self.cfg
         a = np.zeros((N_STATES, N_STATES))
         a[P, V] = np.eye(3)
@@ -221,9 +229,8 @@ class DisturbanceFilter:
         if u is None:
             psd_d = (cfg.free_jerk_psd,) * 3
         else:
-            a[V, V] = -x[C] * np.eye(3)
-            a[V, S] = u
-            a[V, C] = -x[V]
+            a[V, S] = u[:3]
+            a[V, C] = [-u[3], -u[4], -u[5]]
             a[8, 8] = -1.0 / cfg.disturbance_z_tau_s
             psd_d = (cfg.disturbance_psd, cfg.disturbance_psd, cfg.disturbance_z_psd)
             white = cfg.accel_psd * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
@@ -259,7 +266,7 @@ class DisturbanceFilter:
             n = max(1, math.ceil((t_b - t_a) / MAX_SUBSTEP_S - 1e-9))
             h = (t_b - t_a) / n
             for _ in range(n):
-                phi, q = self._transition(kf.x, h, u)
+                phi, q = self._transition(h, u)
                 x_next = self._step_mean(kf.x, h, u)
                 kf.predict(F=phi, Q=q)
                 kf.x = x_next

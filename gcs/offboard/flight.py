@@ -172,6 +172,10 @@ class Flight:
         self.clock = clock
         self.record = record or (lambda topic, schema, msg: None)
         self.status = status or (lambda line: None)
+        # PX4: its tilt lags an attitude setpoint by about 1/MC_ROLL_P with no roll/pitch rate feed-forward
+        # (gcs.link.px4); the observer's model takes the commands that late (without, it fed that lag back
+        # as a disturbance: d̂ oscillated and grew to 6 m/s² on the square, an abort)
+        self.attitude_lag_s = 0.0
         self.filter = self.new_filter()
         self._beyond_since_s: float | None = None  # vehicle time the disturbance went beyond its bound
         self._last_correction: Correction | None = None  # the observer's, when released (see _release)
@@ -210,7 +214,10 @@ class Flight:
         if not self.observing:
             return TelemetryFilter(self.o.disturbance.pos_sigma_m, self.o.disturbance.vel_sigma_mps)
         drag = self.vehicle.linear_drag_coeff / self.vehicle.mass_kg if self.o.drag_known else 0.0
-        return DisturbanceFilter(self.o.disturbance, drag_prior_per_s=drag,
+        cfg = self.o.disturbance
+        if self.attitude_lag_s > cfg.input_delay_s:
+            cfg = dataclasses.replace(cfg, input_delay_s=self.attitude_lag_s)
+        return DisturbanceFilter(cfg, drag_prior_per_s=drag,
                                  gravity_mps2=self.vehicle.gravity_mps2)  # fmt: skip
 
     @property
@@ -530,7 +537,8 @@ class Flight:
             self._send(sp)
             if corr is not None and sp.specific_thrust_ned is not None:
                 assert isinstance(self.filter, DisturbanceFilter)
-                self.filter.command(self.vehicle_time_s() + lead, sp.specific_thrust_ned, sp.saturated)
+                self.filter.command(self.vehicle_time_s() + lead, sp.specific_thrust_ned, sp.vel_ned_mps,
+                                    sp.saturated)  # fmt: skip
             self.ticks.append(self.clock.monotonic())
             if track and fresh:
                 err = pos - sp.pos_ned_m
@@ -713,6 +721,11 @@ class Flight:
                                 "one lost datagram would put it in failsafe", EXIT_PREFLIGHT)  # fmt: skip
         if self.o.mode == "attitude":
             self._thrust_from_hover_param("MPC_THR_HOVER")
+            gains = [self._param(name) for name in px4.ATTITUDE_GAIN_PARAMS]
+            self.attitude_lag_s = px4.attitude_lag_s([g for g in gains if g is not None])
+            self.event("info", f"disturbance observer: PX4's tilt lags an attitude setpoint by "
+                       f"{self.attitude_lag_s * 1000:.0f} ms (its MC_ROLL_P, MC_PITCH_P): commands enter the "
+                       "model that late")  # fmt: skip
 
     def _thrust_from_hover_param(self, name: str) -> None:
         hover = self._param(name)

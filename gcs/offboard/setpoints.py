@@ -163,6 +163,7 @@ class SetpointGenerator:
                        ref.yaw_rad, ref.yaw_rate_radps, self.vehicle, self.frame, drag)  # fmt: skip
         r_ned_frd = rotation_to_ned_frd(np.array(att.rotation), self.frame)
         q = np.array(quaternion_wxyz(r_ned_frd.tolist()))
+        rates_frd = body_to_frd(np.array(att.body_rate_radps), self.frame)
         wanted = att.thrust_n / (scale * self.thrust_model.max_thrust_n)
         thrust_norm = min(max(wanted, 0.0), 1.0)
         # What the model says the command gives: thrust_norm × full thrust / mass along body −z (NED).
@@ -175,7 +176,7 @@ class SetpointGenerator:
             yaw_rad=yaw_ned,
             yaw_rate_radps=yaw_rate_ned,
             q_wxyz=q,
-            body_rate_radps=body_to_frd(np.array(att.body_rate_radps), self.frame),
+            body_rate_radps=rates_frd,
             thrust_norm=thrust_norm,
             thrust_n=att.thrust_n,
             specific_thrust_ned=specific,
