@@ -48,6 +48,10 @@ N_STATES = 11
 P, V, D = slice(0, 3), slice(3, 6), slice(6, 9)
 S, C = 9, 10
 MAX_SUBSTEP_S = 0.01  # the mean and covariance are propagated in steps no longer than this
+# Beyond this without a report the model is not integrated on (a prediction is held there; the next report
+# restarts position and velocity from itself): a 3 s link gap at 250 Hz would otherwise cost 300 substeps
+# per setpoint. gcs flies without the estimate after 0.5 s of silence anyway (flight.TELEMETRY_STALE_S).
+MAX_GAP_S = 0.5
 FREE_ACCEL_PRIOR_MPS2 = 1.0  # σ of the acceleration when the autopilot takes over
 # (specific thrust commanded, NED N/kg; the reference velocity, NED m/s); None: not commanding
 Input = tuple[float, float, float, float, float, float] | None
@@ -259,6 +263,14 @@ class DisturbanceFilter:
             return
         if t < self.t:
             return
+        if t - self.t > MAX_GAP_S:  # after a telemetry gap: start again from the report, keep d, s, c
+            kf.x[P], kf.x[V] = pos_ned_m, vel_ned_mps
+            self._reset_states(tuple((i, self.cfg.pos_sigma_m) for i in range(3))
+                               + tuple((i, self.cfg.vel_sigma_mps) for i in range(3, 6)))  # fmt: skip
+            self.t = t
+            self.updates += 1
+            self._prune()
+            return
         before = kf.x.copy()
         saturated = False
         for t_a, t_b, u, sat in self._segments(self.t, t):
@@ -290,7 +302,7 @@ class DisturbanceFilter:
         if self.t is None:
             raise RuntimeError("no measurement yet")
         x = self.kf.x
-        for t_a, t_b, u, _ in self._segments(self.t, t):
+        for t_a, t_b, u, _ in self._segments(self.t, min(t, self.t + MAX_GAP_S)):
             n = max(1, math.ceil((t_b - t_a) / MAX_SUBSTEP_S - 1e-9))
             h = (t_b - t_a) / n
             for _ in range(n):

@@ -61,9 +61,9 @@ FLIGHTS = [
 # 1 N·s/m of drag against the default model's 0.468 kg and 0.25 N·s/m).
 BOUNDS: dict[tuple[str, str, str], tuple[float, float]] = {
     ("arducopter", "square", "position"): (0.08, 0.20),
-    ("arducopter", "square", "attitude"): (0.14, 0.28),
+    ("arducopter", "square", "attitude"): (0.08, 0.15),
     ("arducopter", "warehouse", "position"): (0.08, 0.20),
-    ("arducopter", "warehouse", "attitude"): (0.08, 0.20),
+    ("arducopter", "warehouse", "attitude"): (0.06, 0.15),
     ("px4", "square", "position"): (0.27, 0.52),
     ("px4", "square", "attitude"): (0.24, 0.44),
     ("px4", "warehouse", "position"): (0.25, 0.42),
