@@ -4,7 +4,9 @@ Each run flies missions/square.yaml with the bundled vehicle in real time (speed
 reports the achieved rate, the period error (|actual − nominal| of consecutive setpoints) at p50/p99, the
 CPU seconds the `gcs fly` process used per second of flight, and the tracking error.
 
-    python benchmarks/flight.py [--rates 50 100 250] [--mode attitude]
+    python benchmarks/flight.py [--rates 50 100 250] [--mode attitude] [--observer on off]
+
+With ``--observer on off`` each rate is flown twice, with and without the disturbance observer.
 """
 
 from __future__ import annotations
@@ -20,10 +22,13 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
-def fly(rate: float, mode: str, instance: int, log: Path) -> tuple[dict[str, object], float]:
+def fly(
+    rate: float, mode: str, instance: int, log: Path, observer: str = "on"
+) -> tuple[dict[str, object], float]:
     proc = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli.main", "fly", str(REPO / "missions" / "square.yaml"),
-         "--rate", str(rate), "--mode", mode, "--instance", str(instance), "--log", str(log), "--json"],
+         "--rate", str(rate), "--mode", mode, "--instance", str(instance), "--log", str(log), "--json",
+         "--observer", observer],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     _, status, usage = os.wait4(proc.pid, 0)
@@ -41,17 +46,21 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--rates", type=float, nargs="*", default=[50.0, 100.0, 250.0])
     parser.add_argument("--mode", default="attitude")
+    parser.add_argument("--observer", nargs="*", choices=("on", "off"), default=["on"])
     args = parser.parse_args()
-    print("| rate Hz | achieved Hz | period error p50 ms | p99 ms | CPU s per s (gcs fly + vehicle) "
-          "| RMS error cm | max error cm |")  # fmt: skip
-    print("|---:|---:|---:|---:|---:|---:|---:|")
+    print("| rate Hz | observer | achieved Hz | period error p50 ms | p99 ms "
+          "| CPU s per s (gcs fly + vehicle) | RMS error cm | max error cm |")  # fmt: skip
+    print("|---:|---|---:|---:|---:|---:|---:|---:|")
     with tempfile.TemporaryDirectory() as tmp:
-        for k, rate in enumerate(args.rates):
-            summary, cpu = fly(rate, args.mode, 40 + k, Path(tmp) / f"r{k}.mcap")
-            total = float(summary["duration_s"]) + 20.0  # the process also takes off and lands
-            rms, worst = 100 * float(summary["rms_error_m"]), 100 * float(summary["max_error_m"])
+        runs = [(rate, obs) for rate in args.rates for obs in args.observer]
+        for k, (rate, obs) in enumerate(runs):
+            summary, cpu = fly(rate, args.mode, 40 + k, Path(tmp) / f"r{k}.mcap", obs)
+            total = float(summary["duration_s"]) + 20.0  # type: ignore[arg-type]  # the process also takes off and lands
+            rms = 100 * float(summary["rms_error_m"])  # type: ignore[arg-type]
+            worst = 100 * float(summary["max_error_m"])  # type: ignore[arg-type]
             cells = [
                 f"{rate:g}",
+                obs,
                 f"{summary['rate_hz']:.1f}",
                 f"{summary['period_p50_ms']:.2f}",
                 f"{summary['period_p99_ms']:.2f}",

@@ -67,6 +67,7 @@ HOLD_TOLERANCE_M = 0.5  # --no-land: how far from the final frame a confirmed ho
 # report (at most RESET_MAX_GAP_S apart) — 0.25 m in 20 ms would take 1,250 m/s² of real motion.
 STREAM_CHECK_PERIOD_S = 0.5  # the setpoint loop's look at the telemetry rates
 RESET_JUMP_M = 0.25
+ARM_RETRY_S = 15.0  # a temporarily rejected arm is asked again for this long (flight clock)
 RESET_MAX_GAP_S = 0.2
 # A disturbance the model cannot explain: beyond max_disturbance_mps2 (OuterLoopGains) for this long, the
 # flight is a tracking abort (a broken propeller, a wrong vehicle, a storm), not a fight with the vehicle.
@@ -659,16 +660,29 @@ class Flight:
         """Arm; a refusal carries the vehicle's own reasons (its STATUSTEXTs: "PreArm: …", "Arming
         denied")."""
         since = self.clock.monotonic() - 1.0
-        try:
-            self.s.arm()
-        except CommandRejected as exc:
-            self._wait_quietly(0.5)  # the reason may follow the ACK
-            said = self.s.recent_statustext(since)
-            why = f"; the vehicle says: {' | '.join(said[-5:])}" if said else ""
-            events = [f"0x{eid:08x}" for t, eid, _ in self.s.events if t >= since]
-            if events:  # PX4's reasons as event ids (their text needs PX4's event metadata)
-                why += f"; its EVENTs: {', '.join(dict.fromkeys(events))}"
-            raise FlightAborted(f"{exc}{why}", EXIT_PREFLIGHT) from exc
+        retry_until = self.clock.monotonic() + ARM_RETRY_S
+        while True:
+            try:
+                self.s.arm()
+                return
+            except CommandRejected as exc:
+                # "Temporarily rejected": a check the vehicle expects to pass soon (measured: PX4 SIH refused
+                # with "Preflight Fail: Yaw estimate error" right after landing the flight before, its
+                # pre-arm bit set) — asked again every second for a while, with the reasons if it stays.
+                temporary = exc.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+                if not temporary or self.clock.monotonic() >= retry_until:
+                    self._refused(exc, since)
+                self._wait_quietly(1.0)
+
+    def _refused(self, exc: CommandRejected, since: float) -> None:
+        """Arming refused: the vehicle's own reasons (STATUSTEXT, PX4 EVENT ids) into the abort."""
+        self._wait_quietly(0.5)  # the reason may follow the ACK
+        said = self.s.recent_statustext(since)
+        why = f"; the vehicle says: {' | '.join(said[-5:])}" if said else ""
+        events = [f"0x{eid:08x}" for t, eid, _ in self.s.events if t >= since]
+        if events:  # PX4's reasons as event ids (their text needs PX4's event metadata)
+            why += f"; its EVENTs: {', '.join(dict.fromkeys(events))}"
+        raise FlightAborted(f"{exc}{why}", EXIT_PREFLIGHT) from exc
 
     def _wait_quietly(self, duration_s: float) -> None:
         end = self.clock.monotonic() + duration_s
