@@ -52,6 +52,7 @@ MAX_SUBSTEP_S = 0.01  # the mean and covariance are propagated in steps no longe
 # restarts position and velocity from itself): a 3 s link gap at 250 Hz would otherwise cost 300 substeps
 # per setpoint. gcs flies without the estimate after 0.5 s of silence anyway (flight.TELEMETRY_STALE_S).
 MAX_GAP_S = 0.5
+_DIAG = np.diag_indices(N_STATES)
 FREE_ACCEL_PRIOR_MPS2 = 1.0  # σ of the acceleration when the autopilot takes over
 # (specific thrust commanded, NED N/kg; the reference velocity, NED m/s); None: not commanding
 Input = tuple[float, float, float, float, float, float] | None
@@ -222,31 +223,38 @@ class DisturbanceFilter:
 
     def _transition(self, dt: float, u: Input) -> tuple[FloatArray, FloatArray]:
         """Φ ≈ I + A·dt + A²·dt²/2 of the model (linear in the state for given inputs), and the
-        discretised process noise."""
+        discretised process noise: white jerk on (p, v, d) per axis, white acceleration on (p, v) while
+        commanding, random walks of s and c. Scalar writes: this runs for every substep of every report."""
         cfg = self.cfg
         a = np.zeros((N_STATES, N_STATES))
-        a[P, V] = np.eye(3)
-        a[V, D] = np.eye(3)
         q = np.zeros((N_STATES, N_STATES))
-        jerk = np.array([[dt**5 / 20, dt**4 / 8, dt**3 / 6], [dt**4 / 8, dt**3 / 3, dt**2 / 2],
-                         [dt**3 / 6, dt**2 / 2, dt]])  # fmt: skip
+        j5, j4, j3, j2 = dt**5 / 20, dt**4 / 8, dt**3 / 6, dt**2 / 2
+        w3 = dt**3 / 3
+        commanding = u is not None
         if u is None:
             psd_d = (cfg.free_jerk_psd,) * 3
         else:
-            a[V, S] = u[:3]
-            a[V, C] = [-u[3], -u[4], -u[5]]
-            a[8, 8] = -1.0 / cfg.disturbance_z_tau_s
             psd_d = (cfg.disturbance_psd, cfg.disturbance_psd, cfg.disturbance_z_psd)
-            white = cfg.accel_psd * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+            a[8, 8] = -1.0 / cfg.disturbance_z_tau_s
             q[S, S] = cfg.scale_psd * dt
             q[C, C] = cfg.drag_psd * dt
-        for axis in range(3):
-            idx = [axis, 3 + axis, 6 + axis]
-            q[np.ix_(idx, idx)] += psd_d[axis] * jerk
+        white = cfg.accel_psd
+        for k in range(3):
+            p, v, d = k, 3 + k, 6 + k
+            a[p, v] = a[v, d] = 1.0
             if u is not None:
-                q[np.ix_(idx[:2], idx[:2])] += white
+                a[v, S] = u[k]
+                a[v, C] = -u[3 + k]
+            c = psd_d[k]
+            q[p, p] = c * j5 + (white * w3 if commanding else 0.0)
+            q[p, v] = q[v, p] = c * j4 + (white * j2 if commanding else 0.0)
+            q[v, v] = c * w3 + (white * dt if commanding else 0.0)
+            q[p, d] = q[d, p] = c * j3
+            q[v, d] = q[d, v] = c * j2
+            q[d, d] = c * dt
         ad = a * dt
-        phi = np.eye(N_STATES) + ad + 0.5 * ad @ ad
+        phi = ad + 0.5 * (ad @ ad)
+        phi[_DIAG] += 1.0
         return phi, q
 
     # -- the filter --------------------------------------------------------------------------------
