@@ -71,7 +71,10 @@ ARM_RETRY_S = 15.0  # a temporarily rejected arm is asked again for this long (f
 RESET_MAX_GAP_S = 0.2
 # A disturbance the model cannot explain: beyond max_disturbance_mps2 (OuterLoopGains) for this long, the
 # flight is a tracking abort (a broken propeller, a wrong vehicle, a storm), not a fight with the vehicle.
-DISTURBANCE_ABORT_S = 0.5
+# Longer than a heartbeat period (1 s on PX4, ArduPilot and the bundled vehicle): when the autopilot takes
+# over by itself (a fence breach, a failsafe) it flies before its heartbeat says so, and that is "left
+# OFFBOARD", not a disturbance (measured: 0.5 s turned the fence test's breach into a tracking abort).
+DISTURBANCE_ABORT_S = 1.5
 
 
 class FlightAborted(GcsError):
