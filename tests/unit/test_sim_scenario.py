@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -18,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gcs.faults.flights import free_instance
 from sim.dynamics import BatterySag, Dynamics
 from sim.interfaces import AttitudeTarget, PositionTarget
 from sim.params import ControllerGains, VehicleParams, default_params, load_params
@@ -455,30 +455,13 @@ def test_a_bad_scenario_exits_2_with_a_message(tmp_path: Path, command: list[str
     assert res.stderr == f"{prog}: --battery-sag: must be >= 0 and < 1, got 2\n"
 
 
-def _free_instance(start: int) -> int:
-    for i in range(start, start + 20):
-        socks: list[socket.socket] = []
-        try:
-            for port in (14540 + i, 14550 + i, 14580 + i, 18570 + i):
-                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(sock)
-                sock.bind(("127.0.0.1", port))
-        except OSError:
-            continue
-        finally:
-            for sock in socks:
-                sock.close()
-        return i
-    raise AssertionError("no free instance")
-
-
 def test_gcs_sim_records_the_wind(tmp_path: Path) -> None:
     """``gcs sim --scenario windy.yml --record``: /sim/wind at the truth rate, valid against gcs.Wind,
     its parts adding up to the air velocity, the mean as in the file."""
     from gcs.recorder import check, iter_records
 
     log = tmp_path / "v.mcap"
-    instance = str(_free_instance(150))
+    instance = str(free_instance(150))
     cmd = [sys.executable, "-m", "gcs.cli.main", "sim", "--scenario", str(EXAMPLES / "windy.yml"),
            "--duration", "2", "--speed", "20", "--record", str(log), "--instance", instance]  # fmt: skip
     res = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=120, check=False)
