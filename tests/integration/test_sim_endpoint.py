@@ -367,6 +367,30 @@ def test_physics_vehicle_takes_off_holds_and_lands(monkeypatch: pytest.MonkeyPat
         assert "Disarmed (landed)" in v.texts
 
 
+def test_the_vehicle_streams_its_own_attitude_and_thrust_setpoint_while_it_holds(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """As PX4 does: in HOLD, ATTITUDE_TARGET is the controller's own setpoint, its thrust normalised by the
+    true full thrust — the default vehicle's hover is m·g / (4·b·Ω_max²) = 4.591 / 11.92 = 0.385."""
+    pytest.importorskip("sim.vehicle")
+    with vehicle(17, monkeypatch, physics=True, speed=4.0) as v:
+        v.wait(
+            "SYS_STATUS", lambda m: m.onboard_control_sensors_health & mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+        )
+        assert v.ack(400, 1) == 0
+        assert v.ack(22, 0, 0, 0, math.nan, math.nan, math.nan, math.nan) == 0
+        v.text("Takeoff complete", timeout=3 * TIMEOUT_S)
+        v.heartbeat(lambda m: m.custom_mode == HOLD)
+        v.drain(1.0)  # settled in the hold
+        targets = [m for m in v.drain(1.0) if m.get_type() == "ATTITUDE_TARGET"]
+        assert len(targets) >= 3  # 10 Hz of simulated time
+        hover = 0.468 * 9.81 / (4 * 2.98e-6 * 1000.0**2)
+        for m in targets:
+            assert m.thrust == pytest.approx(hover, rel=0.05)
+            assert m.q[0] > 0.999  # level (no wind): w of the quaternion
+        assert v.ack(21) == 0
+
+
 def test_params_list_read_and_set_with_int32_bytewise(monkeypatch: pytest.MonkeyPatch) -> None:
     with vehicle(13, monkeypatch) as v:
         v.conn.mav.param_request_list_send(v.sysid, 1)
