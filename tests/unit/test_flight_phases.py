@@ -134,6 +134,7 @@ class ScriptedSession:
         self.events: deque[tuple[float, int, bytes]] = deque(maxlen=200)
         self.pending_text: list[tuple[float, int, str]] = []  # (arrives at, severity, text)
         self.arm_result: int | None = None  # a MAV_RESULT: the arm command is refused with it
+        self.arm_results: list[int] = []  # or these, one per attempt, before it is accepted
         self.acked: set[int] = set()
         self.reported: np.ndarray | None = None
         self.reported_vel = np.zeros(3)
@@ -221,6 +222,9 @@ class ScriptedSession:
     def arm(self, *, force: bool = False, timeout_s: float = 3.0) -> None:
         if self.arm_result is not None:
             raise CommandRejected("arm", self.arm_result, "MAV_RESULT_FAILED")
+        if self.arm_results:
+            self.log.append((self.label(), self.clock.monotonic(), "arm", "refused"))
+            raise CommandRejected("arm", self.arm_results.pop(0), "MAV_RESULT_TEMPORARILY_REJECTED")
         self.vehicle.base_mode |= ARMED
         self.log.append((self.label(), self.clock.monotonic(), "mode", "armed"))
 
@@ -645,6 +649,28 @@ def test_an_arm_refusal_carries_the_vehicles_recent_reasons() -> None:
     assert err.value.exit_code == EXIT_PREFLIGHT
     assert str(err.value) == ("arm rejected by the vehicle: MAV_RESULT_FAILED (4); the vehicle says: "
                               "Arming denied: throttle too high | PreArm: Gyros inconsistent")  # fmt: skip
+
+
+def test_a_temporarily_rejected_arm_is_asked_again_each_second() -> None:
+    h = Harness(PX4, "attitude")
+    h.session.arm_results = [mavlink.MAV_RESULT_TEMPORARILY_REJECTED] * 3  # PX4: "Yaw estimate error" a while
+    t0 = h.clock.monotonic()
+    h.flight._arm()
+    assert h.flight.armed
+    refused = [t for _, t, kind, _ in h.session.log if kind == "arm"]
+    assert len(refused) == 3
+    assert np.diff(refused) == pytest.approx([1.0, 1.0], abs=0.1)
+    assert h.clock.monotonic() - t0 == pytest.approx(3.0, abs=0.2)
+
+
+def test_a_temporary_refusal_that_lasts_ends_the_flight_with_its_reason() -> None:
+    h = Harness(PX4, "attitude")
+    h.session.arm_results = [mavlink.MAV_RESULT_TEMPORARILY_REJECTED] * 100
+    t0 = h.clock.monotonic()
+    with pytest.raises(FlightAborted) as err:
+        h.flight._arm()
+    assert "TEMPORARILY_REJECTED" in str(err.value)
+    assert 15.0 <= h.clock.monotonic() - t0 <= 17.5  # ARM_RETRY_S, then the reasons
 
 
 def test_an_arm_refusal_without_reasons_says_only_the_result() -> None:
