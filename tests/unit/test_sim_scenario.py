@@ -478,7 +478,7 @@ def test_gcs_sim_records_the_wind(tmp_path: Path) -> None:
 
 
 def test_gcs_wind_schema_accepts_and_refuses() -> None:
-    """The gcs.Wind schema (what gcs/recorder/schemas/_selfcheck.py checks for every schema)."""
+    """The gcs.Wind schema (what tests/unit/test_recorder_schemas.py checks for every schema)."""
     import json
 
     from jsonschema.validators import validator_for

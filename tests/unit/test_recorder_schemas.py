@@ -1,12 +1,11 @@
-"""Self-check of the recorder's JSON Schemas.
+"""The recorder's JSON Schemas themselves (was ``gcs/recorder/schemas/_selfcheck.py``, a script in the
+product package; now a test, issue 13).
 
-Run: ``.venv/bin/python gcs/recorder/schemas/_selfcheck.py``. Exits non-zero on any failure.
-
-For every ``*.json`` beside this file it checks that the file is a valid JSON Schema (for the draft that
-``jsonschema.validators.validator_for`` picks: the ``$schema`` it names, else the latest, 2020-12), that
-its ``title`` is its file name, that it is self-contained (every ``$ref`` is local), that the hand-written
-valid examples below pass and that every invalid example fails. Our own ``gcs.*`` schemas must also list
-every top-level property as required and forbid additional properties.
+For every ``*.json`` in ``gcs/recorder/schemas`` it checks that the file is a valid JSON Schema (for the
+draft that ``jsonschema.validators.validator_for`` picks: the ``$schema`` it names, else the latest,
+2020-12), that its ``title`` is its file name, that it is self-contained (every ``$ref`` is local), that the
+hand-written valid examples below pass and that every invalid example fails. Our own ``gcs.*`` schemas must
+also list every top-level property as required and forbid additional properties.
 """
 
 from __future__ import annotations
@@ -14,14 +13,18 @@ from __future__ import annotations
 import base64
 import copy
 import json
-import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import pytest
 from jsonschema.validators import validator_for
 
-HERE = Path(__file__).resolve().parent
+from gcs.planning.polynomial import PiecewisePolynomial
+from gcs.planning.trajectory import Trajectory
+
+HERE = Path(__file__).resolve().parents[2] / "gcs" / "recorder" / "schemas"
 
 Json = dict[str, Any]
 
@@ -415,73 +418,44 @@ def refs(node: Any) -> Iterator[str]:
             yield from refs(item)
 
 
-def planner_trajectory() -> Json | None:
-    """The planner's own JSON form of a small trajectory, or None if the planner cannot be imported."""
-    root = HERE.parents[2] if len(HERE.parents) > 2 else HERE  # the repository root, run as a script
-    if (root / "gcs" / "planning").is_dir() and str(root) not in sys.path:
-        sys.path.insert(0, str(root))
-    try:
-        import numpy as np
-
-        from gcs.planning.polynomial import PiecewisePolynomial
-        from gcs.planning.trajectory import Trajectory
-    except ImportError as exc:  # pragma: no cover - only when the planner is broken or absent
-        print(f"note: planner not importable ({exc}); skipping the planner round-trip check")
-        return None
+def planner_trajectory() -> Json:
+    """The planner's own JSON form of a small trajectory."""
     breaks = np.array([0.0, 1.0, 3.0])
     axis = PiecewisePolynomial(breaks, np.array([[0.0, 1.0], [1.0, 2.0]]))
     traj = Trajectory(axis, axis, axis, axis, breaks, frame="ned", method="m", yaw_method="y")
     return traj.to_dict()
 
 
-def main() -> int:
-    failures: list[str] = []
-    files = sorted(HERE.glob("*.json"))
-    seen: set[str] = set()
-    for path in files:
-        name = path.stem
-        seen.add(name)
-        schema = json.loads(path.read_text(encoding="utf-8"))
-        cls = validator_for(schema)
-        try:
-            cls.check_schema(schema)
-        except Exception as exc:
-            failures.append(f"{path.name}: not a valid JSON Schema: {exc}")
-            continue
-        if schema.get("title") != name:
-            failures.append(f"{path.name}: title {schema.get('title')!r} is not the file name")
-        external = [r for r in refs(schema) if not r.startswith("#")]
-        if external:
-            failures.append(f"{path.name}: not self-contained, external $ref {external}")
-        if name.startswith("gcs."):
-            if schema.get("additionalProperties") is not False:
-                failures.append(f"{path.name}: additionalProperties must be false")
-            if set(schema.get("required", [])) != set(schema.get("properties", {})):
-                failures.append(f"{path.name}: every top-level property must be required")
-        if name not in EXAMPLES:
-            failures.append(f"{path.name}: no examples in _selfcheck.py")
-            continue
-        validator = cls(schema)
-        valid, invalid = EXAMPLES[name]
-        if name == "gcs.Trajectory":
-            real = planner_trajectory()
-            if real is not None:
-                valid = [*valid, real]
-        for i, doc in enumerate(valid):
-            errors = [e.message for e in validator.iter_errors(doc)]
-            if errors:
-                failures.append(f"{path.name}: valid example {i} rejected: {errors[:3]}")
-        for i, doc in enumerate(invalid):
-            if validator.is_valid(doc):
-                failures.append(f"{path.name}: invalid example {i} accepted")
-        print(f"ok  {path.name:34} {cls.__name__:22} {len(valid)} valid, {len(invalid)} invalid")
-    for name in sorted(set(EXAMPLES) - seen):
-        failures.append(f"{name}.json: examples exist but the schema file is missing")
-    for failure in failures:
-        print("FAIL", failure)
-    print(f"{len(files)} schemas checked, {len(failures)} failures")
-    return 1 if failures else 0
+SCHEMA_FILES = sorted(HERE.glob("*.json"))
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+def test_the_schemas_are_there() -> None:
+    assert len(SCHEMA_FILES) >= 15
+    missing = sorted(set(EXAMPLES) - {p.stem for p in SCHEMA_FILES})
+    assert not missing, f"examples exist but the schema files are missing: {missing}"
+
+
+@pytest.mark.parametrize("path", SCHEMA_FILES, ids=lambda p: p.stem)
+def test_a_schema_is_valid_self_contained_and_takes_its_examples(path: Path) -> None:
+    name = path.stem
+    schema = json.loads(path.read_text(encoding="utf-8"))
+    cls = validator_for(schema)
+    cls.check_schema(schema)
+    assert schema.get("title") == name, "the title is the file name"
+    external = [r for r in refs(schema) if not r.startswith("#")]
+    assert not external, f"not self-contained: external $ref {external}"
+    if name.startswith("gcs."):
+        assert schema.get("additionalProperties") is False
+        assert set(schema.get("required", [])) == set(schema.get("properties", {})), (
+            "every top-level property of a gcs schema is required"
+        )
+    assert name in EXAMPLES, "no examples for this schema"
+    validator = cls(schema)
+    valid, invalid = EXAMPLES[name]
+    if name == "gcs.Trajectory":
+        valid = [*valid, planner_trajectory()]
+    for i, doc in enumerate(valid):
+        errors = [e.message for e in validator.iter_errors(doc)]
+        assert not errors, f"valid example {i} rejected: {errors[:3]}"
+    for i, doc in enumerate(invalid):
+        assert not validator.is_valid(doc), f"invalid example {i} accepted"
