@@ -345,19 +345,22 @@ def test_takeoff_then_land_disarms_on_touchdown(monkeypatch: pytest.MonkeyPatch)
         v.text("Disarmed")
 
 
+def _physics_takeoff_to_hold(v: Any) -> None:
+    """Ready, arm, NAV_TAKEOFF, and wait for the physics vehicle to hold at its take-off height."""
+    v.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & mavlink2.MAV_SYS_STATUS_PREARM_CHECK)
+    assert v.ack(400, 1) == 0
+    assert v.ack(22, 0, 0, 0, math.nan, math.nan, math.nan, math.nan) == 0
+    v.text("Takeoff complete", timeout=3 * TIMEOUT_S)
+    v.heartbeat(lambda m: m.custom_mode == HOLD)
+
+
 def test_physics_vehicle_takes_off_holds_and_lands(monkeypatch: pytest.MonkeyPatch) -> None:
     """The same commands with the real physics, controller and estimator (tolerances are the endpoint's,
     not a measure of control quality)."""
     pytest.importorskip("sim.vehicle")
     with vehicle(18, monkeypatch, physics=True, speed=4.0) as v:
         assert v.sim.vehicle_desc.startswith("SimVehicle")
-        v.wait(
-            "SYS_STATUS", lambda m: m.onboard_control_sensors_health & mavlink2.MAV_SYS_STATUS_PREARM_CHECK
-        )
-        assert v.ack(400, 1) == 0
-        assert v.ack(22, 0, 0, 0, math.nan, math.nan, math.nan, math.nan) == 0
-        v.text("Takeoff complete", timeout=3 * TIMEOUT_S)
-        v.heartbeat(lambda m: m.custom_mode == HOLD)
+        _physics_takeoff_to_hold(v)
         zs = [m.z for m in v.drain(0.5) if m.get_type() == "LOCAL_POSITION_NED"]
         assert zs
         assert all(-3.0 < z < -2.0 for z in zs), zs  # holding about MIS_TAKEOFF_ALT = 2.5 m
@@ -374,13 +377,7 @@ def test_the_vehicle_streams_its_own_attitude_and_thrust_setpoint_while_it_holds
     true full thrust — the default vehicle's hover is m·g / (4·b·Ω_max²) = 4.591 / 11.92 = 0.385."""
     pytest.importorskip("sim.vehicle")
     with vehicle(17, monkeypatch, physics=True, speed=4.0) as v:
-        v.wait(
-            "SYS_STATUS", lambda m: m.onboard_control_sensors_health & mavlink2.MAV_SYS_STATUS_PREARM_CHECK
-        )
-        assert v.ack(400, 1) == 0
-        assert v.ack(22, 0, 0, 0, math.nan, math.nan, math.nan, math.nan) == 0
-        v.text("Takeoff complete", timeout=3 * TIMEOUT_S)
-        v.heartbeat(lambda m: m.custom_mode == HOLD)
+        _physics_takeoff_to_hold(v)
         v.drain(1.0)  # settled in the hold
         targets = [m for m in v.drain(1.0) if m.get_type() == "ATTITUDE_TARGET"]
         assert len(targets) >= 3  # 10 Hz of simulated time
