@@ -17,7 +17,7 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
@@ -67,8 +67,8 @@ HOLD_TOLERANCE_M = 0.5  # --no-land: how far from the final frame a confirmed ho
 # report (at most RESET_MAX_GAP_S apart) — 0.25 m in 20 ms would take 1,250 m/s² of real motion.
 STREAM_CHECK_PERIOD_S = 0.5  # the setpoint loop's look at the telemetry rates
 RESET_JUMP_M = 0.25
-ARM_RETRY_S = 15.0  # a temporarily rejected arm is asked again for this long (flight clock)
 RESET_MAX_GAP_S = 0.2
+ARM_RETRY_S = 15.0  # a temporarily rejected arm is asked again for this long (flight clock)
 # A disturbance the model cannot explain: beyond max_disturbance_mps2 (OuterLoopGains) for this long, the
 # flight is a tracking abort (a broken propeller, a wrong vehicle, a storm), not a fight with the vehicle.
 # Longer than a heartbeat period (1 s on PX4, ArduPilot and the bundled vehicle): when the autopilot takes
@@ -677,7 +677,7 @@ class Flight:
                     self._refused(exc, since)
                 self._wait_quietly(1.0)
 
-    def _refused(self, exc: CommandRejected, since: float) -> None:
+    def _refused(self, exc: CommandRejected, since: float) -> NoReturn:
         """Arming refused: the vehicle's own reasons (STATUSTEXT, PX4 EVENT ids) into the abort."""
         self._wait_quietly(0.5)  # the reason may follow the ACK
         said = self.s.recent_statustext(since)
