@@ -8,11 +8,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from gcs.exitcode import ExitCode
+
 
 class GcsError(Exception):
     """Base of every error gcs raises on purpose."""
 
-    exit_code: int = 1
+    exit_code: int = ExitCode.FAILED
 
 
 @dataclass(frozen=True)
@@ -43,7 +45,7 @@ class MissionIssue:
 class MissionError(GcsError):
     """The mission file is invalid; ``issues`` lists every problem found, each located."""
 
-    exit_code = 2
+    exit_code = ExitCode.USAGE
 
     def __init__(self, issues: list[MissionIssue]) -> None:
         if not issues:
@@ -55,7 +57,7 @@ class MissionError(GcsError):
 class PlanningError(GcsError):
     """A valid mission that cannot be planned as asked (the reason says why)."""
 
-    exit_code = 3
+    exit_code = ExitCode.UNPLANNABLE
 
 
 class InfeasibleTrajectory(PlanningError):

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from gcs.cli.output import OutputError, write_atomic
+from gcs.exitcode import ExitCode
 from gcs.figures import find_missions, render
 from gcs.plotting import save_figure
 
@@ -36,4 +37,4 @@ def run(args: argparse.Namespace) -> int:
         target = args.out / f"{key}.png"
         write_atomic(target, lambda tmp, f=fig: save_figure(f, tmp, fmt="png"))  # type: ignore[misc]
         sys.stdout.write(f"{key}: {path} -> {target}\n")
-    return 0
+    return ExitCode.OK

@@ -17,6 +17,7 @@ from typing import Any
 
 from gcs.clock import Clock, ScaledClock, WallClock
 from gcs.errors import GcsError, InfeasibleTrajectory
+from gcs.exitcode import ExitCode
 from gcs.feasibility import mission_vehicle, plan_feasible
 from gcs.mission import load_mission
 from gcs.planning.fence import check_fence
@@ -113,7 +114,7 @@ def _scenario_vehicle(args: argparse.Namespace) -> bool:
 
 
 class FlyUsageError(GcsError):
-    exit_code = 2
+    exit_code = ExitCode.USAGE
 
 
 def _default_log(mission_name: str) -> Path:
@@ -139,7 +140,7 @@ def _preflight_logs(log_path: Path, *, default: bool, vehicle_log: Path | None, 
 
 class _FlightLog:
     """The recorder behind the flight's callbacks. The first failed write (disk full, ...) aborts the
-    flight once — hold, then land, exit ``EXIT_LOG_FAILED`` — and later writes are dropped, so the landing
+    flight once — hold, then land, exit ``ExitCode.LOG_FAILED`` — and later writes are dropped, so the landing
     is not disturbed by the log; :meth:`note` (events after the flight) never aborts."""
 
     def __init__(self, rec: Any) -> None:
@@ -147,11 +148,11 @@ class _FlightLog:
         self.failed: Exception | None = None
 
     def write(self, topic: str, schema: str, msg: dict[str, Any]) -> None:
-        from gcs.offboard.flight import EXIT_LOG_FAILED, FlightAborted
+        from gcs.offboard.flight import FlightAborted
 
         if self._write(topic, schema, msg):
             return
-        raise FlightAborted(f"{self.failed}; holding, then landing", EXIT_LOG_FAILED)
+        raise FlightAborted(f"{self.failed}; holding, then landing", ExitCode.LOG_FAILED)
 
     def note(self, topic: str, schema: str, msg: dict[str, Any]) -> None:
         self._write(topic, schema, msg)
@@ -173,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
     from pymavlink.dialects.v20 import common as mavlink
 
     from gcs.link import MavlinkSession, open_transport, parse_connection
-    from gcs.offboard.flight import EXIT_INTERRUPTED, EXIT_LOG_FAILED, Flight, FlightAborted, FlightOptions
+    from gcs.offboard.flight import Flight, FlightAborted, FlightOptions
     from gcs.offboard.realtime import request_realtime
     from gcs.recorder import Recorder
     from gcs.recorder import messages as m
@@ -181,16 +182,16 @@ def run(args: argparse.Namespace) -> int:
 
     if not (args.rate > 0 and args.sim_speed > 0 and math.isfinite(args.sim_speed)):
         sys.stderr.write("gcs fly: --rate and --sim-speed must be positive\n")
-        return 2
+        return ExitCode.USAGE
     if not (args.ready_timeout > 0 and math.isfinite(args.ready_timeout)):
         sys.stderr.write("gcs fly: --ready-timeout must be positive\n")
-        return 2
+        return ExitCode.USAGE
     from gcs.cli.sim import read_signing_key
 
     key = read_signing_key(args.signing_key) if args.signing_key else None
     if args.require_signing and key is None:
         sys.stderr.write("gcs fly: --require-signing needs --signing-key\n")
-        return 2
+        return ExitCode.USAGE
     bundled = args.connect is None
     if not bundled and (args.scenario is not None or args.sim_arg):
         raise FlyUsageError("--scenario and --sim-arg are for the bundled vehicle; with --connect the "
@@ -279,12 +280,12 @@ def run(args: argparse.Namespace) -> int:
             summary = flight.run()
             log.note("/events", "foxglove.Log", m.log(clock.now_ns(), "info", "flight completed", "gcs.fly"))
         except KeyboardInterrupt:
-            reason = FlightAborted("interrupted (Ctrl-C): holding, then landing", EXIT_INTERRUPTED)
+            reason = FlightAborted("interrupted (Ctrl-C): holding, then landing", ExitCode.INTERRUPTED)
             flight.abort(reason)
             summary, code = flight.summary, reason.exit_code
         except FlightAborted as reason:
             sys.stderr.write(("\n" if tty else "") + f"gcs fly: {reason}\n")  # past the live line
-            flight.abort(reason)  # EXIT_LOG_FAILED: the vehicle is fine; abort holds, then lands
+            flight.abort(reason)  # ExitCode.LOG_FAILED: the vehicle is fine; abort holds, then lands
             log.note("/events", "foxglove.Log", m.log(clock.now_ns(), "error", str(reason), "gcs.fly"))
             summary, code = flight.summary, reason.exit_code
         flight.restore()  # parameters and fence, once landed and disarmed; noted in the summary otherwise
@@ -306,7 +307,7 @@ def run(args: argparse.Namespace) -> int:
             log.failed = log.failed or exc
     if log.failed is not None:
         sys.stderr.write(f"gcs fly: {log.failed} (what was written: gcs log repair {log_path})\n")
-        code = code or EXIT_LOG_FAILED
+        code = code or ExitCode.LOG_FAILED
     summary.log = str(log_path)
     if session is not None:  # the vehicle's own warnings and errors, as it said them last
         summary.vehicle_messages = session.recent_statustext(-math.inf, mavlink.MAV_SEVERITY_WARNING)[-20:]

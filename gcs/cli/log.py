@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from gcs.cli.output import write_atomic
+from gcs.exitcode import ExitCode
 from gcs.recorder import check, export_csv, inspect, repair
 from gcs.recorder.reader import LogError
 
@@ -65,7 +66,7 @@ def run_info(args: argparse.Namespace) -> int:
         rate = f"{c.rate_hz:>9.2f} Hz" if info.duration_s > 0 else "        — Hz"
         lines.append(f"  {c.topic:<{width}}  {c.messages:>8}  {rate}  {c.schema}")
     sys.stdout.write("\n".join(lines) + "\n")
-    return 0
+    return ExitCode.OK
 
 
 def run_check(args: argparse.Namespace) -> int:
@@ -73,11 +74,11 @@ def run_check(args: argparse.Namespace) -> int:
     result = check(args.file)
     if result.ok:
         sys.stdout.write(f"{args.file}: ok ({result.messages} messages valid)\n")
-        return 0
+        return ExitCode.OK
     sys.stdout.write(f"{args.file}: {len(result.problems)} problem(s)\n")
     for p in result.problems:
         sys.stdout.write(f"  {p}\n")
-    return 1
+    return ExitCode.FAILED
 
 
 def run_repair(args: argparse.Namespace) -> int:
@@ -86,7 +87,7 @@ def run_repair(args: argparse.Namespace) -> int:
     result = repair(args.file, out)
     note = f" (reading stopped at: {result.stopped})" if result.stopped else ""
     sys.stdout.write(f"{out}: {result.messages} messages on {result.channels} channels recovered{note}\n")
-    return 0
+    return ExitCode.OK
 
 
 def run_plot(args: argparse.Namespace) -> int:
@@ -98,11 +99,11 @@ def run_plot(args: argparse.Namespace) -> int:
     fmt = args.out.suffix.lstrip(".").lower() or "png"
     write_atomic(args.out, lambda tmp: save_figure(fig, tmp, fmt=fmt))
     sys.stdout.write(f"{args.out}\n")
-    return 0
+    return ExitCode.OK
 
 
 def run_export(args: argparse.Namespace) -> int:
     _exists(args.file)
     n = export_csv(args.file, args.topic, args.csv)
     sys.stdout.write(f"{args.csv}: {n} rows\n")
-    return 0
+    return ExitCode.OK

@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from gcs import __version__
 from gcs.cli import figures, fly, log, plan, relay, sim
 from gcs.errors import GcsError, MissionError
+from gcs.exitcode import ExitCode
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,7 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.exit_code
     except KeyboardInterrupt:
         sys.stderr.write(f"gcs {args.command}: interrupted\n")
-        return 130
+        return ExitCode.INTERRUPTED
     return code
 
 

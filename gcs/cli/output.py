@@ -8,12 +8,13 @@ from collections.abc import Callable
 from pathlib import Path
 
 from gcs.errors import GcsError
+from gcs.exitcode import ExitCode
 
 
 class OutputError(GcsError):
     """An output file could not be written (directory missing, no permission, disk full...)."""
 
-    exit_code = 1
+    exit_code = ExitCode.FAILED
 
 
 def write_atomic(path: str | Path, write: Callable[[Path], object]) -> None:

@@ -14,6 +14,7 @@ import numpy as np
 
 from gcs.cli.output import write_atomic, write_text_atomic
 from gcs.errors import InfeasibleTrajectory
+from gcs.exitcode import ExitCode
 from gcs.feasibility import LIMITS, FeasibilityReport, mission_vehicle, plan_feasible
 from gcs.flatness import trajectory_state
 from gcs.mission import METHODS, Mission, load_mission
@@ -194,7 +195,7 @@ def write_plan_log(path: Path, traj: Trajectory, mission: Mission, info: dict[st
 def run(args: argparse.Namespace) -> int:
     if not args.dt > 0:
         sys.stderr.write(f"gcs plan: --dt must be > 0, got {args.dt}\n")
-        return 2
+        return ExitCode.USAGE
     mission = load_mission(args.mission)
     vehicle = mission_vehicle(mission)
     started = time.perf_counter()
@@ -235,4 +236,4 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(json.dumps(info) + "\n")
     else:
         print_summary(info, sys.stdout)
-    return 0
+    return ExitCode.OK

@@ -18,6 +18,7 @@ import time
 from types import FrameType
 from typing import Any
 
+from gcs.exitcode import ExitCode
 from gcs.faults.relay import Faults, FaultSpecError, Relay, parse_address, parse_faults
 
 API_PORT = 14540
@@ -97,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
             stop.wait(1.0 if deadline is None else max(0.0, min(1.0, deadline - time.monotonic())))
             if relay.error is not None:
                 sys.stderr.write(f"\ngcs relay: relay thread failed: {relay.error!r}\n")
-                return 1
+                return ExitCode.FAILED
             if tty:
                 sys.stderr.write("\r" + _status(relay.snapshot()))
                 sys.stderr.flush()
@@ -114,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         for direction in ("up", "down"):
             c = stats[direction]
             sys.stdout.write(f"{direction:<5} " + " ".join(f"{k} {v}" for k, v in c.items()) + "\n")
-    return 0
+    return ExitCode.OK
 
 
 def _status(stats: dict[str, Any]) -> str:

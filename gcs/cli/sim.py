@@ -11,10 +11,11 @@ from pathlib import Path
 from typing import Any
 
 from gcs.errors import GcsError
+from gcs.exitcode import ExitCode
 
 
 class SigningKeyError(GcsError):
-    exit_code = 2
+    exit_code = ExitCode.USAGE
 
 
 def read_signing_key(path: Path) -> bytes:
@@ -71,16 +72,16 @@ def run(args: argparse.Namespace) -> int:
 
     if not (args.speed > 0 and math.isfinite(args.speed)):
         sys.stderr.write(f"gcs sim: --speed must be a positive number, got {args.speed}\n")
-        return 2
+        return ExitCode.USAGE
     key = read_signing_key(args.signing_key) if args.signing_key else None
     if args.require_signing and key is None:
         sys.stderr.write("gcs sim: --require-signing needs --signing-key\n")
-        return 2
+        return ExitCode.USAGE
     try:
         scenario = scenario_from_args(args)  # --vehicle is one of its options
     except ScenarioError as exc:
         sys.stderr.write(f"gcs sim: {exc}\n")
-        return 2
+        return ExitCode.USAGE
     config = SimConfig(
         instance=args.instance,
         bind=args.bind,
@@ -94,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.record is None:
             run_sim(config, clock_or_speed=args.speed, status=status)
-            return 0
+            return ExitCode.OK
         from gcs.clock import ScaledClock
         from gcs.recorder import Recorder
 
@@ -109,8 +110,8 @@ def run(args: argparse.Namespace) -> int:
             raise
         sys.stderr.write(f"gcs sim: cannot bind {args.bind} for instance {args.instance}: {exc.strerror} "
                          "(another vehicle on these ports? try --instance N)\n")  # fmt: skip
-        return 1
-    return 0
+        return ExitCode.FAILED
+    return ExitCode.OK
 
 
 def _vector(v: Any) -> list[float]:

@@ -24,13 +24,13 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from gcs.exitcode import ExitCode
 from gcs.faults.relay import Faults, Relay
 from gcs.link import px4
 
 API_PORT, GCS_LINK_PORT, VEHICLE_API_PORT, VEHICLE_GCS_PORT = 14540, 14550, 14580, 18570
 RELAY_GCS_OFFSET = 10000  # gcs listens on 24540 + i behind the relay (as `gcs relay` by default)
 RMS_BOUND_M, MAX_BOUND_M = 0.05, 0.15  # issue 6's tracking bounds
-EXIT_CODES = {0: "completed", 10: "tracking", 11: "link lost", 12: "left offboard", 13: "preflight"}
 # What each abort code's summary says (gcs.offboard.flight): the code must match its reason.
 REASONS = {10: ("tracking error",), 11: ("heartbeat lost",), 12: ("left OFFBOARD",),
            13: ("not reached", "refused", "timed out")}  # fmt: skip
@@ -174,7 +174,7 @@ class LossyFlight:
         if code in REASONS:
             matches = any(r in s["result"] for r in REASONS[code])
             reason = "" if matches else f", WRONG CODE for {s['result']!r}"
-            return matches and self.vehicle_safe, f"aborted {code} ({EXIT_CODES[code]}){reason}{land}"
+            return matches and self.vehicle_safe, f"aborted {code} ({ExitCode(code).label}){reason}{land}"
         return False, f"exit {code} (unexpected): {s.get('result', '?')}{land}"
 
     def row(self) -> dict[str, Any]:

@@ -53,6 +53,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.errors import GcsError
+from gcs.exitcode import ExitCode
 from gcs.link import px4
 from gcs.link.session import split_frames
 
@@ -100,7 +101,7 @@ _EXTREME_FLOATS = (math.nan, math.inf, -math.inf, 0.0, -0.0, 3.4e38, -3.4e38, 1e
 class HostileError(GcsError):
     """The attack harness cannot run (ports in use, the flight never started)."""
 
-    exit_code = 1
+    exit_code = ExitCode.FAILED
 
 
 @dataclass(frozen=True)

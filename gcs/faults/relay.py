@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from gcs.errors import GcsError
+from gcs.exitcode import ExitCode
 
 MAX_DATAGRAM = 65535
 DIRECTIONS = ("up", "down")  # up: gcs → vehicle, down: vehicle → gcs
@@ -39,13 +40,13 @@ DIRECTIONS = ("up", "down")  # up: gcs → vehicle, down: vehicle → gcs
 class FaultSpecError(GcsError):
     """A fault description is malformed or out of range."""
 
-    exit_code = 2
+    exit_code = ExitCode.USAGE
 
 
 class RelayError(GcsError):
     """The relay cannot bind or run."""
 
-    exit_code = 1
+    exit_code = ExitCode.FAILED
 
 
 @dataclass(frozen=True)

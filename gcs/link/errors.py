@@ -3,24 +3,25 @@
 from __future__ import annotations
 
 from gcs.errors import GcsError
+from gcs.exitcode import ExitCode
 
 
 class LinkError(GcsError):
     """The link cannot be opened or used (bad connection string, socket error)."""
 
-    exit_code = 4
+    exit_code = ExitCode.LINK
 
 
 class LinkTimeout(LinkError):
     """Nothing (or not the expected answer) arrived in time."""
 
-    exit_code = 5
+    exit_code = ExitCode.LINK_TIMEOUT
 
 
 class CommandRejected(LinkError):
     """The vehicle answered a command with a result other than ACCEPTED."""
 
-    exit_code = 6
+    exit_code = ExitCode.COMMAND_REJECTED
 
     def __init__(self, command: str, result: int, result_name: str) -> None:
         self.command = command
@@ -32,7 +33,7 @@ class CommandRejected(LinkError):
 class ParamNotSet(LinkError):
     """A PARAM_SET was answered, but the vehicle reports a different value (refused, clamped, read-only)."""
 
-    exit_code = 6
+    exit_code = ExitCode.COMMAND_REJECTED
 
     def __init__(self, param_id: str, wanted: float, reported: float) -> None:
         self.param_id = param_id

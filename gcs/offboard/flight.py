@@ -24,6 +24,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.clock import Clock, stamp
 from gcs.errors import GcsError
+from gcs.exitcode import ExitCode
 from gcs.frames import vec_from_ned, vec_to_ned
 from gcs.link import MavlinkSession, ardupilot, px4
 from gcs.link.errors import CommandRejected, LinkTimeout, ParamNotSet
@@ -51,12 +52,6 @@ from gcs.planning.trajectory import Trajectory
 from gcs.recorder import messages as m
 from gcs.vehicle import Vehicle
 
-EXIT_TRACKING = 10
-EXIT_LINK_LOST = 11
-EXIT_LEFT_OFFBOARD = 12
-EXIT_PREFLIGHT = 13
-EXIT_LOG_FAILED = 14  # the flight log could not be written during the flight (disk full, ...)
-EXIT_INTERRUPTED = 130
 MAX_FENCE_HEIGHT_M = 1e9  # an unbounded side of the vehicle's held fence, for the check
 TELEMETRY_STALE_S = 0.5
 TIMESYNC_PERIOD_S = 0.2
@@ -263,7 +258,7 @@ class Flight:
         elif t_v - self._beyond_since_s >= DISTURBANCE_ABORT_S:
             raise FlightAborted(f"a disturbance the model cannot explain: {d_norm:.2f} m/s² (bound "
                                 f"{bound:g}), thrust scale {f.thrust_scale:.2f} (bound {lo:g}–{hi:g}) for "
-                                f"{DISTURBANCE_ABORT_S:g} s", EXIT_TRACKING)  # fmt: skip
+                                f"{DISTURBANCE_ABORT_S:g} s", ExitCode.TRACKING)  # fmt: skip
 
     def _estimated(self) -> None:
         """The observer's findings into the summary: the last estimate, the largest disturbance, the hover
@@ -431,13 +426,13 @@ class Flight:
         last = max(self.last_vehicle_msg_s, v.last_heartbeat_s if v is not None else -math.inf)
         if v is None or self.clock.monotonic() - last > self.o.heartbeat_timeout_s:
             raise FlightAborted(f"heartbeat lost for more than {self.o.heartbeat_timeout_s:g} s (nothing "
-                                "from the vehicle)", EXIT_LINK_LOST)  # fmt: skip
+                                "from the vehicle)", ExitCode.LINK_LOST)  # fmt: skip
 
     def _wait(self, cond: Callable[[], bool], timeout_s: float, what: str) -> None:
         deadline = self.clock.monotonic() + timeout_s
         while not cond():
             if self.clock.monotonic() > deadline:
-                raise FlightAborted(f"{what}: not reached within {timeout_s:g} s", EXIT_PREFLIGHT)
+                raise FlightAborted(f"{what}: not reached within {timeout_s:g} s", ExitCode.PREFLIGHT)
             self._drain(0.05)
             self._check_link()
 
@@ -524,11 +519,11 @@ class Flight:
             if t > duration_s:
                 if until is None:
                     return
-                raise FlightAborted(f"timed out after {duration_s:g} s while streaming", EXIT_PREFLIGHT)
+                raise FlightAborted(f"timed out after {duration_s:g} s while streaming", ExitCode.PREFLIGHT)
             self._check_link()
             if require_offboard and self.mode != self.offboard_mode:
                 raise FlightAborted(f"the vehicle left {self.offboard_mode} (now {self.mode}); not "
-                                    "fighting it", EXIT_LEFT_OFFBOARD)  # fmt: skip
+                                    "fighting it", ExitCode.LEFT_OFFBOARD)  # fmt: skip
             # Without fresh telemetry the estimate is an extrapolation: fly the feed-forward alone and judge
             # nothing until the link-loss rule decides (a frozen or vanished vehicle is not a tracking error).
             fresh = self.clock.monotonic() - self.last_telemetry_s < TELEMETRY_STALE_S
@@ -550,7 +545,7 @@ class Flight:
                 self.errors.append(norm)
                 if norm > self.o.max_error_m:
                     raise FlightAborted(f"tracking error {norm:.2f} m at t={t:.2f} s is beyond "
-                                        f"{self.o.max_error_m:g} m", EXIT_TRACKING)  # fmt: skip
+                                        f"{self.o.max_error_m:g} m", ExitCode.TRACKING)  # fmt: skip
                 if k % max(1, int(self.o.rate_hz / 5)) == 0:
                     frac = min(t / max(duration_s, 1e-9), 1.0)
                     bar = "#" * int(20 * frac) + "-" * (20 - int(20 * frac))
@@ -604,7 +599,7 @@ class Flight:
         try:
             return self._run()
         except (LinkTimeout, CommandRejected, ParamNotSet) as exc:
-            raise FlightAborted(f"{exc}", EXIT_PREFLIGHT) from exc
+            raise FlightAborted(f"{exc}", ExitCode.PREFLIGHT) from exc
 
     def _run(self) -> FlightSummary:
         self.s.wait_heartbeat(timeout_s=self.o.discovery_timeout_s)
@@ -685,7 +680,7 @@ class Flight:
         events = [f"0x{eid:08x}" for t, eid, _ in self.s.events if t >= since]
         if events:  # PX4's reasons as event ids (their text needs PX4's event metadata)
             why += f"; its EVENTs: {', '.join(dict.fromkeys(events))}"
-        raise FlightAborted(f"{exc}{why}", EXIT_PREFLIGHT) from exc
+        raise FlightAborted(f"{exc}{why}", ExitCode.PREFLIGHT) from exc
 
     def _wait_quietly(self, duration_s: float) -> None:
         end = self.clock.monotonic() + duration_s
@@ -709,7 +704,7 @@ class Flight:
         self.summary.autopilot = "PX4" if v.is_px4 else ("ArduPilot" if v.is_ardupilot else str(v.autopilot))
         if not (v.is_px4 or v.is_ardupilot):
             raise FlightAborted("this flight needs a PX4 (OFFBOARD) or ArduPilot (GUIDED) vehicle; the "
-                                f"heartbeat says autopilot {v.autopilot}", EXIT_PREFLIGHT)  # fmt: skip
+                                f"heartbeat says autopilot {v.autopilot}", ExitCode.PREFLIGHT)  # fmt: skip
 
     def _param(self, name: str) -> float | None:
         try:
@@ -735,7 +730,7 @@ class Flight:
         if period_s > loss_s / 4:
             raise FlightAborted(f"--rate {self.o.rate_hz:g} Hz: the period {period_s:g} s is more than a "
                                 f"quarter of the offboard-loss timeout, COM_OF_LOSS_T = {loss_s:g} s; "
-                                "one lost datagram would put it in failsafe", EXIT_PREFLIGHT)  # fmt: skip
+                                "one lost datagram would put it in failsafe", ExitCode.PREFLIGHT)  # fmt: skip
         if self.o.mode == "attitude":
             self._thrust_from_hover_param("MPC_THR_HOVER")
             gains = [self._param(name) for name in px4.ATTITUDE_GAIN_PARAMS]
@@ -757,7 +752,7 @@ class Flight:
                 ThrustModel.from_hover(self.vehicle, hover), source=source
             )
         except GcsError as exc:
-            raise FlightAborted(f"{source}: {exc}", EXIT_PREFLIGHT) from exc
+            raise FlightAborted(f"{source}: {exc}", ExitCode.PREFLIGHT) from exc
         self.summary.hover_thrust = hover
         self.summary.thrust_model = (
             f"{self.thrust_model.max_thrust_n:.3f} N at 1.0 ({self.thrust_model.source})"
@@ -779,7 +774,7 @@ class Flight:
                                 "outside "
                                 f"the mission's fence (radius {radius:g} m): it would refuse to arm, or fail "
                                 "safe at once; move it inside, or fly with --vehicle-fence off",
-                                EXIT_PREFLIGHT)  # fmt: skip
+                                ExitCode.PREFLIGHT)  # fmt: skip
         try:
             up.apply(lambda name: self.s.read_param(name, retries=5, timeout_s=0.5), self._write_param,
                      home_offset_m=math.hypot(float(pos[0]), float(pos[1])))  # fmt: skip
@@ -789,12 +784,12 @@ class Flight:
                 "signing ignores unsigned ones); the mission's fence cannot be put on it "
                 "(--vehicle-fence off flies without)"
             )
-            raise FlightAborted(why, EXIT_PREFLIGHT) from exc
+            raise FlightAborted(why, ExitCode.PREFLIGHT) from exc
         except ParamNotSet as exc:
             raise FlightAborted(
                 f"vehicle fence: {exc} (--vehicle-fence off flies without the mission's "
                 "fence on the vehicle)",
-                EXIT_PREFLIGHT,
+                ExitCode.PREFLIGHT,
             ) from exc
         finally:
             self.summary.vehicle_fence = up.as_dict()
@@ -832,7 +827,7 @@ class Flight:
                 f"{c.excess_m:.3g} m in segment {c.segment} at t={c.t_s:.3f} s (beyond its {c.face}); widen "
                 "the vehicle's fence or shrink the mission's"
             )
-            raise FlightAborted(why, EXIT_PREFLIGHT) from exc
+            raise FlightAborted(why, ExitCode.PREFLIGHT) from exc
 
     def _write_param(self, name: str, value: float, is_int: bool) -> float:
         kind = mavlink.MAV_PARAM_TYPE_INT32 if is_int else mavlink.MAV_PARAM_TYPE_REAL32
@@ -905,7 +900,9 @@ class Flight:
         def done(t: float) -> bool:
             result = self.s.ack_for(cmd)
             if result is not None and result != mavlink.MAV_RESULT_ACCEPTED:
-                raise FlightAborted(f"{what} refused by the vehicle (MAV_RESULT {result})", EXIT_PREFLIGHT)
+                raise FlightAborted(
+                    f"{what} refused by the vehicle (MAV_RESULT {result})", ExitCode.PREFLIGHT
+                )
             if reached():
                 return True
             if result is None and (sent_at[0] < 0 or t - sent_at[0] > 0.5):  # (re)send until answered
@@ -1009,14 +1006,14 @@ class Flight:
             if self.mode != want or not self.armed or err > HOLD_TOLERANCE_M:
                 raise FlightAborted(f"the hold at the final frame did not hold: {err:.2f} m from it, mode "
                                     f"{self.mode}, {'armed' if self.armed else 'disarmed'}",
-                                    EXIT_LEFT_OFFBOARD)  # fmt: skip
+                                    ExitCode.LEFT_OFFBOARD)  # fmt: skip
         self.summary.hold_error_m = worst
 
     def abort(self, reason: FlightAborted) -> None:
         """After an abort: tracking, Ctrl-C, a failed log: hold, then land; otherwise leave the vehicle be."""
         self._finish_stats()
         self.summary.result = f"aborted: {reason}"
-        if reason.exit_code in (EXIT_TRACKING, EXIT_INTERRUPTED, EXIT_LOG_FAILED):
+        if reason.exit_code in (ExitCode.TRACKING, ExitCode.INTERRUPTED, ExitCode.LOG_FAILED):
             try:
                 self.hold()
                 if self.o.land:

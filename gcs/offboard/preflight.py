@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from gcs.exitcode import ExitCode
 from gcs.link import flight_params, px4, readiness
 from gcs.link.errors import CommandRejected, LinkError, LinkTimeout
 from gcs.link.streams import Stream
@@ -26,10 +27,10 @@ HOVER_STILL_MPS = 0.15  # the hover thrust is measured only while the vehicle is
 
 
 def _aborted(flight: Flight, message: str) -> Exception:
-    from gcs.offboard.flight import EXIT_PREFLIGHT, FlightAborted
+    from gcs.offboard.flight import FlightAborted
 
     flight.event("error", message)
-    return FlightAborted(message, EXIT_PREFLIGHT)
+    return FlightAborted(message, ExitCode.PREFLIGHT)
 
 
 def request_streams(flight: Flight) -> None:

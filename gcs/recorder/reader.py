@@ -20,13 +20,14 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from gcs.errors import GcsError
+from gcs.exitcode import ExitCode
 from gcs.recorder.writer import known_schemas, schema_text
 
 
 class LogError(GcsError):
     """A log file cannot be read or does not pass a check."""
 
-    exit_code = 1
+    exit_code = ExitCode.FAILED
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from mcap.writer import CompressionType, Writer
 from gcs import __version__
 from gcs.clock import Clock
 from gcs.errors import GcsError
+from gcs.exitcode import ExitCode
 
 PROFILE = "gcs"
 _STOP = object()
@@ -33,7 +34,7 @@ _STOP = object()
 class RecorderError(GcsError):
     """The flight log cannot be written (path, permissions, disk)."""
 
-    exit_code = 1
+    exit_code = ExitCode.FAILED
 
 
 PROBE_BYTES = 64 * 1024  # written (and removed) in the log's folder before a flight

@@ -18,12 +18,12 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from gcs.exitcode import ExitCode
 from gcs.link import px4
 
 REPO = Path(__file__).resolve().parents[2]
 API, GCS_LINK = 14540, 14550
 FENCE_RADIUS_M = 2.5  # the square mission flies to 4 m east of home first
-EXIT_LEFT_OFFBOARD = 12
 
 
 def _free_instance(start: int) -> int:
@@ -148,7 +148,7 @@ def test_the_vehicle_fails_safe_when_a_flight_crosses_its_geofence(tmp_path: Pat
         assert any("geofence" in t for t in ground.texts), ground.texts
         assert ground.wait(lambda: not ground.armed, 30), (ground.modes, ground.texts)
         out, err = fly.communicate(timeout=30)
-        assert fly.returncode == EXIT_LEFT_OFFBOARD, err
+        assert fly.returncode == ExitCode.LEFT_OFFBOARD, err
         summary = json.loads(out)
         assert summary["result"].startswith("aborted: the vehicle left OFFBOARD (now AUTO.LAND)"), summary
         # ... and the user is told why, in the vehicle's own words

@@ -10,10 +10,11 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.clock import ManualClock
+from gcs.exitcode import ExitCode
 from gcs.link.errors import LinkTimeout, ParamNotSet
 from gcs.link.session import VehicleInfo
 from gcs.mission.model import Fence
-from gcs.offboard.flight import EXIT_PREFLIGHT, Flight, FlightAborted, FlightOptions
+from gcs.offboard.flight import Flight, FlightAborted, FlightOptions
 from gcs.offboard.setpoints import SetpointGenerator
 from gcs.planning import Waypoints, plan_waypoints
 from gcs.vehicle import default_vehicle
@@ -94,7 +95,7 @@ def test_a_period_too_long_for_the_offboard_loss_timeout_is_refused() -> None:
     flight, _, _ = _flight({"COM_OF_LOSS_T": 0.02, "MPC_THR_HOVER": 0.5}, rate_hz=100.0)
     with pytest.raises(FlightAborted, match="COM_OF_LOSS_T") as err:
         flight._read_params()
-    assert err.value.exit_code == EXIT_PREFLIGHT
+    assert err.value.exit_code == ExitCode.PREFLIGHT
 
 
 def test_the_thrust_model_comes_from_the_hover_thrust_parameter() -> None:
@@ -122,7 +123,7 @@ def test_offboard_refused_by_the_vehicle_aborts_the_preflight() -> None:
     gen = SetpointGenerator(flight.traj, VEHICLE)
     with pytest.raises(FlightAborted, match="OFFBOARD refused") as err:
         flight._switch_to_offboard(gen)
-    assert err.value.exit_code == EXIT_PREFLIGHT
+    assert err.value.exit_code == ExitCode.PREFLIGHT
     assert session.commands[0][1][1:3] == (6, 0)  # PX4 main mode 6, OFFBOARD
     assert session.sent, "setpoints kept streaming while the mode change was asked"
 
@@ -191,7 +192,7 @@ def test_an_unanswered_command_ends_the_flight_as_an_abort_with_its_code() -> No
     session.wait_heartbeat = no_heartbeat  # type: ignore[attr-defined]
     with pytest.raises(FlightAborted, match="no COMMAND_ACK") as err:
         flight.run()
-    assert err.value.exit_code == EXIT_PREFLIGHT
+    assert err.value.exit_code == ExitCode.PREFLIGHT
 
 
 FENCE = Fence(radius_m=6.0, z_m=(0.5, 3.0), margin_m=0.2)  # the trajectory's frame: ENU
@@ -237,7 +238,7 @@ def test_a_fence_parameter_the_vehicle_will_not_take_stops_the_flight_before_arm
     session.read_only.add("GF_MAX_VER_DIST")
     with pytest.raises(FlightAborted, match="vehicle fence: parameter GF_MAX_VER_DIST: set to 3") as err:
         flight._upload_fence()
-    assert err.value.exit_code == EXIT_PREFLIGHT
+    assert err.value.exit_code == ExitCode.PREFLIGHT
     assert session.commands == []
     report = flight.summary.vehicle_fence
     assert report is not None
@@ -251,7 +252,7 @@ def test_a_vehicle_that_answers_no_parameter_requests_is_refused_with_the_reason
     flight, session, _ = _flight({"GF_ACTION": 2.0}, fence=FENCE)  # GF_MAX_* never answered
     with pytest.raises(FlightAborted, match=r"answers no parameter requests.*--vehicle-fence off") as err:
         flight._upload_fence()
-    assert err.value.exit_code == EXIT_PREFLIGHT
+    assert err.value.exit_code == ExitCode.PREFLIGHT
     assert session.commands == []
     assert session.param_sets == []
 
@@ -302,7 +303,7 @@ def test_a_kept_vehicle_fence_the_trajectory_leaves_refuses_the_flight_before_ar
     flight, session, _ = _flight({**PX4_FENCE_PARAMS, "GF_MAX_HOR_DIST": 0.5}, fence=FENCE)
     with pytest.raises(FlightAborted, match=r"vehicle's own fence \(radius 0.5 m.*leaves it by 0.5") as err:
         flight._upload_fence()  # the trajectory ends 1 m from home
-    assert err.value.exit_code == EXIT_PREFLIGHT
+    assert err.value.exit_code == ExitCode.PREFLIGHT
     assert session.commands == []
     flight.last_vehicle_msg_s = session.clock.monotonic()
     flight.restore_vehicle_fence()  # what was set (the ceiling) goes back

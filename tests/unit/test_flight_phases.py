@@ -24,14 +24,13 @@ from pymavlink.dialects.v20 import common as mavlink
 from scipy.spatial import cKDTree
 
 from gcs.clock import ManualClock
+from gcs.exitcode import ExitCode
 from gcs.link import px4
 from gcs.link.errors import CommandRejected, LinkTimeout
 from gcs.link.session import MavlinkSession, VehicleInfo, _event_fields
 from gcs.offboard import preflight
 from gcs.offboard.estimator import TelemetryFilter
 from gcs.offboard.flight import (
-    EXIT_LEFT_OFFBOARD,
-    EXIT_PREFLIGHT,
     Flight,
     FlightAborted,
     FlightOptions,
@@ -514,7 +513,7 @@ def test_a_hold_that_drifts_beyond_half_a_metre_is_not_a_success() -> None:
     h.session.report_offset = np.array([0.0, 0.6, 0.0])
     with pytest.raises(FlightAborted, match=r"did not hold: 0\.60 m") as err:
         h.flight.land_or_hold(h.flight._generator(h.traj))
-    assert err.value.exit_code == EXIT_LEFT_OFFBOARD
+    assert err.value.exit_code == ExitCode.LEFT_OFFBOARD
 
 
 def test_px4_no_land_switches_to_hold_while_the_final_setpoint_streams() -> None:
@@ -646,7 +645,7 @@ def test_an_arm_refusal_carries_the_vehicles_recent_reasons() -> None:
     s.arm_result = 4
     with pytest.raises(FlightAborted) as err:
         h.flight._arm()
-    assert err.value.exit_code == EXIT_PREFLIGHT
+    assert err.value.exit_code == ExitCode.PREFLIGHT
     assert str(err.value) == ("arm rejected by the vehicle: MAV_RESULT_FAILED (4); the vehicle says: "
                               "Arming denied: throttle too high | PreArm: Gyros inconsistent")  # fmt: skip
 

@@ -25,12 +25,13 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as apm
 
 from gcs.clock import ManualClock
+from gcs.exitcode import ExitCode
 from gcs.link import px4
 from gcs.link.errors import CommandRejected, LinkTimeout
 from gcs.link.session import MavlinkSession, VehicleInfo
 from gcs.link.streams import StreamMonitor, flight_streams
 from gcs.offboard import preflight
-from gcs.offboard.flight import EXIT_PREFLIGHT, Flight, FlightAborted, FlightOptions
+from gcs.offboard.flight import Flight, FlightAborted, FlightOptions
 from gcs.offboard.thrust import ThrustModel
 from gcs.planning import Waypoints, plan_waypoints
 from gcs.recorder.messages import LOG_LEVELS
@@ -248,7 +249,7 @@ def test_wait_ready_refuses_a_position_stream_stuck_at_4_hz_after_asking_again()
     preflight.request_streams(h.flight)
     with pytest.raises(FlightAborted) as err:
         preflight.wait_ready(h.flight)
-    assert err.value.exit_code == EXIT_PREFLIGHT == 13
+    assert err.value.exit_code == ExitCode.PREFLIGHT == 13
     text = str(err.value)
     m = re.search(r"LOCAL_POSITION_NED arrives at ([0-9.]+) Hz", text)
     assert m is not None, text
@@ -306,7 +307,7 @@ def test_wait_ready_times_out_naming_the_failing_pre_arm_check_and_the_vehicles_
     preflight.request_streams(h.flight)
     with pytest.raises(FlightAborted) as err:
         preflight.wait_ready(h.flight)
-    assert err.value.exit_code == EXIT_PREFLIGHT
+    assert err.value.exit_code == ExitCode.PREFLIGHT
     text = str(err.value)
     assert "within 3 s" in text
     assert "pre-arm" in text
@@ -444,7 +445,7 @@ def test_set_origin_without_any_position_aborts() -> None:
     h = Harness(session(PX4, PX4_HOLD))
     with pytest.raises(FlightAborted, match="no position reported") as err:
         preflight.set_origin(h.flight)
-    assert err.value.exit_code == EXIT_PREFLIGHT
+    assert err.value.exit_code == ExitCode.PREFLIGHT
 
 
 # -- 7. calibrate_hover ----------------------------------------------------------------------------
