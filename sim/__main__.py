@@ -23,6 +23,12 @@ def _speed(text: str) -> float:
     return value
 
 
+LOCKSTEP_HELP = (
+    "simulated time advances only as the ground station grants it (SYSTEM_TIME time_boot_ms), so a "
+    "flight is the same at any speed; after 5 s without a grant the vehicle runs on its clock"
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m sim", description=__doc__)
     p.add_argument("--instance", type=int, default=0, help="instance i: ports + i, sysid 1 + i (default 0)")
@@ -42,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="initial parameter")
     p.add_argument("--quiet", action="store_true", help="no status line")
+    p.add_argument("--lockstep", action="store_true", help=LOCKSTEP_HELP)
     add_scenario_arguments(p)
     return p
 
@@ -86,6 +93,7 @@ def main(argv: list[str] | None = None) -> int:
         seed=args.seed,
         params=params,
         scenario=scenario,
+        lockstep=args.lockstep,
         status_interval_s=0.0 if args.quiet else 1.0,
     )
     stop = threading.Event()

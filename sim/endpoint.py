@@ -88,6 +88,7 @@ class EndpointConfig:
     home_lon_deg: float = 8.545594
     home_alt_m: float = 488.0
     links: tuple[str, ...] = ("api", "gcs")
+    lockstep: bool = False  # simulated time advances only as a ground station grants it (SYSTEM_TIME)
 
     @property
     def sysid(self) -> int:
@@ -118,6 +119,8 @@ class Counters:
     rx_errors: int = 0  # handler failures (a bug, never a crash)
     tx_messages: int = 0
     tx_errors: int = 0
+    lockstep_grants: int = 0  # SYSTEM_TIME grants of the lockstep partner that moved time forward
+    lockstep_foreign: int = 0  # grants from anyone but the partner (ignored)
     commands: int = 0
     setpoints_accepted: int = 0
     setpoints_rejected: int = 0
@@ -196,6 +199,13 @@ class Endpoint:
         self._closed = False
         self._reported: tuple[int, ...] = (0,) * 6
         self._next_report_s = 0.0
+        # Lockstep: the partner (link name, system id, address) is whoever sent the first grant; what
+        # arrives between grants waits in ``_deferred`` and is handled when the next grant arrives.
+        self.grant_ms = 0
+        self._partner: tuple[str, int] | None = None
+        self._partner_addr: tuple[str, int] | None = None
+        self._deferred: list[tuple[str, bytes, tuple[str, int]]] = []
+        self._granted = False
 
     # ----- lifecycle ----------------------------------------------------------------------------------------
     def close(self) -> None:
@@ -240,8 +250,53 @@ class Endpoint:
                 except OSError:  # e.g. ICMP port unreachable surfacing on Linux
                     break
                 n += 1
-                self.handle_datagram(link.name, data, addr)
+                if not self.config.lockstep:
+                    self.handle_datagram(link.name, data, addr)
+                elif not _is_system_time(data):
+                    self._deferred.append((link.name, data, addr))
+                elif self._lockstep_grant(link.name, data, addr):
+                    return n  # a grant: step before reading on
         return n
+
+    # ----- lockstep ---------------------------------------------------------------------------------------
+    def _lockstep_grant(self, link_name: str, data: bytes, addr: tuple[str, int]) -> bool:
+        """A datagram holding SYSTEM_TIME: everything deferred is handled first, in arrival order, then
+        the grant; True when time may advance (a new grant) or the partner asks again for the time."""
+        before = self.grant_ms
+        pending, self._deferred = self._deferred, []
+        for name, d, a in pending:
+            self.handle_datagram(name, d, a)
+        self._granted = False
+        self.handle_datagram(link_name, data, addr)
+        if self._granted and self.grant_ms <= before:
+            self.lockstep_ack()  # asked again (a lost answer): say where the vehicle is
+        return self._granted
+
+    def _grant(self, link: _Link, msg: Any, addr: tuple[str, int]) -> None:
+        who = (link.name, msg.get_srcSystem())
+        if self._partner is None:
+            self._partner = who
+        if who != self._partner:
+            self.counters.lockstep_foreign += 1
+            return
+        self._partner_addr = addr
+        self._granted = True
+        if int(msg.time_boot_ms) > self.grant_ms:
+            self.grant_ms = int(msg.time_boot_ms)
+            self.counters.lockstep_grants += 1
+
+    @property
+    def lockstep_partner(self) -> bool:
+        return self._partner_addr is not None
+
+    def lockstep_ack(self) -> None:
+        """SYSTEM_TIME to the partner: the time the vehicle has reached, after everything it sent for it."""
+        if self._partner is None or self._partner_addr is None:
+            return
+        link = self.links[self._partner[0]]
+        reached_ms = round(self.t_s * 1000)
+        msg = link.mav.system_time_encode(int(self._wall_time() * 1e6), reached_ms & 0xFFFFFFFF)
+        self._send(link, msg, self._partner_addr)
 
     def handle_datagram(self, link_name: str, data: bytes, addr: tuple[str, int]) -> None:
         """Handle one datagram as if it arrived on ``link_name`` from ``addr``."""
@@ -347,6 +402,8 @@ class Endpoint:
                     msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()
                 )
                 self._send(link, reply, addr)
+        elif mid == M.MAVLINK_MSG_ID_SYSTEM_TIME and self.config.lockstep:
+            self._grant(link, msg, addr)
         elif mid == M.MAVLINK_MSG_ID_TIMESYNC and msg.tc1 == 0:
             self._send(link, link.mav.timesync_encode(round(self.t_s * 1e9), msg.ts1), addr)
 
@@ -701,6 +758,11 @@ class Endpoint:
         return link.mav.position_target_local_ned_encode(
             self.time_boot_ms, mh.FRAME_LOCAL_NED, mask, *vals, yaw, yaw_rate
         )
+
+
+def _is_system_time(data: bytes) -> bool:
+    """Whether a datagram's first frame is a MAVLink 2 SYSTEM_TIME (a lockstep grant), by its header."""
+    return len(data) >= 10 and data[0] == mh.MAGIC_V2 and data[7:10] == b"\x02\x00\x00"
 
 
 def _i16(x: float) -> int:

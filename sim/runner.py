@@ -97,6 +97,10 @@ class SimConfig:
     status_interval_s: float = 1.0  # real seconds between status lines (0 = none)
     params: dict[str, float] = field(default_factory=dict)  # initial parameter overrides by name
     scenario: Scenario | None = None
+    # Lockstep: simulated time advances only to the time a ground station grants (SYSTEM_TIME's
+    # time_boot_ms); released to the clock after ``lockstep_release_s`` real seconds without a grant.
+    lockstep: bool = False
+    lockstep_release_s: float = 5.0
 
     def endpoint_config(self) -> EndpointConfig:
         return EndpointConfig(
@@ -108,6 +112,7 @@ class SimConfig:
             home_lat_deg=self.home_lat_deg,
             home_lon_deg=self.home_lon_deg,
             home_alt_m=self.home_alt_m,
+            lockstep=self.lockstep,
         )
 
 
@@ -371,19 +376,25 @@ class Simulation:
         *,
         status: TextIO | None = None,
     ) -> None:
-        """Run until ``stop_event`` is set or ``config.duration_s`` of simulated time has passed."""
+        """Run until ``stop_event`` is set or ``config.duration_s`` of simulated time has passed; in
+        lockstep first (:meth:`run_lockstep`), then, once released, on ``clock``."""
+        if self.config.lockstep and not self.run_lockstep(stop_event, status=status):
+            return
         dt = self.config.dt_s
         speed = getattr(clock, "speed", None)
         duration = self.config.duration_s
         next_status = time.monotonic() + self.config.status_interval_s
         t_start = self.vehicle.t_s
-        self.endpoint.tick(t_start, self.vehicle.truth, self.vehicle.estimate)
-        self.ready.set()
+        c0 = clock.monotonic()  # the clock counts from here (after a lockstep, from its release)
+        c0 = 0.0 if math.isinf(c0) else c0
+        if not self.ready.is_set():
+            self.endpoint.tick(t_start, self.vehicle.truth, self.vehicle.estimate)
+            self.ready.set()
         while stop_event is None or not stop_event.is_set():
             t = self.vehicle.t_s
             if duration is not None and t - t_start >= duration - 0.5 * dt:
                 break
-            now = clock.monotonic() + t_start
+            now = clock.monotonic() - c0 + t_start
             if duration is not None:
                 now = min(now, t_start + duration)
             if now >= t + 0.5 * dt:
@@ -394,13 +405,53 @@ class Simulation:
                 wait = min(0.02, (t + dt - now) / float(speed))
                 self.endpoint.poll(max(0.0, wait))
             else:
-                clock.sleep_until(t + dt - t_start)
+                clock.sleep_until(t + dt - t_start + c0)
                 self.endpoint.poll(0.0)
             if status is not None and self.config.status_interval_s > 0 and time.monotonic() >= next_status:
                 next_status = time.monotonic() + self.config.status_interval_s
                 print("\r" + self.status_line(), end="", file=status, flush=True)
         if status is not None and self.config.status_interval_s > 0:
             print("\r" + self.status_line(), file=status, flush=True)
+
+    def run_lockstep(
+        self, stop_event: threading.Event | None = None, *, status: TextIO | None = None
+    ) -> bool:
+        """Lockstep: physics advances to each time the partner grants (one telemetry tick per step), then
+        says so (SYSTEM_TIME); what the partner sends is handled when its next grant arrives, so the
+        flight does not depend on how fast either side runs. Returns True when released (no grant for
+        ``lockstep_release_s`` real seconds after the partner has spoken: e.g. it died), False when
+        stopped or at ``duration_s``."""
+        dt = self.config.dt_s
+        ep = self.endpoint
+        v = self.vehicle
+        t_start = v.t_s
+        duration = self.config.duration_s
+        ep.tick(t_start, v.truth, v.estimate)
+        self.ready.set()
+        last_grant = time.monotonic()
+        next_status = last_grant + self.config.status_interval_s
+        while stop_event is None or not stop_event.is_set():
+            target_s = ep.grant_ms / 1000.0
+            if duration is not None:
+                target_s = min(target_s, t_start + duration)
+            if v.t_s + 0.5 * dt <= target_s:
+                while v.t_s + 0.5 * dt <= target_s:
+                    self.step()
+                    ep.tick(v.t_s, v.truth, v.estimate)
+                ep.lockstep_ack()
+                last_grant = time.monotonic()
+            elif duration is not None and v.t_s - t_start >= duration - 0.5 * dt:
+                return False
+            else:
+                ep.poll(0.05)
+                if ep.lockstep_partner and time.monotonic() - last_grant > self.config.lockstep_release_s:
+                    self.autopilot.event(ap.WARNING, "lockstep partner silent: running on the clock")
+                    ep.send_events()
+                    return True
+            if status is not None and self.config.status_interval_s > 0 and time.monotonic() >= next_status:
+                next_status = time.monotonic() + self.config.status_interval_s
+                print("\r" + self.status_line(), end="", file=status, flush=True)
+        return False
 
 
 def run(

@@ -40,9 +40,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mode", choices=("attitude", "position"), default="attitude", help="setpoint type")
     p.add_argument("--rate", type=float, default=100.0, help="setpoint rate, Hz (default 100)")
     p.add_argument(
-        "--sim-speed", type=float, default=1.0,
-        help="the vehicle's clock runs this many times real time: the bundled vehicle is started so; with "
-        "--connect, a SITL started with a speed-up (ArduPilot --speedup K, PX4_SIM_SPEED_FACTOR=K)",
+        "--sim-speed", type=_sim_speed, default=1.0, metavar="K|max",
+        help="the vehicle's clock runs K times real time ('max': as fast as the machine goes; the bundled "
+        "vehicle only): the bundled vehicle runs in lockstep, paced so; with --connect, a SITL started with "
+        "a speed-up (ArduPilot --speedup K, PX4_SIM_SPEED_FACTOR=K)",
+    )  # fmt: skip
+    p.add_argument(
+        "--lockstep", choices=("on", "off"), default="on",
+        help="the bundled vehicle's time advances only as gcs grants it, so a flight is the same at any "
+        "speed and load (default on); off: it runs on its own clock, as a real vehicle does",
     )  # fmt: skip
     p.add_argument("--instance", type=int, default=0, help="bundled vehicle instance (ports +i, sysid 1+i)")
     p.add_argument("--sysid", type=int, help="fly only the vehicle with this system id")
@@ -170,18 +176,42 @@ class _FlightLog:
         return True
 
 
+def _discovery_timeout_s(bundled: bool, lockstep: bool, speed: float) -> float:
+    """How long the flight waits for the vehicle's first heartbeat, on its clock. A bundled vehicle starts
+    as a process (seconds of imports, in wall time): 10 s of it, whatever the clock's speed (at 5x, 10 s of
+    flight time were 2 s: a loaded machine missed it); in lockstep its clock waits for it anyway (the link
+    gives up after its own wall-clock limit)."""
+    if lockstep or not bundled:
+        return DISCOVERY_WALL_S
+    return DISCOVERY_WALL_S * max(speed, 1.0)
+
+
+def _sim_speed(text: str) -> float:
+    if text.strip().lower() == "max":
+        return math.inf
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number or 'max', got {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"expected a positive number or 'max', got {text!r}")
+    return value
+
+
 def run(args: argparse.Namespace) -> int:
     from pymavlink.dialects.v20 import common as mavlink
 
     from gcs.link import MavlinkSession, open_transport, parse_connection
+    from gcs.link.lockstep import LockstepLink
+    from gcs.link.transport import UdpTransport
     from gcs.offboard.flight import Flight, FlightAborted, FlightOptions
     from gcs.offboard.realtime import request_realtime
     from gcs.recorder import Recorder
     from gcs.recorder import messages as m
     from gcs.recorder.plan_log import record_plan
 
-    if not (args.rate > 0 and args.sim_speed > 0 and math.isfinite(args.sim_speed)):
-        sys.stderr.write("gcs fly: --rate and --sim-speed must be positive\n")
+    if not (args.rate > 0 and math.isfinite(args.rate)):
+        sys.stderr.write("gcs fly: --rate must be positive\n")
         return ExitCode.USAGE
     if not (args.ready_timeout > 0 and math.isfinite(args.ready_timeout)):
         sys.stderr.write("gcs fly: --ready-timeout must be positive\n")
@@ -193,6 +223,10 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write("gcs fly: --require-signing needs --signing-key\n")
         return ExitCode.USAGE
     bundled = args.connect is None
+    lockstep = bundled and args.lockstep == "on"
+    if math.isinf(args.sim_speed) and not lockstep:
+        raise FlyUsageError("--sim-speed max is for the bundled vehicle in lockstep: a vehicle on its own "
+                            "clock runs at a speed it was started with (give that number)")  # fmt: skip
     if not bundled and (args.scenario is not None or args.sim_arg):
         raise FlyUsageError("--scenario and --sim-arg are for the bundled vehicle; with --connect the "
                             "vehicle is what it is")  # fmt: skip
@@ -212,12 +246,17 @@ def run(args: argparse.Namespace) -> int:
     vehicle_log = log_path.with_name(log_path.stem + "-vehicle.mcap") if bundled else None
     need = int(2 * LOG_BYTES_PER_S * (traj.duration + LOG_EXTRA_S) * max(1.0, args.rate / 100.0))  # 2× margin
     _preflight_logs(log_path, default=args.log is None, vehicle_log=vehicle_log, need_bytes=need)
-    clock: Clock = ScaledClock(args.sim_speed) if args.sim_speed != 1.0 else WallClock()
     sim_proc: subprocess.Popen[bytes] | None = None
     connect = args.connect or f"udpin:127.0.0.1:{API_PORT + args.instance}"
+    transport: Any = None
+    clock: Clock
+    if lockstep:  # the link is the clock: bound before the vehicle starts, so nothing it says is lost
+        transport = LockstepLink(UdpTransport(parse_connection(connect)), speed=args.sim_speed)
+        clock = transport
+    else:
+        clock = ScaledClock(args.sim_speed) if args.sim_speed != 1.0 else WallClock()
     rec = Recorder(log_path, clock=clock, metadata={"mission": mission.name, "source": mission.source})
     log = _FlightLog(rec)
-    transport = None
     session: Any = None
     summary: Any = None
     code = 0
@@ -234,14 +273,18 @@ def run(args: argparse.Namespace) -> int:
             if model_file is not None and not own_vehicle:  # the bundled vehicle is the one described
                 sim_args += ["--vehicle", str(model_file)]
             sim_args += ["--scenario", str(args.scenario)] if args.scenario is not None else []
+            sim_args += ["--lockstep"] if lockstep else []
             sim_args += list(args.sim_arg)
+            # In lockstep gcs paces the vehicle; its own --speed is for after a release (gcs gone)
+            own_speed = 1.0 if math.isinf(args.sim_speed) else args.sim_speed
             sim_proc = subprocess.Popen(
                 [sys.executable, "-m", "gcs.cli.main", "sim", "--instance", str(args.instance), "--speed",
-                 str(args.sim_speed), "--record", str(vehicle_log), *sim_args],
+                 str(own_speed), "--record", str(vehicle_log), *sim_args],
                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                 start_new_session=True,  # Ctrl-C in the terminal is gcs's to handle: land, then stop it
             )  # fmt: skip
-        transport = open_transport(parse_connection(connect))
+        if transport is None:
+            transport = open_transport(parse_connection(connect))
         # The bundled vehicle of --instance i is system 1 + i: fly that one, whoever else is on the port.
         sysid = args.sysid if args.sysid is not None else (1 + args.instance if bundled else None)
         session = MavlinkSession(transport, clock=clock, target_sysid=sysid, tap=tap)
@@ -250,9 +293,7 @@ def run(args: argparse.Namespace) -> int:
         upload = args.vehicle_fence == "upload"
         options = FlightOptions(
             mode=args.mode, rate_hz=args.rate, max_error_m=max_error, land=not args.no_land,
-            # A bundled vehicle starts as a process (seconds of imports, in wall time): 10 s of it, whatever
-            # the clock's speed (at 5x, 10 s of flight time were 2 s: a loaded machine missed it).
-            discovery_timeout_s=DISCOVERY_WALL_S * max(args.sim_speed, 1.0) if bundled else DISCOVERY_WALL_S,
+            discovery_timeout_s=_discovery_timeout_s(bundled, lockstep, args.sim_speed),
             vehicle_fence=mission.fence if upload else None, failsafe=args.failsafe == "land",
             ready_timeout_s=args.ready_timeout, estimate_disturbance=args.observer == "on",
             drag_known=drag_known,
@@ -273,7 +314,7 @@ def run(args: argparse.Namespace) -> int:
         flight.summary.vehicle_model = model
         flight.event("info", f"vehicle model: {model}")
         # Faster than real time the loop runs flat out (it may never sleep): no real-time class for it then.
-        if args.realtime == "auto" and args.sim_speed == 1.0:
+        if args.realtime == "auto" and args.sim_speed == 1.0 and not lockstep:
             flight.summary.realtime = request_realtime()
             flight.event("info", flight.summary.realtime)
         try:

@@ -61,6 +61,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--record", type=Path, help="write ground truth, estimate, wind and all MAVLink to this MCAP file"
     )
+    p.add_argument(
+        "--lockstep", action="store_true", help="simulated time advances only as the ground station grants "
+        "it (SYSTEM_TIME time_boot_ms; what gcs fly does), so a flight is the same at any speed; after 5 s "
+        "without a grant the vehicle runs on its clock (--speed)",
+    )  # fmt: skip
     add_scenario_arguments(p)
     p.set_defaults(run=run)
 
@@ -90,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
         require_signing=args.require_signing,
         seed=args.seed,
         scenario=scenario,
+        lockstep=args.lockstep,
     )
     status = sys.stderr if sys.stderr.isatty() else None  # a one-line status, refreshed, on a terminal
     try:

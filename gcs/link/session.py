@@ -112,6 +112,9 @@ class MavlinkSession:
         self.heartbeats_sent = 0
         self._inbox: deque[Any] = deque(maxlen=10000)
         self.latest: dict[str, Any] = {}
+        use_sender = getattr(transport, "use_sender", None)  # a lockstep link grants time as our messages
+        if use_sender is not None:
+            use_sender(self.send)
 
     # -- signing -----------------------------------------------------------------------------------
     def setup_signing(self, key: bytes, *, link_id: int = 0) -> None:
