@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import errno
 import math
+import signal
 import stat
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -98,9 +100,12 @@ def run(args: argparse.Namespace) -> int:
         lockstep=args.lockstep,
     )
     status = sys.stderr if sys.stderr.isatty() else None  # a one-line status, refreshed, on a terminal
+    # SIGTERM ends the loop between steps (within 50 ms), never inside one: what was sent is recorded.
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
     try:
         if args.record is None:
-            run_sim(config, clock_or_speed=args.speed, status=status)
+            run_sim(config, clock_or_speed=args.speed, stop_event=stop, status=status)
             return ExitCode.OK
         from gcs.clock import ScaledClock
         from gcs.recorder import Recorder
@@ -110,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         with Recorder(args.record, clock=clock, metadata=meta) as rec:
             hooks = _RecordingHooks(rec, clock.now_ns())
             run_sim(config, clock_or_speed=args.speed, on_mavlink=hooks.mavlink, on_truth=hooks.truth,
-                    on_ready=hooks.ready, status=status)  # fmt: skip
+                    on_ready=hooks.ready, status=status, stop_event=stop)  # fmt: skip
     except OSError as exc:
         if exc.errno not in (errno.EADDRINUSE, errno.EADDRNOTAVAIL, errno.EACCES):
             raise

@@ -33,8 +33,8 @@ from gcs.link.transport import UdpTransport
 
 SYSTEM_TIME_ID = mavlink.MAVLINK_MSG_ID_SYSTEM_TIME
 QUANTUM_MS = 10  # the longest grant while gcs waits for a message: it reacts within this much vehicle time
-RESEND_S = 1.0  # wall seconds of silence before a grant is sent again (it, or its answer, may be lost)
-STALL_S = 10.0  # wall seconds of silence while waiting: the vehicle is gone
+RESEND_S = 5.0  # wall seconds of silence before a grant is sent again (lost on a full socket buffer)
+STALL_S = 20.0  # wall seconds of silence while waiting: the vehicle is gone
 START_S = 30.0  # wall seconds for the vehicle's first datagram (a process starting: imports, sockets)
 
 
@@ -78,7 +78,8 @@ class LockstepLink:
         self._t_ms = 0  # the clock
         self._granted_ms = 0  # the latest grant sent
         self._reached_ms = 0  # the latest answer read from the socket
-        self._buf: deque[bytes] = deque()  # datagrams of whole steps, not yet read by the session
+        self._buf: deque[tuple[bytes, Any]] = deque()  # (datagram, sender) of whole steps, not yet read
+        self._returned_from: Any = None  # the sender of the datagram recv returned last
         self._send_msg: Callable[[Any], None] | None = None
         self._pace0: tuple[float, int] | None = None  # (wall, vehicle ms) of the first grant
         self.grants = 0
@@ -103,7 +104,7 @@ class LockstepLink:
         if target <= self._t_ms:
             return
         if not self._can_send():
-            self._read(self.start_s)  # not a word from the vehicle yet: nobody to grant to
+            self._first_word()  # not a word from the vehicle yet: nobody to grant to
             return
         self._step(target)
 
@@ -117,27 +118,43 @@ class LockstepLink:
         deadline = self._t_ms + max(_ceil_ms(timeout_s), 0)
         while True:
             if self._buf:
-                return self._buf.popleft()
+                data, self._returned_from = self._buf.popleft()
+                return data
             if self._t_ms >= deadline:
                 return None
             if not self._can_send():
-                self._read(self.start_s)
+                self._first_word()
                 continue
             self._step(min(deadline, self._t_ms + self.quantum_ms))
 
     def _step(self, target_ms: int) -> None:
         """Grant ``target_ms`` and wait for the answer: a step is whole before anyone sees any of it (what
-        has arrived of a step that is still running would depend on the machine's speed)."""
+        has arrived of a step that is still running would depend on the machine's speed). The grant is
+        sent again after ``RESEND_S`` without the answer; after ``stall_s`` the vehicle is gone, whoever
+        else keeps sending."""
         self._pace(target_ms)
         self._granted_ms = target_ms
         self.grants += 1
         self._send_grant()
+        start = self._wall()
+        resend_at = start + RESEND_S
         while self._reached_ms < target_ms:
-            self._read(self.stall_s)
+            now = self._wall()
+            if now - start >= self.stall_s:
+                raise LinkTimeout(f"lockstep: the vehicle did not reach {target_ms} ms within "
+                                  f"{self.stall_s:g} s")  # fmt: skip
+            if now >= resend_at:
+                self.resends += 1
+                self._send_grant()
+                resend_at = now + RESEND_S
+            self._read(min(resend_at, start + self.stall_s) - now)
         self._t_ms = max(target_ms, self._t_ms)
 
     def confirm_peer(self) -> None:
-        self.inner.confirm_peer()
+        """Answer the sender of the datagram the session just read (not of the last one buffered: that
+        may be a stranger's)."""
+        if self.inner.spec.kind == "udpin" and self._returned_from is not None:
+            self.inner.peer = self._returned_from
 
     def close(self) -> None:
         self.inner.close()
@@ -162,23 +179,22 @@ class LockstepLink:
         if delay > 0:
             self._sleep(delay)
 
-    def _read(self, give_up_s: float) -> None:
-        """Wait (wall time) for datagrams and keep them; a grant is re-sent after ``RESEND_S`` of silence
-        and after ``give_up_s`` the vehicle is declared gone."""
+    def _read(self, timeout_s: float) -> None:
+        """Keep what arrives within ``timeout_s`` (wall): the first datagram, then all that is waiting."""
+        data = self.inner.recv(max(timeout_s, 0.0))
+        if data is None:
+            return
+        self._keep(data)
+        while (more := self.inner.recv(0.0)) is not None:
+            self._keep(more)
+
+    def _first_word(self) -> None:
+        """Wait for the vehicle's first datagram (before it, nobody to grant to)."""
         start = self._wall()
-        while True:
-            data = self.inner.recv(min(RESEND_S, give_up_s))
-            if data is not None:
-                self._keep(data)
-                while (more := self.inner.recv(0.0)) is not None:
-                    self._keep(more)
-                return
-            if self._wall() - start >= give_up_s:
-                what = "a first datagram" if self.inner.peer is None else f"time {self._granted_ms} ms"
-                raise LinkTimeout(f"lockstep: the vehicle did not answer ({what}) within {give_up_s:g} s")
-            if self._can_send() and self._reached_ms < self._granted_ms:
-                self.resends += 1
-                self._send_grant()
+        while not self._buf:
+            if self._wall() - start >= self.start_s:
+                raise LinkTimeout(f"lockstep: not a word from the vehicle within {self.start_s:g} s")
+            self._read(min(RESEND_S, self.start_s))
 
     def _keep(self, data: bytes) -> None:
         reached = system_time_ms(data)
@@ -186,7 +202,7 @@ class LockstepLink:
             if reached <= self._reached_ms:
                 return  # the answer again, to a grant sent again: the session has seen it once
             self._reached_ms = reached  # only the vehicle's answers count
-        self._buf.append(data)
+        self._buf.append((data, self.inner.sender))
 
 
 def _ceil_ms(t_s: float) -> int:
