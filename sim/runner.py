@@ -443,8 +443,11 @@ class Simulation:
             elif duration is not None and v.t_s - t_start >= duration - 0.5 * dt:
                 return False
             else:
+                before = ep.grant_ms
                 ep.poll(0.05)
-                if ep.lockstep_partner and time.monotonic() - last_grant > self.config.lockstep_release_s:
+                if ep.grant_ms != before:
+                    last_grant = time.monotonic()
+                elif ep.lockstep_partner and time.monotonic() - last_grant > self.config.lockstep_release_s:
                     self.autopilot.event(ap.WARNING, "lockstep partner silent: running on the clock")
                     ep.send_events()
                     return True
