@@ -157,6 +157,7 @@ class _Link:
             mid: (1.0 / hz if hz > 0 else 0.0) for mid, hz in DEFAULT_RATES_HZ.items()
         }
         self.next_due: dict[int, float] = {}
+        self.next_any_s = -math.inf  # the earliest next_due (-inf: recompute at the next tick)
 
 
 class Endpoint:
@@ -477,6 +478,7 @@ class Endpoint:
         else:
             link.intervals_s[mid] = max(us * 1e-6, 0.001)
         link.next_due.pop(mid, None)
+        link.next_any_s = -math.inf
         return ap.ACCEPTED
 
     # ----- parameters ---------------------------------------------------------------------------------------
@@ -563,6 +565,8 @@ class Endpoint:
         self._report_rejections()
         self.send_events()
         for link in self.links.values():
+            if t_s < link.next_any_s:
+                continue  # nothing due on this link (most physics steps)
             for mid, interval in link.intervals_s.items():
                 if interval <= 0:
                     continue
@@ -571,6 +575,7 @@ class Endpoint:
                     self._send_stream(link, mid)
                     nxt = (due if due is not None else t_s) + interval
                     link.next_due[mid] = nxt if nxt > t_s else t_s + interval
+            link.next_any_s = min(link.next_due.values(), default=math.inf)
 
     def _send_stream(self, link: _Link, mid: int, addr: tuple[str, int] | None = None) -> None:
         try:

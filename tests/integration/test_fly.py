@@ -19,9 +19,9 @@ def gcs(*args: str | Path, timeout: float = 240) -> subprocess.CompletedProcess[
                           text=True, timeout=timeout, cwd=REPO, check=False)  # fmt: skip
 
 
-# Position targets leave the loop to the vehicle's controller, sensitive to setpoint timing: that case flies
-# in real time (speed 1; at 2x one CI run saw a 25 cm peak); the attitude case at 2x.
-@pytest.mark.parametrize(("mode", "instance", "speed"), [("attitude", 21, "2"), ("position", 22, "1")])
+# In lockstep (the bundled vehicle's default) the flight is the same at any speed (tests/integration/
+# test_lockstep.py): these fly as fast as the machine goes.
+@pytest.mark.parametrize(("mode", "instance", "speed"), [("attitude", 21, "max"), ("position", 22, "max")])
 def test_fly_the_square_with_the_bundled_vehicle(
     tmp_path: Path, mode: str, instance: int, speed: str
 ) -> None:
@@ -64,27 +64,9 @@ def test_infeasible_mission_is_refused_before_connecting(tmp_path: Path) -> None
     assert not (tmp_path / "x.mcap").exists()
 
 
-def test_a_faster_than_real_time_flight_gives_the_real_time_result(tmp_path: Path) -> None:
-    # Trajectory time follows the (simulated) vehicle clock, so speed changes the wall time, not the flight.
-    results = {}
-    # 2x: the loop holds its 100 Hz of vehicle time there on this 2-core box; beyond ~2.5x it cannot (the
-    # box measured 2026-12-16: 3x 98 Hz but RMS 2.8 cm, 5x 50 Hz and 8 cm, the code of the last landed stop
-    # the same) — a throughput limit of the machine, measured in docs/flying.md, not a clock property.
-    for speed, instance in (("1", 23), ("2", 24)):
-        res = gcs("fly", REPO / "missions" / "square.yaml", "--sim-speed", speed, "--instance", str(instance),
-                  "--log", tmp_path / f"s{speed}.mcap", "--json")  # fmt: skip
-        assert res.returncode == 0, res.stderr + res.stdout
-        results[speed] = json.loads(res.stdout)
-    one, five = results["1"], results["2"]
-    assert one["duration_s"] == pytest.approx(five["duration_s"], abs=0.1)  # vehicle time, not wall time
-    # Measured: RMS 0.9 cm at speed 1 and 1.5 cm at speed 5 (the GCS loop drops to ~65 Hz at 5x).
-    assert abs(one["rms_error_m"] - five["rms_error_m"]) <= 0.015
-    assert max(one["rms_error_m"], five["rms_error_m"]) <= 0.05
-
-
 def test_fly_the_warehouse_corridor_mission(tmp_path: Path) -> None:
     # Untimed, corridors, a stop, limits: measured RMS 0.7 cm, max 2.8 cm at speed 4.
-    res = gcs("fly", REPO / "missions" / "warehouse.yaml", "--sim-speed", "3", "--instance", "27",
+    res = gcs("fly", REPO / "missions" / "warehouse.yaml", "--sim-speed", "max", "--instance", "27",
               "--log", tmp_path / "w.mcap", "--json")  # fmt: skip
     assert res.returncode == 0, res.stderr + res.stdout
     summary = json.loads(res.stdout)

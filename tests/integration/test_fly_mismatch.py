@@ -22,10 +22,8 @@ from gcs.faults.flights import free_instance
 REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = REPO / "missions" / "scenarios"
 DEFAULT_VEHICLE = REPO / "gcs" / "data" / "vehicles" / "default.yaml"
-SPEEDS = {"attitude": "2", "position": "1"}  # position targets are sensitive to setpoint timing (test_fly.py)
-# In gusts the peak is near the bound (measured at 2x: square 11.0, warehouse 10.5 cm; at 1x 7.9 and 8.9): the
-# windy case flies in real time, where the setpoint loop never skips a tick on a busy machine.
-REAL_TIME = {"windy"}
+# Lockstep (the bundled vehicle's default): the flight is the same at any speed and load, so all fly at max
+# (real time used to be needed for gusts: at 2x a busy machine skipped ticks, 11 cm peaks against 8-9).
 TRUE_HOVER = 0.3852  # the default vehicle's m·g / full thrust: what its hold holds it with
 
 # name -> the arguments that make the vehicle differ. "--vehicle" claims gcs's default file describes the
@@ -43,7 +41,7 @@ CASES: dict[str, list[str]] = {
 
 def _fly(mission: str, case: str, mode: str, log: Path) -> dict[str, Any]:
     instance = free_instance(160)  # above the SITL rigs' 30..89 and the other flight tests
-    speed = "1" if case in REAL_TIME else SPEEDS[mode]
+    speed = "max"
     cmd = [sys.executable, "-m", "gcs.cli.main", "fly", str(REPO / "missions" / f"{mission}.yaml"),
            "--mode", mode, "--sim-speed", speed, "--instance", str(instance), "--log", str(log),
            "--json", *CASES[case]]  # fmt: skip

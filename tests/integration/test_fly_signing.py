@@ -26,7 +26,7 @@ def _key(tmp_path: Path, mode: int = 0o600) -> Path:
 
 def test_signed_flight_of_a_vehicle_that_requires_signing(tmp_path: Path) -> None:
     mission = REPO / "missions" / "square.yaml"
-    res = gcs("fly", mission, "--sim-speed", "2", "--instance", "25", "--signing-key", _key(tmp_path),
+    res = gcs("fly", mission, "--sim-speed", "max", "--instance", "25", "--signing-key", _key(tmp_path),
               "--require-signing", "--log", tmp_path / "f.mcap", "--json")  # fmt: skip
     assert res.returncode == 0, res.stderr + res.stdout
     summary = json.loads(res.stdout)

@@ -78,14 +78,14 @@ def _burners(n: int) -> list[subprocess.Popen[bytes]]:
             for _ in range(n)]  # fmt: skip
 
 
-def test_the_same_flight_at_max_at_2x_and_on_a_busy_machine(tmp_path: Path) -> None:
+def test_the_same_flight_at_max_in_real_time_and_on_a_busy_machine(tmp_path: Path) -> None:
     instance = free_instance(33)  # one instance for all three: the system id and ports are in the logs
     ref, ref_log = _fly(tmp_path, "max", "max", instance)
     assert ref["result"] == "completed", ref
     assert ref["rms_error_m"] <= 0.05, ref
     assert ref["max_error_m"] <= 0.15, ref
     assert ref["ticks_skipped"] == 0  # in lockstep the loop never misses a tick
-    paced, paced_log = _fly(tmp_path, "2x", "2", instance)
+    paced, paced_log = _fly(tmp_path, "1x", "1", instance)
     burners = _burners(os.cpu_count() or 2)
     try:
         busy, busy_log = _fly(tmp_path, "busy", "max", instance)
