@@ -307,7 +307,7 @@ def test_gcs_flies_only_the_vehicle_it_was_told_to(tmp_path: Path) -> None:
     try:
         res = subprocess.run(
             [sys.executable, "-m", "gcs.cli.main", "fly", str(MISSION), "--instance", str(ours), "--sysid",
-             str(1 + ours), "--sim-speed", "2", "--log", str(log), "--json"],
+             str(1 + ours), "--sim-speed", "max", "--log", str(log), "--json"],
             capture_output=True, text=True, timeout=150, cwd=REPO, check=False,
         )  # fmt: skip
     finally:
