@@ -28,11 +28,12 @@ from pymavlink.dialects.v20 import common as mavlink2
 from sim import autopilot as ap
 from sim import mavlink as mh
 from sim.interfaces import AttitudeTarget, Estimate, PositionTarget, TruthState
+from wire import ports
 
-API_REMOTE_PORT = 14540
-API_LOCAL_PORT = 14580
-GCS_REMOTE_PORT = 14550
-GCS_LOCAL_PORT = 18570
+API_REMOTE_PORT = ports.API_GROUND_PORT
+API_LOCAL_PORT = ports.API_VEHICLE_PORT
+GCS_REMOTE_PORT = ports.GCS_GROUND_PORT
+GCS_LOCAL_PORT = ports.GCS_VEHICLE_PORT
 COMPID = mavlink2.MAV_COMP_ID_AUTOPILOT1
 MAX_DATAGRAM_READ = 1600 * 5  # PX4 SITL's receive buffer: the rest of a longer datagram is discarded
 PEER_TIMEOUT_S = 3.0  # simulated seconds a link's peer must be silent before another address replaces it

@@ -9,18 +9,16 @@ from __future__ import annotations
 import hashlib
 import math
 import struct
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sim.interfaces import AttitudeTarget, PositionTarget, Vec
+from wire.framing import IFLAG_SIGNED, MAGIC_V1, MAGIC_V2, SIGNATURE_LEN, split_frames
+from wire.signing import KeyFileError, read_key, signing_timestamp
 
-MAGIC_V1 = 0xFE
-MAGIC_V2 = 0xFD
-IFLAG_SIGNED = 0x01
-SIGNATURE_LEN = 13
+__all__ = ["IFLAG_SIGNED", "MAGIC_V1", "MAGIC_V2", "SIGNATURE_LEN", "signing_timestamp", "split_frames"]
 
 # type_mask bits of SET_POSITION_TARGET_LOCAL_NED
 POS_IGNORE_X, POS_IGNORE_Y, POS_IGNORE_Z = 1, 2, 4
@@ -42,49 +40,12 @@ FRAME_BODY_NED = 8
 FRAME_BODY_OFFSET_NED = 9
 FRAME_BODY_FRD = 12
 
-SIGNING_EPOCH_UNIX_S = 1420070400  # 2015-01-01T00:00:00Z: signing timestamps count 10 µs from here
-
 
 def new_mav(sysid: int, compid: int) -> mavlink2.MAVLink:
     """A MAVLink 2 encoder/decoder (no file: packets are packed with ``msg.pack(mav)``)."""
     mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
     mav.robust_parsing = True
     return mav
-
-
-def split_frames(data: bytes) -> Iterator[bytes | None]:
-    """Cut one UDP datagram into MAVLink frames; ``None`` for each stretch of bytes that is not a frame
-    (garbage between frames, a truncated tail). Frames are not checked beyond their length."""
-    i, n = 0, len(data)
-    while i < n:
-        magic = data[i]
-        if magic not in (MAGIC_V1, MAGIC_V2):
-            j = i + 1
-            while j < n and data[j] not in (MAGIC_V1, MAGIC_V2):
-                j += 1
-            yield None
-            i = j
-            continue
-        if magic == MAGIC_V2:
-            if i + 3 > n:
-                yield None
-                return
-            length = 12 + data[i + 1] + (SIGNATURE_LEN if data[i + 2] & IFLAG_SIGNED else 0)
-        else:
-            if i + 2 > n:
-                yield None
-                return
-            length = 8 + data[i + 1]
-        if i + length > n:
-            yield None
-            return
-        yield data[i : i + length]
-        i += length
-
-
-def signing_timestamp(unix_s: float) -> int:
-    """MAVLink 2 signing timestamp (10 µs units since 2015-01-01) for a Unix time."""
-    return max(0, int((unix_s - SIGNING_EPOCH_UNIX_S) * 100_000))
 
 
 @dataclass
@@ -124,15 +85,10 @@ class SignatureChecker:
 
 def load_key(path: str) -> bytes:
     """A 32-byte signing key from a file of 64 hex characters (whitespace ignored)."""
-    with open(path) as f:
-        text = "".join(f.read().split())
     try:
-        key = bytes.fromhex(text)
-    except ValueError as exc:
-        raise ValueError(f"{path}: signing key must be 64 hex characters") from exc
-    if len(key) != 32:
-        raise ValueError(f"{path}: signing key must be 32 bytes (64 hex characters), got {len(key)}")
-    return key
+        return read_key(path, private=False)
+    except KeyFileError as exc:
+        raise ValueError(str(exc)) from None
 
 
 # ----- PX4 parameters ---------------------------------------------------------------------------------------

@@ -22,6 +22,7 @@ import numpy as np
 from sim import autopilot as ap
 from sim.endpoint import Endpoint, EndpointConfig, MavlinkHook
 from sim.interfaces import AttitudeTarget, Estimate, MotorsOff, Target, TruthState
+from wire.clock import Clock, ScaledClock
 
 if TYPE_CHECKING:
     from sim.scenario import Scenario
@@ -40,36 +41,6 @@ class Vehicle(Protocol):
 
     @property
     def estimate(self) -> Estimate: ...
-
-
-class Clock(Protocol):
-    """Simulated seconds (``monotonic``) and a wait for them; ``gcs.clock.ScaledClock`` fits."""
-
-    def monotonic(self) -> float: ...
-
-    def sleep_until(self, deadline: float) -> None: ...
-
-
-class SpeedClock:
-    """Simulated time running ``speed`` times real time (``math.inf``: never waits; time = physics)."""
-
-    def __init__(self, speed: float = 1.0) -> None:
-        if not speed > 0:
-            raise ValueError("speed must be > 0 (math.inf: as fast as possible)")
-        self.speed = speed
-        self._t0 = time.monotonic()
-
-    def monotonic(self) -> float:
-        if math.isinf(self.speed):
-            return math.inf
-        return (time.monotonic() - self._t0) * self.speed
-
-    def sleep_until(self, deadline: float) -> None:
-        if math.isinf(self.speed):
-            return
-        delay = (deadline - self.monotonic()) / self.speed
-        if delay > 0:
-            time.sleep(delay)
 
 
 @dataclass(frozen=True)
@@ -472,7 +443,7 @@ def run(
 
     ``clock_or_speed``: a clock giving simulated seconds, or a speed factor (1.0 real time, ``math.inf``
     as fast as possible). ``on_ready(sim)`` is called once the sockets are bound, before the loop."""
-    clock: Clock = SpeedClock(clock_or_speed) if isinstance(clock_or_speed, int | float) else clock_or_speed
+    clock: Clock = ScaledClock(clock_or_speed) if isinstance(clock_or_speed, int | float) else clock_or_speed
     sim = Simulation(config, vehicle=vehicle, on_mavlink=on_mavlink, on_truth=on_truth)
     try:
         if on_ready is not None:

@@ -22,8 +22,9 @@ from gcs.feasibility import mission_vehicle, plan_feasible
 from gcs.mission import load_mission
 from gcs.planning.fence import check_fence
 from gcs.vehicle import Vehicle, load_vehicle
+from wire.ports import API_GROUND_PORT
 
-API_PORT = 14540
+API_PORT = API_GROUND_PORT  # where the bundled vehicle's API link sends (+ instance)
 DISCOVERY_WALL_S = 10.0  # how long gcs fly waits for the vehicle's first heartbeat (s of wall time)
 LOG_BYTES_PER_S = 120_000  # both logs of a 100 Hz flight together (about 110 kB/s measured), per second
 LOG_EXTRA_S = 60.0  # beyond the trajectory: takeoff, transfer, final hold, landing

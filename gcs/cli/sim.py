@@ -6,7 +6,6 @@ import argparse
 import errno
 import math
 import signal
-import stat
 import sys
 import threading
 from pathlib import Path
@@ -22,21 +21,12 @@ class SigningKeyError(GcsError):
 
 def read_signing_key(path: Path) -> bytes:
     """The 32-byte MAVLink 2 secret from a file of 64 hex characters, refused if others can read it."""
+    from wire.signing import KeyFileError, read_key
+
     try:
-        mode = path.stat().st_mode
-        text = path.read_text(encoding="ascii").strip()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SigningKeyError(f"{path}: cannot read the signing key: {exc}") from None
-    if mode & (stat.S_IRWXG | stat.S_IRWXO):
-        raise SigningKeyError(f"{path}: the signing key is readable by others (mode {stat.filemode(mode)}); "
-                              f"run: chmod 600 {path}")  # fmt: skip
-    try:
-        key = bytes.fromhex(text)
-    except ValueError:
-        key = b""
-    if len(key) != 32:
-        raise SigningKeyError(f"{path}: expected the 32-byte key as 64 hex characters")
-    return key
+        return read_key(path, private=True)
+    except KeyFileError as exc:
+        raise SigningKeyError(str(exc)) from None
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
