@@ -8,8 +8,6 @@ from pathlib import Path
 
 from gcs.cli.output import OutputError, write_atomic
 from gcs.exitcode import ExitCode
-from gcs.figures import find_missions, render
-from gcs.plotting import save_figure
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -21,6 +19,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gcs.figures import find_missions, render  # matplotlib and the planner: 1.7 s, only here
+    from gcs.plotting import save_figure
+
     if not args.missions.is_dir():
         raise OutputError(f"{args.missions}: no such folder of figure missions")
     found = find_missions(args.missions)
