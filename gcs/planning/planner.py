@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 
 import numpy as np
 
@@ -11,36 +11,12 @@ from gcs.mission import Mission
 from gcs.planning import interpolation
 from gcs.planning.corridor import SegmentSpec, plan_corridor
 from gcs.planning.fence import check_fence
+from gcs.planning.methods import COST_ORDER, OPTIMAL_ORDER, REST_ORDER
 from gcs.planning.minderiv import min_derivative_coefficients
 from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
 from gcs.planning.timing import allocate_times, unwrap_shortest
 from gcs.planning.trajectory import Trajectory
-
-# The derivative each method minimises (or, for the interpolation family, the one its order controls);
-# it is also the derivative whose squared integral is reported as the cost.
-COST_ORDER = {
-    "linear": 1,
-    "lspb": 2,
-    "cubic": 2,
-    "quintic": 3,
-    "septic": 4,
-    "global_poly": 4,
-    "min_accel": 2,
-    "min_jerk": 3,
-    "min_snap": 4,
-}
-_REST_ORDER = {"cubic": 2, "quintic": 3, "septic": 4}
-_OPTIMAL_ORDER = {"min_accel": 2, "min_jerk": 3, "min_snap": 4}
-
-
-@dataclass(frozen=True)
-class Waypoints:
-    """Waypoint arrays ready to plan. times (n+1,) s; pos (n+1, 3) m; yaw (n+1,) rad, unwrapped; stops."""
-
-    times: FloatArray
-    pos: FloatArray
-    yaw: FloatArray
-    stops: np.ndarray
+from gcs.planning.waypoints import Waypoints
 
 
 def mission_waypoints(mission: Mission, method: str | None = None) -> Waypoints:
@@ -69,7 +45,8 @@ def mission_waypoints(mission: Mission, method: str | None = None) -> Waypoints:
         )
         times = np.concatenate([[0.0], np.cumsum(durations)])
         if cfg.time_allocation == "optimize":
-            from gcs.planning.timeopt import optimize_durations  # timeopt builds on this module
+            # Here, not at the top: timeopt loads scipy.optimize (~0.17 s), which only this setting needs.
+            from gcs.planning.timeopt import optimize_durations
 
             trapezoid = Waypoints(times=times, pos=pos, yaw=yaw, stops=stops)
             durations = optimize_durations(
@@ -87,11 +64,11 @@ def plan_axes(
     accel_limit_mps2: float | None = None,
 ) -> list[PiecewisePolynomial]:
     """Plan each column of ``values`` (n+1, D) through ``times`` with ``method``."""
-    if method in _OPTIMAL_ORDER:
-        coeffs = min_derivative_coefficients(np.diff(times), values, _OPTIMAL_ORDER[method], stops)
+    if method in OPTIMAL_ORDER:
+        coeffs = min_derivative_coefficients(np.diff(times), values, OPTIMAL_ORDER[method], stops)
         return [PiecewisePolynomial(times, coeffs[d]) for d in range(coeffs.shape[0])]
-    if method in _REST_ORDER:
-        return interpolation.rest_to_rest(times, values, _REST_ORDER[method])
+    if method in REST_ORDER:
+        return interpolation.rest_to_rest(times, values, REST_ORDER[method])
     if method == "linear":
         return interpolation.linear(times, values)
     if method == "lspb":
@@ -124,12 +101,12 @@ def plan_waypoints(
     constrained = segments is not None and any(s.corridor is not None or s.guide_weight > 0 for s in segments)
     if constrained:
         assert segments is not None
-        if method not in _OPTIMAL_ORDER:
+        if method not in OPTIMAL_ORDER:
             raise PlanningError(
                 f"corridors and guides shape an optimal trajectory; method '{method}' has no cost to "
                 "trade against them (use min_accel, min_jerk or min_snap)"
             )
-        (x, y, z), report = plan_corridor(wp.times, wp.pos, wp.stops, _OPTIMAL_ORDER[method], segments)
+        (x, y, z), report = plan_corridor(wp.times, wp.pos, wp.stops, OPTIMAL_ORDER[method], segments)
         meta["corridor"] = asdict(report)
     else:
         x, y, z = plan_axes(method, wp.times, wp.pos, wp.stops, accel_limit_mps2)

@@ -16,9 +16,10 @@ import numpy as np
 from scipy.optimize import minimize
 
 from gcs.planning.hermite import hermite_gram, piece_hessians
+from gcs.planning.methods import OPTIMAL_ORDER
 from gcs.planning.minderiv import min_derivative_coefficients
-from gcs.planning.planner import _OPTIMAL_ORDER, Waypoints
 from gcs.planning.polynomial import FloatArray, falling_factorials
+from gcs.planning.waypoints import Waypoints
 
 MAX_STRETCH = 1e4  # no optimised segment is longer than this times the longest trapezoid segment
 
@@ -62,8 +63,8 @@ def optimize_durations(
     wp: Waypoints, method: str, time_weight: float, min_segment_time_s: float, yaw_method: str | None = None
 ) -> FloatArray:
     """Segment durations minimising J(T) + ρ_eff ΣT (J: position and yaw costs), from the current times."""
-    order = _OPTIMAL_ORDER.get(method, 4)
-    yaw_order = _OPTIMAL_ORDER.get(yaw_method) if yaw_method is not None else None
+    order = OPTIMAL_ORDER.get(method, 4)
+    yaw_order = OPTIMAL_ORDER.get(yaw_method) if yaw_method is not None else None
     t0 = np.diff(wp.times)
     j0, _ = _total(t0, wp, order, yaw_order)
     rho = time_weight * (2 * order - 1) * j0 / t0.sum()
