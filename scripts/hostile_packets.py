@@ -1,7 +1,7 @@
 """Hostile packets during a flight: 100,000 seeded random and mutated datagrams, and what became of them.
 
 ``gcs fly`` flies a mission with the bundled vehicle (``gcs sim`` started by gcs fly, instance ``i``). Once
-the vehicle is in OFFBOARD, :mod:`gcs.faults.hostile` sends the datagrams — a third each to the vehicle's
+the vehicle is in OFFBOARD, :mod:`rig.hostile` sends the datagrams — a third each to the vehicle's
 API port (``14580 + i``), its GCS-link port (``18570 + i``) and the port gcs fly listens on
 (``14540 + i``) — at ``--rate`` per second. Printed: datagrams by kind and port, the rate achieved, the
 vehicle's receive counters (its ``rx ...`` STATUSTEXT reports, read back from its MCAP recording), gcs's
@@ -33,9 +33,10 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO))  # the rigs (rig/) and this checkout's gcs, run from anywhere
 
-from gcs.faults.hostile import AttackResult, fly_under_attack, frames_from_log, free_instance  # noqa: E402
+from rig.hostile import AttackResult, fly_under_attack, frames_from_log  # noqa: E402
+from rig.ports import free_instance  # noqa: E402
 
 RMS_BOUND_M, MAX_BOUND_M = 0.05, 0.15
 VEHICLE_KEYS = {

@@ -6,7 +6,7 @@ lost, duplicated, corrupted and reordered (gcs → vehicle / vehicle → gcs).
     python scripts/link_faults.py --missions square --modes attitude --conditions "loss 20%" --repeat 3
     python scripts/link_faults.py --out table.md --json flights.json
 
-One flight at a time, the vehicle in real time (see gcs/faults/flights.py for why): run it on an otherwise
+One flight at a time, the vehicle in real time (see rig/flights.py for why): run it on an otherwise
 idle machine. Exit status 0 when every flight completed within its bound or aborted safely with the code its
 reason says, 1 otherwise.
 """
@@ -19,16 +19,11 @@ import sys
 import tempfile
 from pathlib import Path
 
-from gcs.faults.flights import (
-    CONDITIONS,
-    MATRIX,
-    LossyFlight,
-    fly_through_relay,
-    free_instance,
-    markdown_table,
-)
-
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))  # the rigs (rig/) and this checkout's gcs, run from anywhere
+
+from rig.flights import CONDITIONS, MATRIX, LossyFlight, fly_through_relay, markdown_table  # noqa: E402
+from rig.ports import free_instance  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -53,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
             for mission in args.missions:
                 for mode in args.modes:
                     for k in range(args.repeat):
-                        instance = free_instance(args.instance)
+                        instance = free_instance(args.instance, span=60, relay=True)
                         f = fly_through_relay(REPO / "missions" / f"{mission}.yaml", mode, CONDITIONS[name],
                                               instance=instance, log_dir=log_dir, seed=args.seed + k,
                                               cwd=REPO, extra_fly_args=extra)  # fmt: skip

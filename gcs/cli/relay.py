@@ -19,7 +19,7 @@ from types import FrameType
 from typing import Any
 
 from gcs.exitcode import ExitCode
-from gcs.faults.relay import Faults, FaultSpecError, Relay, parse_address, parse_faults
+from gcs.relay import Faults, FaultSpecError, Relay, parse_address, parse_faults
 
 API_PORT = 14540
 GCS_OFFSET = 10000  # gcs's default port behind the relay: 24540 + i

@@ -1,11 +1,11 @@
-"""`gcs fly` through the fault relay (gcs/faults): lossy, delayed and corrupting links, both directions.
+"""`gcs fly` through the fault relay (gcs/relay.py): lossy, delayed and corrupting links, both directions.
 
 Each flight must complete within the tracking bound (RMS ≤ 5 cm, max ≤ 15 cm) or abort with the exit code
 its reason says (10 tracking, 11 link lost, 12 left offboard, 13 preflight) — and in both cases the vehicle,
 watched on its GCS link outside the relay, ends disarmed on the ground. The square mission in real time
 (the relay's delays are wall-clock; with --connect so are gcs's rate and timeouts): ~30 s a flight, four
-flights. The full matrix (both missions, both modes, more conditions) is scripts/link_faults.py, its table
-in docs/reliability-link.md.
+flights (rig/flights.py). The full matrix (both missions, both modes, more conditions) is
+scripts/link_faults.py, its table in docs/reliability-link.md.
 """
 
 from __future__ import annotations
@@ -14,14 +14,15 @@ from pathlib import Path
 
 import pytest
 
-from gcs.faults.flights import CONDITIONS, LossyFlight, fly_through_relay, free_instance
+from rig.flights import CONDITIONS, LossyFlight, fly_through_relay
+from rig.ports import free_instance
 
 REPO = Path(__file__).resolve().parents[2]
 SQUARE = REPO / "missions" / "square.yaml"
 
 
 def _fly(tmp_path: Path, mode: str, condition: str, seed: int = 1) -> LossyFlight:
-    instance = free_instance(100)
+    instance = free_instance(100, span=60, relay=True)
     return fly_through_relay(SQUARE, mode, CONDITIONS[condition], instance=instance, log_dir=tmp_path,
                              seed=seed, cwd=REPO, fly_timeout_s=150, settle_s=45)  # fmt: skip
 

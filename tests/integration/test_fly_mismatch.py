@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from gcs.faults.flights import free_instance
+from rig.ports import free_instance
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = REPO / "missions" / "scenarios"

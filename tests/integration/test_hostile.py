@@ -27,9 +27,10 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.clock import WallClock
-from gcs.faults.hostile import AUTHORITY_KINDS, HostileTraffic, attack_plan, fly_under_attack, free_instance
 from gcs.link import MavlinkSession, open_transport, parse_connection, px4
 from gcs.recorder import iter_records
+from rig.hostile import AUTHORITY_KINDS, HostileTraffic, attack_plan, fly_under_attack
+from rig.ports import free_instance, free_port
 from sim import autopilot as ap
 from sim.endpoint import MAX_DATAGRAM_READ, PEER_TIMEOUT_S, Endpoint, EndpointConfig
 from sim.runner import KinematicVehicle, SimConfig, Simulation, run, vehicle_params
@@ -64,9 +65,7 @@ def _position(x: float) -> Any:
 
 @contextlib.contextmanager
 def _gcs_session(**kw: Any) -> Iterator[tuple[MavlinkSession, int]]:
-    probe = _udp()
-    port = probe.getsockname()[1]
-    probe.close()
+    port = free_port()
     transport = open_transport(parse_connection(f"udpin:127.0.0.1:{port}"))
     try:
         yield MavlinkSession(transport, clock=WallClock(), **kw), port

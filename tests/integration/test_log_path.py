@@ -11,7 +11,6 @@ gives a real ENOSPC to the recorder itself. The mid-flight case flies the bundle
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -21,10 +20,12 @@ from pathlib import Path
 import pytest
 
 from gcs.clock import WallClock
-from gcs.faults.hostile import Watcher, free_instance
 from gcs.recorder import Recorder, RecorderError, check, inspect, repair
 from gcs.recorder import messages as m
 from gcs.recorder.writer import PROBE_BYTES, check_log_path
+from rig.ports import API_PORT, VEHICLE_API_PORT, free_instance, ports_free
+from rig.procs import start_sim, stop
+from rig.watch import GroundLink
 
 REPO = Path(__file__).resolve().parents[2]
 MISSION = REPO / "missions" / "square.yaml"
@@ -43,16 +44,6 @@ def _fly(
     if limit_bytes is not None:
         cmd = [sys.executable, "-c", LIMITED, str(limit_bytes), *cmd[3:]]
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, cwd=REPO, check=False)
-
-
-def _ports_free(instance: int) -> bool:
-    for port in (14540 + instance, 14580 + instance):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                return False
-    return True
 
 
 @pytest.mark.parametrize(
@@ -86,7 +77,7 @@ def test_an_unusable_log_path_is_refused_before_anything_starts(
     assert res.stdout == ""  # no summary: nothing flew
     assert time.monotonic() - t0 < 20  # no vehicle was started and waited for
     assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing half-written, no probe left
-    assert _ports_free(instance)
+    assert ports_free((API_PORT + instance, VEHICLE_API_PORT + instance))  # nothing bound the API link
 
 
 def test_a_folder_where_nothing_can_be_written_is_refused(tmp_path: Path) -> None:
@@ -124,9 +115,8 @@ def test_the_recorder_reports_a_full_disk() -> None:
 
 def test_a_log_that_fills_up_in_flight_makes_gcs_hold_then_land(tmp_path: Path) -> None:
     instance = free_instance(64)
-    watcher = Watcher(instance)
-    sim = subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "sim", "--instance", str(instance)],
-                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    watcher = GroundLink.bundled(instance)
+    sim = start_sim(instance, speed=None)  # gcs sim's own default speed
     log = tmp_path / "full.mcap"
     try:
         # about 55 kB/s are written: the limit is reached a few seconds into the trajectory
@@ -134,8 +124,7 @@ def test_a_log_that_fills_up_in_flight_makes_gcs_hold_then_land(tmp_path: Path) 
                    limit_bytes=500_000, timeout=150)  # fmt: skip
         assert watcher.wait(lambda: not watcher.armed and watcher.mode != "", 30)
     finally:
-        sim.terminate()
-        sim.wait(timeout=15)
+        stop(sim)
         watcher.close()
     assert res.returncode == 14, res.stderr
     assert "the flight log failed" in res.stderr

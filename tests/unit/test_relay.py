@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.faults import FaultChannel, Faults, FaultSpecError, Relay, RelayError, parse_address, parse_faults
-from gcs.faults.flights import LossyFlight, markdown_table
+from gcs.relay import FaultChannel, Faults, FaultSpecError, Relay, RelayError, parse_address, parse_faults
+from rig.flights import LossyFlight, markdown_table
+from rig.ports import free_port
 
 REPO = Path(__file__).resolve().parents[2]
 N = 3000
@@ -352,9 +353,7 @@ def test_relay_stops_promptly_and_frees_its_ports() -> None:
 
 def test_gcs_relay_command_line(peers: tuple[Peer, Peer]) -> None:
     vehicle, gcs = peers
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        listen = s.getsockname()[1]
+    listen = free_port()
     proc = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli.main", "relay", "--listen", f"127.0.0.1:{listen}", "--gcs",
          f"127.0.0.1:{gcs.address[1]}", "--loss", "0.5", "--down", "dup=0.2", "--seed", "4", "--json"],
@@ -389,7 +388,7 @@ def test_gcs_relay_refuses_bad_arguments() -> None:
     assert "Traceback" not in res.stderr
 
 
-# ----- judging a flight through the relay (gcs.faults.flights, no processes) ------------------------------
+# ----- judging a flight through the relay (rig.flights, no processes) ---------------------------------------
 def _flight(code: int | None, result: str = "completed", rms: float = 0.01, peak: float = 0.02,
             safe: bool = True) -> LossyFlight:  # fmt: skip
     summary = {"result": result, "rms_error_m": rms, "max_error_m": peak, "rate_hz": 100.0}

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.faults.flights import free_instance
+from rig.ports import free_instance
 from sim.dynamics import BatterySag, Dynamics
 from sim.interfaces import AttitudeTarget, PositionTarget
 from sim.params import ControllerGains, VehicleParams, default_params, load_params

@@ -13,6 +13,9 @@ the vehicle's last source address, from ``listen`` — so the vehicle sees one p
 :class:`FaultChannel` is the pure part (time passed in, a seeded ``numpy`` Generator): which datagrams are
 lost, corrupted, duplicated, held back, and when each leaves. :class:`Relay` puts two channels between real
 sockets in one thread. Given the same datagrams in the same order, a seed gives the same decisions.
+
+``gcs relay`` (:mod:`gcs.cli.relay`) runs it from the command line; the test rigs fly through it
+(``rig/flights.py``, docs/reliability-link.md).
 """
 
 from __future__ import annotations

@@ -12,24 +12,18 @@ from __future__ import annotations
 
 import contextlib
 import json
-import signal
-import socket
 import subprocess
-import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pymavlink.dialects.v20 import common as mavlink
-
 from gcs.exitcode import ExitCode
-from gcs.faults.relay import Faults, Relay
-from gcs.link import px4
+from gcs.relay import Faults, Relay
+from rig.ports import API_PORT, RELAY_GCS_OFFSET
+from rig.procs import REPO, gcs_command, start_sim, stop
+from rig.watch import GroundLink
 
-API_PORT, GCS_LINK_PORT, VEHICLE_API_PORT, VEHICLE_GCS_PORT = 14540, 14550, 14580, 18570
-RELAY_GCS_OFFSET = 10000  # gcs listens on 24540 + i behind the relay (as `gcs relay` by default)
 RMS_BOUND_M, MAX_BOUND_M = 0.05, 0.15  # issue 6's tracking bounds
 # What each abort code's summary says (gcs.offboard.flight): the code must match its reason.
 REASONS = {10: ("tracking error",), 11: ("heartbeat lost",), 12: ("left OFFBOARD",),
@@ -65,78 +59,6 @@ CONDITIONS: dict[str, Condition] = {
 }
 # The issue's conditions (both directions each) plus duplication and reordering: the default matrix.
 MATRIX = ("clean", "loss 5%", "loss 20%", "delay 50+20 ms", "corrupt 1%", "dup 5%, reorder 5%")
-
-
-def free_instance(start: int, *, span: int = 60) -> int:
-    """The first instance from ``start`` whose vehicle, watcher and relay ports are all free on 127.0.0.1."""
-    for i in range(start, start + span):
-        ports = (API_PORT + i, GCS_LINK_PORT + i, VEHICLE_API_PORT + i, VEHICLE_GCS_PORT + i,
-                 API_PORT + RELAY_GCS_OFFSET + i)  # fmt: skip
-        try:
-            for port in ports:
-                with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-                    s.bind(("127.0.0.1", port))
-            return i
-        except OSError:
-            continue
-    raise RuntimeError(f"no free instance in {start}..{start + span - 1}")
-
-
-class VehicleWatcher:
-    """Listens on the vehicle's GCS link (not through the relay): mode, armed, altitude, landed state."""
-
-    def __init__(self, instance: int) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self.sock.bind(("127.0.0.1", GCS_LINK_PORT + instance))
-        except OSError:
-            self.sock.close()
-            raise
-        self.sock.settimeout(0.1)
-        self.parser = mavlink.MAVLink(None)
-        self.parser.robust_parsing = True
-        self.mode = ""
-        self.armed = False
-        self.ever_armed = False
-        self.landed_state = 0
-        self.alt_m = 0.0
-        self.history: list[str] = []
-        self.statustext: list[str] = []
-
-    def poll(self) -> None:
-        try:
-            data, _ = self.sock.recvfrom(65535)
-        except (TimeoutError, OSError):
-            return
-        for msg in self.parser.parse_buffer(data) or []:
-            kind = msg.get_type()
-            if kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
-                self.mode = px4.name(msg.custom_mode)
-                self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-                self.ever_armed |= self.armed
-                if not self.history or self.history[-1] != self.mode:
-                    self.history.append(self.mode)
-            elif kind == "LOCAL_POSITION_NED":
-                self.alt_m = -float(msg.z)
-            elif kind == "EXTENDED_SYS_STATE":
-                self.landed_state = int(msg.landed_state)
-            elif kind == "STATUSTEXT":
-                self.statustext.append(str(msg.text))
-
-    def wait(self, cond: Callable[[], bool], timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            self.poll()
-            if cond():
-                return True
-        return False
-
-    @property
-    def on_ground_disarmed(self) -> bool:
-        return not self.armed and self.alt_m < 0.2 and self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
-
-    def close(self) -> None:
-        self.sock.close()
 
 
 @dataclass
@@ -209,22 +131,6 @@ def _cm(x: object) -> float | None:
     return None if not isinstance(x, int | float) else float(x) * 100.0
 
 
-def _stop(proc: subprocess.Popen[Any] | None, timeout_s: float = 15.0) -> None:
-    if proc is None:
-        return
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
-    for stream in (proc.stdout, proc.stderr):
-        if stream is not None:
-            with contextlib.suppress(OSError):
-                stream.close()
-
-
 def fly_through_relay(
     mission: Path,
     mode: str,
@@ -233,7 +139,7 @@ def fly_through_relay(
     instance: int,
     log_dir: Path,
     seed: int = 1,
-    cwd: Path | None = None,
+    cwd: Path = REPO,
     fly_timeout_s: float = 240.0,
     settle_s: float = 45.0,
     extra_fly_args: tuple[str, ...] = (),
@@ -245,8 +151,7 @@ def fly_through_relay(
     gcs_port = API_PORT + RELAY_GCS_OFFSET + instance
     tag = condition.name.replace(" ", "_").replace("%", "pc").replace(",", "").replace("+", "_")
     log = log_dir / f"{mission.stem}-{mode}-{tag}-seed{seed}.mcap"
-    py = [sys.executable, "-m", "gcs.cli.main"]
-    watcher = VehicleWatcher(instance)
+    watcher = GroundLink.bundled(instance)
     relay = Relay(("127.0.0.1", API_PORT + instance), ("127.0.0.1", gcs_port), up=condition.up,
                   down=condition.down, seed=seed)  # fmt: skip
     sim: subprocess.Popen[bytes] | None = None
@@ -255,12 +160,11 @@ def fly_through_relay(
     out = err = ""
     try:
         relay.start()
-        quiet: dict[str, Any] = {"stdin": subprocess.DEVNULL, "cwd": cwd}
-        sim = subprocess.Popen([*py, "sim", "--instance", str(instance), "--speed", "1"],
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, **quiet)  # fmt: skip
-        fly_args = [*py, "fly", str(mission), "--connect", f"udpin:127.0.0.1:{gcs_port}", "--mode", mode,
-                    "--log", str(log), "--json", *extra_fly_args]  # fmt: skip
-        fly = subprocess.Popen(fly_args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **quiet)
+        sim = start_sim(instance, speed=1.0, cwd=cwd)
+        fly_args = gcs_command("fly", mission, "--connect", f"udpin:127.0.0.1:{gcs_port}", "--mode", mode,
+                               "--log", log, "--json", *extra_fly_args)  # fmt: skip
+        fly = subprocess.Popen(fly_args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, cwd=cwd)  # fmt: skip
         deadline = time.monotonic() + fly_timeout_s
         while fly.poll() is None and time.monotonic() < deadline:
             watcher.poll()  # keeps the watcher's socket drained while gcs flies
@@ -272,8 +176,7 @@ def fly_through_relay(
         watcher.wait(lambda: watcher.on_ground_disarmed, settle_s)
         safe = watcher.on_ground_disarmed
     finally:
-        _stop(fly)
-        _stop(sim)
+        stop(fly, sim)
         relay.stop()
         watcher.close()
     summary = None
@@ -283,7 +186,7 @@ def fly_through_relay(
             summary = json.loads(lines[-1])
     tail = " | ".join(err.strip().splitlines()[-3:])
     return LossyFlight(condition.name, mission.stem, mode, code, summary, relay.snapshot(), watcher.history,
-                       safe, time.monotonic() - t0, tail, watcher.statustext[-20:], str(log))  # fmt: skip
+                       safe, time.monotonic() - t0, tail, watcher.texts[-20:], str(log))  # fmt: skip
 
 
 def markdown_table(flights: list[LossyFlight]) -> str:

@@ -34,13 +34,11 @@ attack during it and collects the figures (``scripts/hostile_packets.py``, ``tes
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import re
 import socket
 import subprocess
-import sys
 import threading
 import time
 from collections import Counter
@@ -53,14 +51,13 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.errors import GcsError
-from gcs.exitcode import ExitCode
 from gcs.link import px4
 from gcs.link.session import split_frames
+from rig.ports import API_PORT, VEHICLE_API_PORT, VEHICLE_GCS_PORT
+from rig.procs import REPO, gcs_command
+from rig.watch import AUTOPILOT_COMPID, SIGNING_EPOCH_S, GroundLink
 
 MAX_UDP_PAYLOAD = 65507
-API_GCS_PORT, API_VEHICLE_PORT, GCS_LINK_GCS_PORT, GCS_LINK_VEHICLE_PORT = 14540, 14580, 14550, 18570
-AUTOPILOT_COMPID = 1
-_SIGNING_EPOCH_S = 1420070400
 
 VEHICLE_MIX: dict[str, float] = {
     "random_bytes": 10, "oversized": 0.5, "truncated": 9, "bad_crc": 9, "bad_length": 5, "unknown_id": 7,
@@ -98,10 +95,8 @@ _INT_RANGES = {
 _EXTREME_FLOATS = (math.nan, math.inf, -math.inf, 0.0, -0.0, 3.4e38, -3.4e38, 1e-38)
 
 
-class HostileError(GcsError):
-    """The attack harness cannot run (ports in use, the flight never started)."""
-
-    exit_code = ExitCode.FAILED
+class HostileError(RuntimeError):
+    """The attack cannot go on: the flight never reached OFFBOARD."""
 
 
 @dataclass(frozen=True)
@@ -371,7 +366,7 @@ class HostileTraffic:
             src = (self.protect, AUTOPILOT_COMPID)
         if sign is None:
             return self._pack(msg, *src)
-        now = int((self.wall_time() - _SIGNING_EPOCH_S) * 100_000)
+        now = int((self.wall_time() - SIGNING_EPOCH_S) * 100_000)
         signer = mavlink.MAVLink(None)
         signer.signing.secret_key = self.key if sign == "replayed" and self.key else self._bytes(32)
         signer.signing.sign_outgoing = True
@@ -544,9 +539,9 @@ class Sender(threading.Thread):
 def targets(instance: int) -> dict[str, tuple[str, int]]:
     """The three ports under attack: the vehicle's API and GCS links, and the port ``gcs fly`` listens on."""
     return {
-        "vehicle_api": ("127.0.0.1", API_VEHICLE_PORT + instance),
-        "vehicle_gcs_link": ("127.0.0.1", GCS_LINK_VEHICLE_PORT + instance),
-        "gcs": ("127.0.0.1", API_GCS_PORT + instance),
+        "vehicle_api": ("127.0.0.1", VEHICLE_API_PORT + instance),
+        "vehicle_gcs_link": ("127.0.0.1", VEHICLE_GCS_PORT + instance),
+        "gcs": ("127.0.0.1", API_PORT + instance),
     }
 
 
@@ -593,67 +588,7 @@ def attack_plan(
 
 
 # ----- a flight under attack --------------------------------------------------------------------------------
-_REPORT = re.compile(r"(\w+)=(\d+)")
-
-
-class Watcher:
-    """A plain GCS on the vehicle's GCS link (as QGroundControl: binds 14550 + i, heartbeats at 2 Hz,
-    signed with ``key`` if given): the vehicle's mode and arming, and its ``rx ...`` counter reports."""
-
-    def __init__(self, instance: int, *, key: bytes | None = None) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", GCS_LINK_GCS_PORT + instance))
-        self.sock.settimeout(0.05)
-        self.vehicle = ("127.0.0.1", GCS_LINK_VEHICLE_PORT + instance)
-        self.mav = mavlink.MAVLink(None, srcSystem=250, srcComponent=190)
-        if key is not None:
-            self.mav.signing.secret_key = key
-            self.mav.signing.sign_outgoing = True
-            self.mav.signing.link_id = 1
-            self.mav.signing.timestamp = int((time.time() - _SIGNING_EPOCH_S) * 100_000)
-        self.parser = mavlink.MAVLink(None)
-        self.parser.robust_parsing = True
-        self.sysid = 1 + instance
-        self.mode = ""
-        self.armed = False
-        self.history: list[str] = []
-        self.report: dict[str, int] = {}
-        self._next_hb = 0.0
-
-    def poll(self) -> None:
-        now = time.monotonic()
-        if now >= self._next_hb:
-            self._next_hb = now + 0.5
-            hb = mavlink.MAVLink_heartbeat_message(
-                mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3
-            )
-            with contextlib.suppress(OSError):
-                self.sock.sendto(hb.pack(self.mav), self.vehicle)
-        try:
-            data, _ = self.sock.recvfrom(65535)
-        except (TimeoutError, OSError):
-            return
-        for msg in self.parser.parse_buffer(data) or []:
-            if msg.get_srcSystem() != self.sysid or msg.get_srcComponent() != AUTOPILOT_COMPID:
-                continue
-            if msg.get_type() == "HEARTBEAT":
-                self.mode = px4.name(msg.custom_mode)
-                self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-                if not self.history or self.history[-1] != self.mode:
-                    self.history.append(self.mode)
-            elif msg.get_type() == "STATUSTEXT" and msg.text.startswith("rx "):
-                self.report.update({k: int(v) for k, v in _REPORT.findall(msg.text)})
-
-    def wait(self, cond: Callable[[], bool], timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            self.poll()
-            if cond():
-                return True
-        return False
-
-    def close(self) -> None:
-        self.sock.close()
+_REPORT = re.compile(r"(\w+)=(\d+)")  # the vehicle's rx ... counter reports
 
 
 @dataclass
@@ -681,25 +616,6 @@ class AttackResult:
         }  # fmt: skip
 
 
-def free_instance(start: int, *, span: int = 40) -> int:
-    """The first instance from ``start`` whose four loopback UDP ports are free."""
-    for i in range(start, start + span):
-        ports = (API_GCS_PORT + i, GCS_LINK_GCS_PORT + i, API_VEHICLE_PORT + i, GCS_LINK_VEHICLE_PORT + i)
-        socks: list[socket.socket] = []
-        try:
-            for port in ports:
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", port))
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-        return i
-    raise HostileError(f"no free instance in {start}..{start + span - 1}")
-
-
 def fly_under_attack(
     mission: Path,
     log: Path,
@@ -713,6 +629,7 @@ def fly_under_attack(
     extra_args: Iterable[str] = (),
     captures: Sequence[bytes] = (),
     timeout_s: float = 240.0,
+    cwd: Path = REPO,
 ) -> AttackResult:
     """Fly ``mission`` with ``gcs fly`` (the bundled vehicle, instance ``instance``); once the vehicle is in
     OFFBOARD, send ``datagrams`` hostile datagrams at ``rate_per_s`` to its two ports and to gcs's port.
@@ -726,15 +643,14 @@ def fly_under_attack(
     plan, redrawn = attack_plan(datagrams, seed=seed, instance=instance, protect_sysid=sysid,
                                 authority_key=key, captures=captures)  # fmt: skip
     generate_s = time.monotonic() - t_gen
-    cmd = [sys.executable, "-m", "gcs.cli.main", "fly", str(mission), "--instance", str(instance),
-           "--sim-speed", str(sim_speed), "--sysid", str(sysid), "--log", str(log), "--json",
-           *extra_args]  # fmt: skip
+    cmd = gcs_command("fly", mission, "--instance", instance, "--sim-speed", sim_speed, "--sysid", sysid,
+                      "--log", log, "--json", *extra_args)  # fmt: skip
     if signing_key_file is not None:
         cmd += ["--signing-key", str(signing_key_file), "--require-signing"]
     sender = Sender(plan, rate_per_s=rate_per_s, max_s=timeout_s)
-    watcher = Watcher(instance, key=key)
+    watcher = GroundLink.bundled(instance, key=key)  # signed like the flight: it holds the GCS link
     try:
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd)
     except OSError:
         watcher.close()
         raise
