@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from rig.ports import free_port
+
 REPO = Path(__file__).resolve().parents[2]
 GUIDED, LOITER, LAND, STABILIZE = 4, 5, 9, 0
 
@@ -158,12 +160,6 @@ class ArduCopterPeer(threading.Thread):
         self.sock.close()
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _mission(tmp_path: Path) -> Path:
     path = tmp_path / "short.yaml"
     path.write_text(
@@ -175,7 +171,7 @@ def _mission(tmp_path: Path) -> Path:
 
 
 def _fly(tmp_path: Path, *extra: str) -> tuple[subprocess.CompletedProcess[str], ArduCopterPeer]:
-    port = _free_port()
+    port = free_port()
     peer = ArduCopterPeer(port)
     peer.start()
     try:

@@ -5,75 +5,18 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-from pymavlink.dialects.v20 import common as mavlink
-
-from gcs.link import px4
 from gcs.recorder import check, inspect, iter_records, repair
+from rig.ports import API_PORT as API
+from rig.ports import free_instance
+from rig.procs import start_sim, stop
+from rig.watch import GroundLink
 
 REPO = Path(__file__).resolve().parents[2]
-API, GCS_LINK = 14540, 14550
-
-
-def _free_instance(start: int) -> int:
-    for i in range(start, start + 40):
-        try:
-            for port in (API + i, GCS_LINK + i, 14580 + i, 18570 + i):
-                with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-                    s.bind(("127.0.0.1", port))
-            return i
-        except OSError:
-            continue
-    raise RuntimeError("no free instance")
-
-
-class Watcher:
-    """A plain MAVLink listener on the vehicle's GCS link: what mode is it in, is it armed."""
-
-    def __init__(self, instance: int) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", GCS_LINK + instance))
-        self.sock.settimeout(0.1)
-        self.parser = mavlink.MAVLink(None)
-        self.parser.robust_parsing = True
-        self.mode = ""
-        self.armed = False
-        self.history: list[str] = []
-
-    def poll(self) -> None:
-        try:
-            data, _ = self.sock.recvfrom(65535)
-        except TimeoutError:
-            return
-        for msg in self.parser.parse_buffer(data) or []:
-            if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1:
-                self.mode = px4.name(msg.custom_mode)
-                self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-                if not self.history or self.history[-1] != self.mode:
-                    self.history.append(self.mode)
-
-    def wait(self, cond: object, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            self.poll()
-            if cond():  # type: ignore[operator]
-                return True
-        return False
-
-    def close(self) -> None:
-        self.sock.close()
-
-
-def _start_sim(instance: int, speed: float, log: Path | None = None) -> subprocess.Popen[bytes]:
-    cmd = [sys.executable, "-m", "gcs.cli.main", "sim", "--instance", str(instance), "--speed", str(speed)]
-    if log is not None:
-        cmd += ["--record", str(log)]
-    return subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 def _fly(instance: int, speed: float, log: Path) -> subprocess.Popen[str]:
@@ -84,24 +27,10 @@ def _fly(instance: int, speed: float, log: Path) -> subprocess.Popen[str]:
     )  # fmt: skip
 
 
-def _stop(*procs: subprocess.Popen[object]) -> None:
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=5)
-        for stream in (p.stdout, p.stderr):
-            if stream is not None:
-                stream.close()
-
-
 def test_killing_gcs_fly_makes_the_vehicle_fail_safe_and_land(tmp_path: Path) -> None:
-    instance = _free_instance(30)
-    watcher = Watcher(instance)
-    sim = _start_sim(instance, 1.0)
+    instance = free_instance(30)
+    watcher = GroundLink.bundled(instance)
+    sim = start_sim(instance, speed=1.0)
     log = tmp_path / "killed.mcap"
     fly = _fly(instance, 1.0, log)
     try:
@@ -122,7 +51,7 @@ def test_killing_gcs_fly_makes_the_vehicle_fail_safe_and_land(tmp_path: Path) ->
         assert watcher.wait(lambda: not watcher.armed, 90), watcher.history
         assert "AUTO.LAND" in watcher.history
     finally:
-        _stop(fly, sim)
+        stop(fly, sim)
         watcher.close()
     assert not inspect(log).finished
     fixed = tmp_path / "fixed.mcap"
@@ -137,9 +66,9 @@ def test_killing_gcs_fly_makes_the_vehicle_fail_safe_and_land(tmp_path: Path) ->
 
 
 def test_killing_the_vehicle_ends_gcs_fly_with_the_link_lost_code(tmp_path: Path) -> None:
-    instance = _free_instance(30)
-    watcher = Watcher(instance)
-    sim = _start_sim(instance, 1.0)
+    instance = free_instance(30)
+    watcher = GroundLink.bundled(instance)
+    sim = start_sim(instance, speed=1.0)
     log = tmp_path / "lost.mcap"
     fly = _fly(instance, 1.0, log)
     try:
@@ -150,7 +79,7 @@ def test_killing_the_vehicle_ends_gcs_fly_with_the_link_lost_code(tmp_path: Path
         out, err = fly.communicate(timeout=30)
         noticed_after = time.monotonic() - killed_at
     finally:
-        _stop(fly, sim)
+        stop(fly, sim)
         watcher.close()
     assert fly.returncode == 11, err
     assert noticed_after < 3.0 + 2.0  # heartbeat timeout plus process exit
@@ -163,8 +92,8 @@ def test_killing_the_vehicle_ends_gcs_fly_with_the_link_lost_code(tmp_path: Path
 def test_ctrl_c_lands_the_bundled_vehicle_before_stopping_it(tmp_path: Path) -> None:
     """A terminal's Ctrl-C reaches gcs fly's whole process group: the bundled vehicle it started must not die
     with it in mid-air (it did: its log ended armed, in OFFBOARD, 2 m up). gcs holds, lands, then stops it."""
-    instance = _free_instance(30)
-    watcher = Watcher(instance)
+    instance = free_instance(30)
+    watcher = GroundLink.bundled(instance)
     log = tmp_path / "ctrl-c.mcap"
     fly = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli.main", "fly", str(REPO / "missions" / "square.yaml"), "--instance",
@@ -178,7 +107,7 @@ def test_ctrl_c_lands_the_bundled_vehicle_before_stopping_it(tmp_path: Path) -> 
         assert watcher.wait(lambda: fly.poll() is not None, 90), watcher.history  # watching until gcs ends
         out, err = fly.communicate(timeout=10)
     finally:
-        _stop(fly)
+        stop(fly)
         watcher.close()
     assert fly.returncode == 130, err
     summary = json.loads(out)

@@ -24,6 +24,7 @@ from gcs.link import (
     parse_connection,
     px4,
 )
+from rig.ports import free_port
 
 
 class ScriptedVehicle(threading.Thread):
@@ -128,15 +129,9 @@ class ScriptedVehicle(threading.Thread):
         self.send(mavlink.MAVLink_param_value_message(name.encode(), wire, ptype, len(self.params), 0))
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.fixture
 def link() -> Iterator[tuple[MavlinkSession, ScriptedVehicle]]:
-    port = _free_port()
+    port = free_port()
     transport = open_transport(parse_connection(f"udpin:127.0.0.1:{port}"))
     vehicle = ScriptedVehicle(port)
     vehicle.start()
@@ -228,7 +223,7 @@ def test_set_param_is_confirmed_by_the_value_the_vehicle_reports(
 
 
 def test_only_the_chosen_vehicle_is_followed() -> None:
-    port = _free_port()
+    port = free_port()
     transport = open_transport(parse_connection(f"udpin:127.0.0.1:{port}"))
     other, ours = ScriptedVehicle(port, sysid=9), ScriptedVehicle(port, sysid=3)
     other.custom = px4.custom_mode(*px4.OFFBOARD)
@@ -252,7 +247,7 @@ def test_only_the_chosen_vehicle_is_followed() -> None:
 
 
 def test_no_heartbeat_is_a_timeout() -> None:
-    transport = open_transport(parse_connection(f"udpin:127.0.0.1:{_free_port()}"))
+    transport = open_transport(parse_connection(f"udpin:127.0.0.1:{free_port()}"))
     try:
         with pytest.raises(LinkTimeout, match="no heartbeat"):
             MavlinkSession(transport, clock=WallClock()).wait_heartbeat(timeout_s=0.3)

@@ -24,6 +24,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
+from rig.ports import free_instance
 from sim import mavlink as mh
 from sim.runner import KinematicVehicle, SimConfig, Simulation, run
 
@@ -32,26 +33,9 @@ TIMEOUT_S = 10.0  # real seconds any single wait may take
 HOLD = 0x03040000
 OFFBOARD = 0x00060000
 KEY = bytes(range(1, 33))
-
-
-def free_instance(preferred: int) -> int:
-    """The first instance from ``preferred`` whose four UDP ports are free on 127.0.0.1, so that a second
-    run of this suite (or a PX4 SITL) on the same machine does not make these tests fail."""
-    for i in range(preferred, preferred + 12):
-        ports = (14540 + i, 14550 + i, 14580 + i, 18570 + i)
-        socks: list[socket.socket] = []
-        try:
-            for port in ports:
-                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(sock)
-                sock.bind(("127.0.0.1", port))
-        except OSError:
-            continue
-        finally:
-            for sock in socks:
-                sock.close()
-        return i
-    raise AssertionError(f"no free instance in {preferred}..{preferred + 11}")
+# Each test's instance, or the first free one within this many after it (a second run of this suite or a
+# PX4 SITL on the machine must not make these tests fail).
+SPAN = 12
 
 
 class Vehicle:
@@ -146,7 +130,7 @@ def vehicle(
 ) -> Iterator[Vehicle]:
     """The simulation on ``instance`` with the kinematic vehicle (or the physics one: ``physics``)."""
     monkeypatch.setenv("MAVLINK20", "1")  # the client speaks MAVLink 2 from its first packet
-    instance = free_instance(instance)
+    instance = free_instance(instance, span=SPAN)
     cfg = SimConfig(instance=instance, status_interval_s=0.0, **config)
     stop = threading.Event()
     ready = threading.Event()
@@ -517,7 +501,7 @@ def test_cli_runs_for_a_duration_and_exits(tmp_path: Path) -> None:
     key.write_text(KEY.hex() + "\n")
     repo = Path(__file__).resolve().parents[2]
     env = {**os.environ, "PYTHONPATH": str(repo)}
-    instance = free_instance(17)
+    instance = free_instance(17, span=SPAN)
     proc = subprocess.run(
         [
             sys.executable,
@@ -561,7 +545,7 @@ def test_cli_stops_cleanly_on_sigterm(monkeypatch: pytest.MonkeyPatch) -> None:
 
     monkeypatch.setenv("MAVLINK20", "1")
     repo = Path(__file__).resolve().parents[2]
-    instance = free_instance(19)
+    instance = free_instance(19, span=SPAN)
     conn = mavutil.mavlink_connection(
         f"udpin:127.0.0.1:{14540 + instance}", source_system=255, dialect="common"
     )
@@ -589,7 +573,7 @@ def test_cli_stops_cleanly_on_sigterm(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_run_with_injected_clocks_and_recording_hooks() -> None:
     from gcs.clock import ManualClock, ScaledClock
 
-    instance = free_instance(22)
+    instance = free_instance(22, span=SPAN)
     frames: dict[str, int] = {"rx": 0, "tx": 0}
     truths: list[float] = []
 
