@@ -1,6 +1,6 @@
 """`gcs fly` against the real autopilots: ArduCopter SITL and PX4 SITL (SIH) from ``../shared/sitl``.
 
-Each test starts one autopilot (tests/sitl.py: its own temporary directory, ports and process group, ready
+Each test starts one autopilot (rig/sitl.py: its own temporary directory, ports and process group, ready
 when its own messages say so), flies on it as a user would — ``gcs fly MISSION --connect …`` as a
 subprocess — and watches it on a second link the way a second ground station would (no HEARTBEATs of its
 own, so it never counts as a GCS):
@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 import math
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -33,8 +32,8 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from gcs.link import ardupilot, px4
-from tests.sitl import ArduCopterSitl, Px4Sitl, Sitl, sitl_missing_reason
+from rig.sitl import ArduCopterSitl, Px4Sitl, Sitl, sitl_missing_reason
+from rig.watch import GroundLink
 
 REPO = Path(__file__).resolve().parents[2]
 # Vehicle time runs this many times real time (gcs's --sim-speed alike). ArduCopter flies the same at 4x as at
@@ -87,81 +86,14 @@ def _port(connection: str) -> int:
     return int(connection.rsplit(":", 1)[1])
 
 
-class Observer:
+def _observer(sitl: Sitl, *, ardupilot_: bool) -> GroundLink:
     """A second ground station's view of the vehicle (mode, armed, position), on the SITL's observer link:
-    ArduCopter's SERIAL1 (TCP), PX4's GCS link (UDP). It asks for LOCAL_POSITION_NED on its own link and
-    sends no HEARTBEAT (a heartbeat would count as a ground station and keep a GCS failsafe from firing)."""
-
-    def __init__(self, sitl: Sitl, *, ardupilot_: bool) -> None:
-        self.ardupilot = ardupilot_
-        self.sysid = sitl.sysid
-        port = _port(sitl.observer_connection)
-        if ardupilot_:  # right after boot the SITL may not listen yet: bounded retries
-            deadline = time.monotonic() + 30.0
-            while True:
-                try:
-                    self.sock = socket.create_connection(("127.0.0.1", port), timeout=5.0)
-                    break
-                except ConnectionRefusedError:
-                    if time.monotonic() > deadline:
-                        raise
-                    time.sleep(0.2)
-        else:
-            self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            self.sock.bind(("127.0.0.1", port))
-        self.peer: tuple[str, int] | None = None
-        self.mav = mavlink.MAVLink(None, srcSystem=OBSERVER_SYSID, srcComponent=190)
-        self.mav.robust_parsing = True
-        self.mode = ""
-        self.armed = False
-        self.pos_ned = np.full(3, math.nan)
-        self.history: list[str] = []
-        self._asked = -math.inf
-
-    def send(self, msg: Any) -> None:
-        data = msg.pack(self.mav)
-        if self.ardupilot:
-            self.sock.sendall(data)
-        elif self.peer is not None:
-            self.sock.sendto(data, self.peer)
-
-    def command(self, cmd: int, *params: float) -> None:
-        p = [*params, *([0.0] * (7 - len(params)))]
-        self.send(mavlink.MAVLink_command_long_message(self.sysid, 1, cmd, 0, *p))
-
-    def poll(self, timeout_s: float = 0.05) -> None:
-        self.sock.settimeout(timeout_s)
-        try:
-            data, addr = self.sock.recvfrom(65535)
-        except (TimeoutError, BlockingIOError):
-            return
-        if not self.ardupilot:
-            self.peer = addr
-        if time.monotonic() - self._asked > 1.0:  # (re)ask: 10 Hz of position on this link
-            self._asked = time.monotonic()
-            self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1e5)
-        for msg in self.mav.parse_buffer(data) or []:
-            if msg.get_srcSystem() != self.sysid or msg.get_srcComponent() != 1:
-                continue
-            kind = msg.get_type()
-            if kind == "HEARTBEAT":
-                self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-                self.mode = ardupilot.name(msg.custom_mode) if self.ardupilot else px4.name(msg.custom_mode)
-                if not self.history or self.history[-1] != self.mode:
-                    self.history.append(self.mode)
-            elif kind == "LOCAL_POSITION_NED":
-                self.pos_ned = np.array([msg.x, msg.y, msg.z])
-
-    def wait(self, cond: Any, timeout_wall_s: float) -> bool:
-        deadline = time.monotonic() + timeout_wall_s
-        while time.monotonic() < deadline:
-            self.poll()
-            if cond():
-                return True
-        return False
-
-    def close(self) -> None:
-        self.sock.close()
+    ArduCopter's SERIAL1 (TCP), PX4's GCS link (UDP). It asks for LOCAL_POSITION_NED at 10 Hz on its own
+    link and sends no HEARTBEAT (a heartbeat would count as a ground station and keep a GCS failsafe from
+    firing)."""
+    port = _port(sitl.observer_connection)
+    kw: dict[str, Any] = {"sysid": sitl.sysid, "source": (OBSERVER_SYSID, 190), "position_interval_us": 1e5}
+    return GroundLink.tcp(port, **kw) if ardupilot_ else GroundLink.udp(port, **kw)
 
 
 def _fly(sitl: Sitl, speed: float, mission: str, mode: str, log: Path, *extra: str) -> list[str]:
@@ -199,7 +131,7 @@ def _flights_then_faults(kind: str, sitl: Sitl, tmp_path: Path) -> None:
     speed = SPEEDS[name]
     # No rig readiness wait: the first gcs fly starts right after boot and must wait for the vehicle itself.
     before = sitl.read_params(PARAMS[name])
-    obs = Observer(sitl, ardupilot_=ap)
+    obs = _observer(sitl, ardupilot_=ap)
     try:
         assert obs.wait(lambda: obs.mode != "", 10), "the observer hears no heartbeat"
         mode_before = obs.mode

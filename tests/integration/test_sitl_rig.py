@@ -1,4 +1,4 @@
-"""The SITL rig (tests/sitl.py) against the real autopilots: start, wait until ready to arm, the flight link
+"""The SITL rig (rig/sitl.py) against the real autopilots: start, wait until ready to arm, the flight link
 usable by a ground station afterwards, parameters set at boot and read back, and nothing left behind."""
 
 from __future__ import annotations
@@ -7,10 +7,10 @@ import os
 from pathlib import Path
 
 import pytest
-from pymavlink import mavutil
 
-from tests import sitl as rig
-from tests.sitl import ArduCopterSitl, Px4Sitl, Sitl, sitl_missing_reason
+import rig.sitl
+from rig.sitl import ArduCopterSitl, Px4Sitl, Sitl, sitl_missing_reason
+from rig.watch import heartbeat_on
 
 ARDUPILOT, PX4 = 3, 12
 
@@ -19,19 +19,6 @@ def _skip_unless(kind: str) -> None:
     reason = sitl_missing_reason(kind)
     if reason is not None:
         pytest.skip(reason)
-
-
-def _heartbeat_on(connection: str, sysid: int, timeout_s: float = 10.0) -> int:
-    """The autopilot field of a HEARTBEAT from ``sysid`` heard on ``connection`` (as gcs would connect)."""
-    link = mavutil.mavlink_connection(connection, source_system=255, source_component=190, retries=0)
-    try:
-        msg = link.recv_match(type="HEARTBEAT", blocking=True, timeout=timeout_s)
-        while msg is not None and (msg.get_srcSystem(), msg.get_srcComponent()) != (sysid, 1):
-            msg = link.recv_match(type="HEARTBEAT", blocking=True, timeout=timeout_s)
-        assert msg is not None, f"no HEARTBEAT from sysid {sysid} on {connection} within {timeout_s} s"
-        return int(msg.autopilot)
-    finally:
-        link.close()
 
 
 def _assert_gone(sitl: Sitl, pgid: int, workdir: Path) -> None:
@@ -59,9 +46,9 @@ def test_arducopter_ready_and_stopped() -> None:
         assert "EKF3 IMU0 is using GPS" in ready.statustexts
         assert sitl.connection == f"tcp:127.0.0.1:{5760 + 10 * n}"
         # SERIAL0 was never touched by the readiness check; the observer's SERIAL1 answers as well
-        assert _heartbeat_on(sitl.connection, sitl.sysid) == ARDUPILOT
-        assert _heartbeat_on(sitl.connection, sitl.sysid) == ARDUPILOT  # and again after a reconnect
-        assert _heartbeat_on(sitl.observer_connection, sitl.sysid) == ARDUPILOT
+        assert heartbeat_on(sitl.connection, sitl.sysid) == ARDUPILOT
+        assert heartbeat_on(sitl.connection, sitl.sysid) == ARDUPILOT  # and again after a reconnect
+        assert heartbeat_on(sitl.observer_connection, sitl.sysid) == ARDUPILOT
         params = sitl.read_params(["MAV_GCS_SYSID", "FS_GCS_ENABLE"])
         assert params == {"MAV_GCS_SYSID": 254, "FS_GCS_ENABLE": 0}  # set at boot; the stock default
         assert sitl.alive()
@@ -85,8 +72,8 @@ def test_px4_ready_and_stopped(lownoise: bool) -> None:
         assert ready.sim_rate is None or ready.sim_rate > 2.0  # PX4_SIM_SPEED_FACTOR works with SIH
         assert sitl.connection == f"udpin:127.0.0.1:{14540 + n}"
         # the readiness check bound the API link's port and let it go: PX4 still sends there, for gcs
-        assert _heartbeat_on(sitl.connection, sitl.sysid) == PX4
-        assert _heartbeat_on(sitl.observer_connection, sitl.sysid) == PX4
+        assert heartbeat_on(sitl.connection, sitl.sysid) == PX4
+        assert heartbeat_on(sitl.observer_connection, sitl.sysid) == PX4
         params = sitl.read_params(["COM_DISARM_PRFLT", "MAV_SYS_ID"])
         assert params == {"COM_DISARM_PRFLT": 20.0, "MAV_SYS_ID": sitl.sysid}
         assert sitl.alive()
@@ -95,8 +82,8 @@ def test_px4_ready_and_stopped(lownoise: bool) -> None:
 
 
 def test_missing_binaries_give_a_reason(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
-    monkeypatch.setattr(rig, "SITL_DIR", tmp_path)
-    for kind in rig.KINDS:
+    monkeypatch.setattr(rig.sitl, "SITL_DIR", tmp_path)
+    for kind in rig.sitl.KINDS:
         reason = sitl_missing_reason(kind)
         assert reason is not None
         assert str(tmp_path) in reason

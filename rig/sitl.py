@@ -56,6 +56,8 @@ from typing import Any, ClassVar, Self
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from rig.ports import port_free
+
 SITL_DIR = Path(os.environ.get("GCS_SITL_DIR") or Path(__file__).resolve().parents[2] / "shared" / "sitl")
 
 KINDS = ("arducopter", "px4", "px4_lownoise")
@@ -94,17 +96,6 @@ def sitl_missing_reason(kind: str) -> str | None:
     if not os.access(binary, os.X_OK):
         return f"{kind} SITL: {binary} is not executable"
     return None
-
-
-def _port_free(port: int, sock_type: int) -> bool:
-    """Nobody has ``port`` bound (any address). No SO_REUSEADDR: a TCP port in TIME_WAIT counts as taken,
-    and so does a UDP port someone bound with SO_REUSEADDR (as pymavlink's and gcs's ``udpin`` do)."""
-    with socket.socket(socket.AF_INET, sock_type) as s:
-        try:
-            s.bind(("0.0.0.0", port))
-        except OSError:
-            return False
-    return True
 
 
 class _Lock:
@@ -400,7 +391,7 @@ class Sitl:
                 skipped.append(f"{n}: locked by another rig")
                 continue
             ports = self.ports(n).items()
-            taken = [f"{name} {port}" for name, (port, typ) in ports if not _port_free(port, typ)]
+            taken = [f"{name} {port}" for name, (port, typ) in ports if not port_free(port, typ)]
             busy = ", ".join(taken) or self._instance_busy(n)
             if busy:
                 lock.release()
@@ -932,7 +923,7 @@ class Px4Sitl(Sitl):
         shutil.copy(px4_dir / "px4-alias.sh", bin_dir / "px4-alias.sh")
         (bin_dir / "px4-rc.mavlink").write_text(self._rc_mavlink(n))
         (bin_dir / "px4-rc.params").write_text(
-            "#!/bin/sh\n# written by tests/sitl.py\n"
+            "#!/bin/sh\n# written by rig/sitl.py\n"
             + "".join(f"param set {name} {value:.9g}\n" for name, value in self.params.items())
         )
         env = {k: v for k, v in os.environ.items() if not k.startswith("PX4_")}
@@ -953,7 +944,7 @@ class Px4Sitl(Sitl):
         ]  # fmt: skip
         lines = [
             "#!/bin/sh",
-            "# Written by tests/sitl.py in place of etc/init.d-posix/px4-rc.mavlink (found first on PATH):",
+            "# Written by rig/sitl.py in place of etc/init.d-posix/px4-rc.mavlink (found first on PATH):",
             "# the stock GCS and API links with per-instance remote ports, and the rig's own link.",
             "",
             "# GCS link",
