@@ -1,5 +1,5 @@
-"""Bad missions: a bounded run of the fuzzer (scripts/fuzz_missions.py), real-subprocess cases, and one
-regression test for each loader bug the fuzzer found.
+"""Bad missions: a bounded run of the fuzzer (rig/fuzz_missions.py; the large runs: scripts/fuzz_missions.py),
+real-subprocess cases, and one regression test for each loader bug the fuzzer found.
 
 The fuzzer's properties (see its docstring): an invalid mission makes ``gcs plan`` and ``gcs fly`` exit 2
 with every problem located and the defect's field named, and ``gcs fly`` never opens a socket, starts a
@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from gcs.errors import MissionError, MissionIssue
 from gcs.mission import load_mission, parse_mission
 from gcs.mission.loader import MAX_ISSUES, decode_source
-from scripts.fuzz_missions import Case, cases, run_case, run_cli
+from rig.fuzz_missions import Case, cases, run_case, run_cli
 
 REPO = Path(__file__).resolve().parents[2]
 GOOD = """\

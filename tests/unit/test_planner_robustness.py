@@ -33,7 +33,7 @@ from gcs.planning.extrema import max_on_unit_interval
 from gcs.planning.interpolation import global_polynomial, lspb
 from gcs.planning.polynomial import PiecewisePolynomial
 from gcs.vehicle import default_vehicle
-from scripts.planner_robustness import (
+from rig.planner_robustness import (
     VEHICLE,
     check_trajectory,
     expected_durations,
