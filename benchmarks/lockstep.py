@@ -27,7 +27,7 @@ from mcap.reader import make_reader
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from tests.integration.test_lockstep import _messages  # noqa: E402  (the one canonical comparison)
+from rig.logs import log_messages  # noqa: E402  (the comparison tests/integration/test_lockstep.py makes)
 
 
 def fly(mission: str, speed: str, instance: int, log: Path) -> dict[str, Any]:
@@ -73,13 +73,16 @@ def main() -> None:
             for speed, tag in runs:
                 log = Path(tmp) / f"{mission}-{tag}.mcap"
                 r = fly(mission, speed, args.instance, log)
-                msgs = _messages(log)
+                msgs = log_messages(log)
                 same = "—" if ref is None else ("yes" if msgs == ref else "NO")
                 ref = msgs if ref is None else ref
                 s = r["summary"]
-                print(f"| {mission} | {speed} | {r['vehicle_s']:.1f} | {r['wall_s']:.1f} | "
-                      f"{r['vehicle_s'] / r['wall_s']:.1f} | {r['cpu_s']:.1f} | "
-                      f"{100 * s['rms_error_m']:.2f} | {100 * s['max_error_m']:.2f} | {same} |", flush=True)
+                print(
+                    f"| {mission} | {speed} | {r['vehicle_s']:.1f} | {r['wall_s']:.1f} | "
+                    f"{r['vehicle_s'] / r['wall_s']:.1f} | {r['cpu_s']:.1f} | "
+                    f"{100 * s['rms_error_m']:.2f} | {100 * s['max_error_m']:.2f} | {same} |",
+                    flush=True,
+                )
 
 
 if __name__ == "__main__":

@@ -17,11 +17,12 @@ import socket
 from collections.abc import Iterable
 
 from gcs.cli.relay import GCS_OFFSET as RELAY_GCS_OFFSET
+from wire import ports as plan
 
-API_PORT = 14540  # gcs's end of the API link: gcs fly --connect udpin:127.0.0.1:14540+i
-GCS_LINK_PORT = 14550  # a ground station's end of the GCS link (QGroundControl's)
-VEHICLE_API_PORT = 14580  # the vehicle's end of the API link
-VEHICLE_GCS_PORT = 18570  # the vehicle's end of the GCS link
+API_PORT = plan.API_GROUND_PORT  # gcs's end of the API link: gcs fly --connect udpin:127.0.0.1:14540+i
+GCS_LINK_PORT = plan.GCS_GROUND_PORT  # a ground station's end of the GCS link (QGroundControl's)
+VEHICLE_API_PORT = plan.API_VEHICLE_PORT  # the vehicle's end of the API link
+VEHICLE_GCS_PORT = plan.GCS_VEHICLE_PORT  # the vehicle's end of the GCS link
 
 __all__ = [
     "API_PORT",

@@ -17,9 +17,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from mcap.reader import make_reader
-
-from gcs.faults.flights import free_instance
+from rig.logs import log_messages
+from rig.ports import free_instance
 
 REPO = Path(__file__).resolve().parents[2]
 WALL_FIELDS = ("log", "realtime")
@@ -34,28 +33,6 @@ def _fly(tmp_path: Path, name: str, speed: str, instance: int) -> tuple[dict[str
     )  # fmt: skip
     assert res.returncode == 0, res.stderr + res.stdout
     return json.loads(res.stdout), log
-
-
-def _messages(path: Path) -> list[tuple[str, str]]:
-    """Every message of a log as (topic, canonical JSON) without its wall-clock parts."""
-    out = []
-    with path.open("rb") as f:
-        for _schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
-            d = _without_stamps(json.loads(message.data))
-            if d.get("name") == "SYSTEM_TIME":
-                d["fields"].pop("time_unix_usec", None)
-                d.pop("raw_b64", None)
-            out.append((channel.topic, json.dumps(d, sort_keys=True)))
-    return out
-
-
-def _without_stamps(v: Any) -> Any:
-    """A message without its ``timestamp`` fields (wall-clock anchored), at any depth."""
-    if isinstance(v, dict):
-        return {k: _without_stamps(x) for k, x in v.items() if k != "timestamp"}
-    if isinstance(v, list):
-        return [_without_stamps(x) for x in v]
-    return v
 
 
 def _same_summary(a: dict[str, Any], b: dict[str, Any]) -> list[str]:
@@ -96,8 +73,8 @@ def test_the_same_flight_at_max_in_real_time_and_on_a_busy_machine(tmp_path: Pat
     for other, log in ((paced, paced_log), (busy, busy_log)):
         assert _same_summary(ref, other) == [], (ref, other)
         for suffix in ("", "-vehicle"):
-            a = _messages(ref_log.with_name(ref_log.stem + suffix + ".mcap"))
-            b = _messages(log.with_name(log.stem + suffix + ".mcap"))
+            a = log_messages(ref_log.with_name(ref_log.stem + suffix + ".mcap"))
+            b = log_messages(log.with_name(log.stem + suffix + ".mcap"))
             assert a == b, f"{log.stem}{suffix}: {_first_difference(a, b)}"
     # The flight is the vehicle's whole timeline: take-off to landing, on the vehicle's clock
     assert math.isfinite(ref["landing_error_m"]), ref

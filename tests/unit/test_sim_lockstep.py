@@ -15,20 +15,9 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from sim.endpoint import API_LOCAL_PORT, API_REMOTE_PORT, GCS_LOCAL_PORT, GCS_REMOTE_PORT
+from rig.ports import free_instance
+from sim.endpoint import API_LOCAL_PORT, API_REMOTE_PORT
 from sim.runner import KinematicVehicle, SimConfig, Simulation
-
-
-def _free_instance() -> int:
-    for i in range(120, 180):
-        try:
-            for port in (API_LOCAL_PORT + i, API_REMOTE_PORT + i, GCS_LOCAL_PORT + i, GCS_REMOTE_PORT + i):
-                with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-                    s.bind(("127.0.0.1", port))
-            return i
-        except OSError:
-            continue
-    raise RuntimeError("no free instance")
 
 
 class Ground:
@@ -72,7 +61,7 @@ class Ground:
 
 @pytest.fixture
 def lockstep() -> Iterator[tuple[Simulation, Ground, threading.Event, list[bool]]]:
-    instance = _free_instance()
+    instance = free_instance(120)
     ground = Ground(instance)
     cfg = SimConfig(instance=instance, lockstep=True, lockstep_release_s=0.5, status_interval_s=0.0)
     sim = Simulation(cfg, vehicle=KinematicVehicle())
