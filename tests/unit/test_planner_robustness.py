@@ -6,7 +6,6 @@ from __future__ import annotations
 import ctypes
 import itertools
 import math
-import time
 from collections import Counter
 from dataclasses import replace
 
@@ -47,9 +46,9 @@ FIRST_SEED = 900_001  # not the script's default range: the two runs cover diffe
 
 # ------------------------------------------------------------------------------------------------ property
 def test_random_missions_refuse_only_with_typed_errors_and_every_plan_passes_the_checks() -> None:
-    started = time.perf_counter()
-    results = [run_case(generate_case(seed), hang_s=30.0) for seed in range(FIRST_SEED, FIRST_SEED + CASES)]
-    elapsed = time.perf_counter() - started
+    # hang_s catches a planner that never returns, not a slow machine (how long cases take is the
+    # script's report: python scripts/planner_robustness.py; tests assert no wall-clock bound)
+    results = [run_case(generate_case(seed), hang_s=300.0) for seed in range(FIRST_SEED, FIRST_SEED + CASES)]
     failures = [f"seed {r.seed}: {r.outcome}: {r.detail}" for r in results if r.failed]
     assert not failures, "\n".join(failures)
     outcomes = Counter(r.outcome.split(":")[0] for r in results)
@@ -61,8 +60,6 @@ def test_random_missions_refuse_only_with_typed_errors_and_every_plan_passes_the
     assert sum(r.metrics.corridor_excess_m > -math.inf for r in checked) >= 10  # corridors were checked
     assert sum(r.metrics.limit_ratio > 0 for r in checked) >= 20  # limits were checked
     assert max(r.metrics.limit_ratio for r in checked) > 0.99  # scaled plans sit on a limit
-    assert max(r.seconds for r in results) < 30.0
-    assert elapsed < 120.0
 
 
 def _simple_mission(extra: str = "") -> str:

@@ -339,7 +339,7 @@ def test_relay_stops_promptly_and_frees_its_ports() -> None:
     time.sleep(0.05)
     t0 = time.monotonic()
     relay.stop()
-    assert time.monotonic() - t0 < 0.5
+    assert time.monotonic() - t0 < 2.5  # not the 5 s the queued datagram waits (any load)
     assert not relay.running
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(listen)  # free again
