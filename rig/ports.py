@@ -71,7 +71,9 @@ def free_instance(start: int, *, span: int = 40, relay: bool = False) -> int:
     free, so that a second run of a suite, a SITL or a person's own vehicle on the machine is not in the
     way. Raises :class:`NoFreeInstance` when there is none."""
     for i in range(start, start + span):
-        if ports_free(instance_ports(i, relay=relay)):
+        # and no vehicle of instance i - 10 is up: its GCS link sends to 14550 + i - 10 = our 14540 + i
+        talker = (VEHICLE_GCS_PORT + i - 10,) if i >= 10 else ()
+        if ports_free((*instance_ports(i, relay=relay), *talker)):
             return i
     raise NoFreeInstance(f"no free instance in {start}..{start + span - 1}")
 
