@@ -6,23 +6,19 @@ import argparse
 import io
 import json
 import sys
-import time
+from collections.abc import Collection
 from pathlib import Path
-from typing import Any, TextIO
-
-import numpy as np
+from typing import TYPE_CHECKING, Any, TextIO
 
 from gcs.cli.output import write_atomic, write_text_atomic
 from gcs.errors import InfeasibleTrajectory
 from gcs.exitcode import ExitCode
-from gcs.feasibility import LIMITS, FeasibilityReport, mission_vehicle, plan_feasible
-from gcs.flatness import trajectory_state
-from gcs.mission import METHODS, Mission, load_mission
-from gcs.planning import COST_ORDER, Trajectory, plan_mission, trajectory_cost
-from gcs.planning.analysis import CSV_COLUMNS, Peaks, peaks, sample_table, sample_times
-from gcs.planning.fence import FenceCheck, check_fence
-from gcs.planning.minderiv import ORDER_NAMES
-from gcs.vehicle import Vehicle
+from gcs.mission import METHODS
+
+if TYPE_CHECKING:
+    from gcs.mission import Mission
+    from gcs.planning import Trajectory
+    from gcs.vehicle import Vehicle
 
 # Flatness columns of --csv: attitude quaternion (w, x, y, z; body → mission frame), collective thrust (N),
 # body rates p, q, r (rad/s, body FLU for ENU missions, FRD for NED).
@@ -48,64 +44,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
-def summary(
-    mission: Mission, traj: Trajectory, solve_ms: float, pk: Peaks, report: FeasibilityReport | None
-) -> dict[str, Any]:
-    """The facts ``gcs plan`` reports, JSON-compatible."""
-    corridor = traj.metadata.get("corridor")
-    guide = mission.planner.guide
-    info: dict[str, Any] = {
-        "mission": mission.name,
-        "source": mission.source,
-        "frame": mission.frame,
-        "method": traj.method,
-        "yaw_method": traj.yaw_method,
-        "waypoints": int(traj.waypoint_times.size),
-        "segments": traj.segment_count,
-        "timed": mission.timed,
-        "time_allocation": mission.planner.time_allocation,
-        "durations_s": traj.durations.tolist(),
-        "total_time_s": traj.duration,
-        "solve_ms": solve_ms,
-        "cost": trajectory_cost(traj),
-        "cost_derivative": {"position": COST_ORDER[traj.method], "yaw": COST_ORDER[traj.yaw_method]},
-        "feasible": report.feasible if report is not None else None,
-        "time_scale": report.scale if report is not None else 1.0,
-        "corridor_max_violation_m": corridor["max_violation_m"] if isinstance(corridor, dict) else None,
-        "corridor": corridor if isinstance(corridor, dict) else None,
-        "guide_weight": guide.weight if guide is not None else 0.0,
-        "peaks": {
-            "speed_mps": pk.speed_mps,
-            "speed_t_s": pk.speed_t_s,
-            "accel_mps2": pk.accel_mps2,
-            "accel_t_s": pk.accel_t_s,
-            "yaw_rate_dps": float(np.degrees(pk.yaw_rate_radps)),
-        },
-        "bounds": {},
-        "violations": [],
-        "fence": None,
-    }
-    if mission.fence is not None:
-        # plan_mission refuses a trajectory leaving the fence; this is how close the accepted one comes.
-        fc = check_fence(traj, mission.fence)
-        assert isinstance(fc, FenceCheck)
-        info["fence"] = {
-            "shape": mission.fence.shape,
-            "description": mission.fence.describe(),
-            "clearance_m": -fc.excess_m,
-            "closest_t_s": fc.t_s,
-            "closest_face": fc.face,
-        }
-    if report is not None:
-        info["peaks"].update(report.peaks())
-        info["peak_times_s"] = report.peak_times()
-        info["peak_error_bounds"] = report.error_bounds()
-        info["bounds"] = report.bounds()
-        info["violations"] = [c.describe() for c in report.violations()]
-    return info
+def print_summary(info: dict[str, Any], out: TextIO, bad: Collection[str] = ()) -> None:
+    """The summary for a person; ``bad``: the limits marked VIOLATED."""
+    from gcs.feasibility import LIMITS
+    from gcs.planning.minderiv import ORDER_NAMES
 
-
-def print_summary(info: dict[str, Any], out: TextIO) -> None:
     k = info["cost_derivative"]["position"]
     what = ORDER_NAMES.get(k, {1: "velocity"}.get(k, f"derivative {k}"))
     timing = "given" if info["timed"] else f"allocated ({info['time_allocation']})"
@@ -139,7 +82,7 @@ def print_summary(info: dict[str, Any], out: TextIO) -> None:
         lines.append("limits    peak (at t) vs bound")
         for name, (unit, kind, _, label) in LIMITS.items():
             bound = bounds.get(name)
-            mark = "" if bound is None else ("ok" if name not in info.get("_bad", ()) else "VIOLATED")
+            mark = "" if bound is None else ("ok" if name not in bad else "VIOLATED")
             bound_txt = "—" if bound is None else f"{'≤' if kind == 'max' else '≥'} {bound:.4g}"
             lines.append(f"  {label:<20} {pk[name]:>10.4g} {unit:<14} (t={info['peak_times_s'][name]:7.3f} s)"
                          f"  {bound_txt:<10} {mark}")  # fmt: skip
@@ -158,6 +101,11 @@ def print_summary(info: dict[str, Any], out: TextIO) -> None:
 
 def write_csv(path: Path, traj: Trajectory, dt_s: float, vehicle: Vehicle | None) -> None:
     """Samples on a ``dt_s`` grid with every waypoint time; with a vehicle, the flatness columns too."""
+    import numpy as np
+
+    from gcs.flatness import trajectory_state
+    from gcs.planning.analysis import CSV_COLUMNS, sample_table, sample_times
+
     t = sample_times(traj, dt_s)
     table = sample_table(traj, t)
     columns = list(CSV_COLUMNS)
@@ -193,29 +141,24 @@ def write_plan_log(path: Path, traj: Trajectory, mission: Mission, info: dict[st
 
 
 def run(args: argparse.Namespace) -> int:
+    from gcs.plan_api import plan
+    from gcs.planning import Trajectory
+
     if not args.dt > 0:
         sys.stderr.write(f"gcs plan: --dt must be > 0, got {args.dt}\n")
         return ExitCode.USAGE
-    mission = load_mission(args.mission)
-    vehicle = mission_vehicle(mission)
-    started = time.perf_counter()
-    report: FeasibilityReport | None
-    if args.no_feasibility:
-        traj, report = plan_mission(mission, method=args.method), None
-    else:
-        traj, report = plan_feasible(mission, vehicle, scale=not args.no_scale, method=args.method)
-        check_fence(traj, mission.fence)  # the trajectory as finally timed (exit 3 when it leaves)
-    solve_ms = (time.perf_counter() - started) * 1e3
-    info = summary(mission, traj, solve_ms, peaks(traj), report)
-    if report is not None and not report.feasible:
-        info["_bad"] = [c.name for c in report.violations()]
+    p = plan(args.mission, method=args.method, scale=not args.no_scale, feasibility=not args.no_feasibility)
+    info = p.summary()
+    if p.feasible is False:
+        assert p.report is not None
         if args.json:
-            sys.stdout.write(json.dumps({k: v for k, v in info.items() if not k.startswith("_")}) + "\n")
+            sys.stdout.write(json.dumps(info) + "\n")
         else:
-            print_summary(info, sys.stdout)
+            print_summary(info, sys.stdout, bad=[c.name for c in p.report.violations()])
         raise InfeasibleTrajectory(
             "the trajectory breaks its limits (--no-scale): " + "; ".join(info["violations"])
         )
+    traj = p.trajectory
     if args.out:
         traj_with_info = Trajectory(
             traj.x, traj.y, traj.z, traj.yaw, traj.waypoint_times, traj.frame, traj.method,
@@ -223,13 +166,13 @@ def run(args: argparse.Namespace) -> int:
         )  # fmt: skip
         write_text_atomic(args.out, traj_with_info.to_json(indent=None) + "\n")
     if args.csv:
-        write_csv(args.csv, traj, args.dt, None if args.no_feasibility else vehicle)
+        write_csv(args.csv, traj, args.dt, None if args.no_feasibility else p.vehicle)
     if args.log:
-        write_plan_log(args.log, traj, mission, info)
+        write_plan_log(args.log, traj, p.mission, info)
     if args.plot:
         from gcs.plotting import plot_trajectory, save_figure
 
-        fig = plot_trajectory(traj, mission=mission)
+        fig = plot_trajectory(traj, mission=p.mission)
         fmt = args.plot.suffix.lstrip(".").lower() or "png"
         write_atomic(args.plot, lambda tmp: save_figure(fig, tmp, fmt=fmt))
     if args.json:
