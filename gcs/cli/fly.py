@@ -1,32 +1,20 @@
 """``gcs fly MISSION``: plan, connect, fly the trajectory with offboard setpoints, land, record everything.
 
 Without ``--connect`` it starts the bundled vehicle (``gcs sim``) as a subprocess on loopback and flies that.
+The flight itself is :func:`gcs.fly` (gcs/fly_api.py); this is its arguments and its printing.
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime as dt
+import dataclasses
 import json
 import math
-import signal
-import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
-from gcs.clock import Clock, ScaledClock, WallClock
-from gcs.errors import GcsError, InfeasibleTrajectory
 from gcs.exitcode import ExitCode
-from gcs.feasibility import mission_vehicle, plan_feasible
-from gcs.mission import load_mission
-from gcs.planning.fence import check_fence
-from gcs.vehicle import Vehicle, load_vehicle
-
-API_PORT = 14540
-DISCOVERY_WALL_S = 10.0  # how long gcs fly waits for the vehicle's first heartbeat (s of wall time)
-LOG_BYTES_PER_S = 120_000  # both logs of a 100 Hz flight together (about 110 kB/s measured), per second
-LOG_EXTRA_S = 60.0  # beyond the trajectory: takeoff, transfer, final hold, landing
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -87,98 +75,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
-def vehicle_model(vehicle: Vehicle, *, where: str, drag_known: bool, observer: bool) -> str:
-    """What the setpoints' model is, for the summary. The file's air drag enters the feed-forward only when
-    the file describes the vehicle (``--vehicle``, the mission's ``vehicle:``, the bundled vehicle flying
-    its own file): measured on ArduCopter SITL (square, attitude mode), the default file's drag made the
-    copter lead by up to 20 cm on a 2.4 m/s leg, none made it lag by as much. Otherwise none is assumed and
-    the disturbance observer estimates it in flight."""
-    drag = f"drag {vehicle.linear_drag_coeff:g} N·s/m from the file" if drag_known else "no drag assumed"
-    found = "; the disturbance observer corrects it in flight" if observer else "; no observer"
-    return f"{vehicle.name} ({where}), {drag}{found}"
-
-
-def _scenario_vehicle(args: argparse.Namespace) -> bool:
-    """Whether the bundled vehicle is told to fly a vehicle file of its own (a scenario's or a --sim-arg),
-    checked before anything starts: a bad scenario is a located error (exit 2)."""
-    named = any(a == "--vehicle" or a.startswith("--vehicle=") for a in args.sim_arg)
-    if args.scenario is None:
-        return named
-    from sim.scenario import ScenarioError, load_scenario
-
-    try:
-        scenario = load_scenario(args.scenario)
-    except ScenarioError as exc:
-        raise FlyUsageError(f"--scenario: {exc}") from None
-    return named or scenario.vehicle is not None
-
-
-class FlyUsageError(GcsError):
-    exit_code = ExitCode.USAGE
-
-
-def _default_log(mission_name: str) -> Path:
-    stamp = dt.datetime.now(tz=dt.UTC).strftime("%Y%m%dT%H%M%SZ")
-    return Path("flights") / f"{stamp}-{mission_name}.mcap"
-
-
-def _preflight_logs(log_path: Path, *, default: bool, vehicle_log: Path | None, need_bytes: int) -> None:
-    """Refuse an unusable log path before anything starts or connects (RecorderError, exit 1): nothing
-    is left behind. The default folder (``flights/``) is created; an explicit one must exist."""
-    from gcs.recorder.writer import RecorderError, check_log_path
-
-    if default and not log_path.parent.exists():
-        try:
-            log_path.parent.mkdir(parents=True)
-        except OSError as exc:
-            why = exc.strerror or exc
-            raise RecorderError(f"{log_path}: cannot create {log_path.parent}: {why}") from None
-    check_log_path(log_path, need_bytes=need_bytes)
-    if vehicle_log is not None:
-        check_log_path(vehicle_log)
-
-
-class _FlightLog:
-    """The recorder behind the flight's callbacks. The first failed write (disk full, ...) aborts the
-    flight once — hold, then land, exit ``ExitCode.LOG_FAILED`` — and later writes are dropped, so the landing
-    is not disturbed by the log; :meth:`note` (events after the flight) never aborts."""
-
-    def __init__(self, rec: Any) -> None:
-        self.rec = rec
-        self.failed: Exception | None = None
-
-    def write(self, topic: str, schema: str, msg: dict[str, Any]) -> None:
-        from gcs.offboard.flight import FlightAborted
-
-        if self._write(topic, schema, msg):
-            return
-        raise FlightAborted(f"{self.failed}; holding, then landing", ExitCode.LOG_FAILED)
-
-    def note(self, topic: str, schema: str, msg: dict[str, Any]) -> None:
-        self._write(topic, schema, msg)
-
-    def _write(self, topic: str, schema: str, msg: dict[str, Any]) -> bool:
-        from gcs.recorder import RecorderError
-
-        if self.failed is not None:
-            return True
-        try:
-            self.rec.write(topic, schema, msg)
-        except RecorderError as exc:
-            self.failed = exc
-            return False
-        return True
-
-
 def run(args: argparse.Namespace) -> int:
-    from pymavlink.dialects.v20 import common as mavlink
-
-    from gcs.link import MavlinkSession, open_transport, parse_connection
-    from gcs.offboard.flight import Flight, FlightAborted, FlightOptions
-    from gcs.offboard.realtime import request_realtime
-    from gcs.recorder import Recorder
-    from gcs.recorder import messages as m
-    from gcs.recorder.plan_log import record_plan
+    from gcs.clock import ScaledClock
+    from gcs.flightlog import LogFolder
+    from gcs.fly_api import FlightAborted, FlyUsageError, ScenarioFileError, SimOptions, default_options, fly
+    from gcs.mission import load_mission
 
     if not (args.rate > 0 and args.sim_speed > 0 and math.isfinite(args.sim_speed)):
         sys.stderr.write("gcs fly: --rate and --sim-speed must be positive\n")
@@ -188,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
         return ExitCode.USAGE
     from gcs.cli.sim import read_signing_key
 
-    key = read_signing_key(args.signing_key) if args.signing_key else None
+    key = read_signing_key(args.signing_key) if args.signing_key else None  # refused first (exit 2)
     if args.require_signing and key is None:
         sys.stderr.write("gcs fly: --require-signing needs --signing-key\n")
         return ExitCode.USAGE
@@ -197,125 +98,51 @@ def run(args: argparse.Namespace) -> int:
         raise FlyUsageError("--scenario and --sim-arg are for the bundled vehicle; with --connect the "
                             "vehicle is what it is")  # fmt: skip
     mission = load_mission(args.mission)
-    model_file = args.vehicle or mission.vehicle_path
-    vehicle = load_vehicle(args.vehicle) if args.vehicle else mission_vehicle(mission)
-    own_vehicle = bundled and _scenario_vehicle(args)
-    # The file describes the vehicle when the user says so, or when the bundled vehicle flies that file.
-    drag_known = model_file is not None or (bundled and not own_vehicle)
-    traj, report = plan_feasible(mission, vehicle)
-    check_fence(traj, mission.fence)  # a trajectory leaving the mission's fence is not flown (exit 3)
-    if not report.feasible:
-        raise InfeasibleTrajectory("; ".join(c.describe() for c in report.violations()))
-    corridor = mission.planner.corridor
-    max_error = args.max_error or (corridor.width_m if corridor and corridor.width_m else 1.0)
-    log_path = args.log or _default_log(mission.name)
-    vehicle_log = log_path.with_name(log_path.stem + "-vehicle.mcap") if bundled else None
-    need = int(2 * LOG_BYTES_PER_S * (traj.duration + LOG_EXTRA_S) * max(1.0, args.rate / 100.0))  # 2× margin
-    _preflight_logs(log_path, default=args.log is None, vehicle_log=vehicle_log, need_bytes=need)
-    clock: Clock = ScaledClock(args.sim_speed) if args.sim_speed != 1.0 else WallClock()
-    sim_proc: subprocess.Popen[bytes] | None = None
-    connect = args.connect or f"udpin:127.0.0.1:{API_PORT + args.instance}"
-    rec = Recorder(log_path, clock=clock, metadata={"mission": mission.name, "source": mission.source})
-    log = _FlightLog(rec)
-    transport = None
-    session: Any = None
-    summary: Any = None
-    code = 0
-    try:
-        record_plan(rec, traj, mission)
+    sim = None
+    if bundled:
+        sim = SimOptions(instance=args.instance, speed=args.sim_speed, scenario=args.scenario,
+                         args=tuple(args.sim_arg), require_signing=args.require_signing)  # fmt: skip
+    changes: dict[str, Any] = {
+        "mode": args.mode, "rate_hz": args.rate, "land": not args.no_land,
+        "failsafe": args.failsafe == "land", "ready_timeout_s": args.ready_timeout,
+        "estimate_disturbance": args.observer == "on",
+    }  # fmt: skip
+    if args.max_error:  # else the corridor's width, or 1 m
+        changes["max_error_m"] = args.max_error
+    if args.vehicle_fence == "off":  # else the mission's fence is put on the vehicle
+        changes["vehicle_fence"] = None
+    tty = sys.stderr.isatty()
 
-        def tap(direction: str, msg: Any) -> None:
-            log.write(f"/mavlink/{direction}", "gcs.MavlinkMessage", m.mavlink_record(direction, msg))
-
-        record = log.write
-        if vehicle_log is not None:
-            sim_args = ["--signing-key", str(args.signing_key)] if key is not None else []
-            sim_args += ["--require-signing"] if args.require_signing else []
-            if model_file is not None and not own_vehicle:  # the bundled vehicle is the one described
-                sim_args += ["--vehicle", str(model_file)]
-            sim_args += ["--scenario", str(args.scenario)] if args.scenario is not None else []
-            sim_args += list(args.sim_arg)
-            sim_proc = subprocess.Popen(
-                [sys.executable, "-m", "gcs.cli.main", "sim", "--instance", str(args.instance), "--speed",
-                 str(args.sim_speed), "--record", str(vehicle_log), *sim_args],
-                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                start_new_session=True,  # Ctrl-C in the terminal is gcs's to handle: land, then stop it
-            )  # fmt: skip
-        transport = open_transport(parse_connection(connect))
-        # The bundled vehicle of --instance i is system 1 + i: fly that one, whoever else is on the port.
-        sysid = args.sysid if args.sysid is not None else (1 + args.instance if bundled else None)
-        session = MavlinkSession(transport, clock=clock, target_sysid=sysid, tap=tap)
-        if key is not None:
-            session.setup_signing(key)
-        upload = args.vehicle_fence == "upload"
-        options = FlightOptions(
-            mode=args.mode, rate_hz=args.rate, max_error_m=max_error, land=not args.no_land,
-            # A bundled vehicle starts as a process (seconds of imports, in wall time): 10 s of it, whatever
-            # the clock's speed (at 5x, 10 s of flight time were 2 s: a loaded machine missed it).
-            discovery_timeout_s=DISCOVERY_WALL_S * max(args.sim_speed, 1.0) if bundled else DISCOVERY_WALL_S,
-            vehicle_fence=mission.fence if upload else None, failsafe=args.failsafe == "land",
-            ready_timeout_s=args.ready_timeout, estimate_disturbance=args.observer == "on",
-            drag_known=drag_known,
-        )  # fmt: skip
-        tty = sys.stderr.isatty()
-
-        def status(line: str) -> None:
-            if tty:
-                sys.stderr.write("\r" + line)
-                sys.stderr.flush()
-
-        where = ("--vehicle" if args.vehicle else "the mission's vehicle file" if mission.vehicle_path
-                 else "the default file")  # fmt: skip
-        where += ", flown by the bundled vehicle" if bundled and not own_vehicle else ""
-        model = vehicle_model(vehicle, where=where, drag_known=drag_known,
-                              observer=args.observer == "on" and args.mode == "attitude")  # fmt: skip
-        flight = Flight(session, traj, vehicle, options, clock, record=record, status=status)
-        flight.summary.vehicle_model = model
-        flight.event("info", f"vehicle model: {model}")
-        # Faster than real time the loop runs flat out (it may never sleep): no real-time class for it then.
-        if args.realtime == "auto" and args.sim_speed == 1.0:
-            flight.summary.realtime = request_realtime()
-            flight.event("info", flight.summary.realtime)
-        try:
-            summary = flight.run()
-            log.note("/events", "foxglove.Log", m.log(clock.now_ns(), "info", "flight completed", "gcs.fly"))
-        except KeyboardInterrupt:
-            reason = FlightAborted("interrupted (Ctrl-C): holding, then landing", ExitCode.INTERRUPTED)
-            flight.abort(reason)
-            summary, code = flight.summary, reason.exit_code
-        except FlightAborted as reason:
-            sys.stderr.write(("\n" if tty else "") + f"gcs fly: {reason}\n")  # past the live line
-            flight.abort(reason)  # ExitCode.LOG_FAILED: the vehicle is fine; abort holds, then lands
-            log.note("/events", "foxglove.Log", m.log(clock.now_ns(), "error", str(reason), "gcs.fly"))
-            summary, code = flight.summary, reason.exit_code
-        flight.restore()  # parameters and fence, once landed and disarmed; noted in the summary otherwise
+    def status(line: str) -> None:
         if tty:
-            sys.stderr.write("\n")
-    finally:
-        if transport is not None:
-            transport.close()
-        if sim_proc is not None:
-            sim_proc.send_signal(signal.SIGTERM)
-            try:
-                sim_proc.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                sim_proc.kill()
-                sim_proc.wait(timeout=5)
-        try:
-            rec.close()
-        except GcsError as exc:  # reported below with the summary (the file is repairable up to the failure)
-            log.failed = log.failed or exc
-    if log.failed is not None:
-        sys.stderr.write(f"gcs fly: {log.failed} (what was written: gcs log repair {log_path})\n")
-        code = code or ExitCode.LOG_FAILED
-    summary.log = str(log_path)
-    if session is not None:  # the vehicle's own warnings and errors, as it said them last
-        summary.vehicle_messages = session.recent_statustext(-math.inf, mavlink.MAV_SEVERITY_WARNING)[-20:]
-    info = summary.as_dict()
-    if log.failed is not None:
-        info["log_error"] = str(log.failed)
-    if session is not None:
-        info["link"] = session.counters()  # what gcs received and dropped (other systems, bad data, ...)
+            sys.stderr.write("\r" + line)
+            sys.stderr.flush()
+
+    def on_abort(reason: FlightAborted) -> None:
+        if reason.exit_code != ExitCode.INTERRUPTED:
+            sys.stderr.write(("\n" if tty else "") + f"gcs fly: {reason}\n")  # past the live line
+
+    code: int = ExitCode.OK
+    try:
+        options = default_options(mission, link=args.connect, sim=sim, vehicle=args.vehicle, **changes)
+        summary = fly(
+            mission, link=args.connect, sim=sim, options=options, vehicle=args.vehicle,
+            clock=ScaledClock(args.sim_speed) if not bundled and args.sim_speed != 1.0 else None,
+            recorder=args.log or LogFolder(Path("flights")), sysid=args.sysid, signing_key=args.signing_key,
+            # Faster than real time the loop runs flat out (it may never sleep): no real-time class then.
+            realtime=args.realtime == "auto" and args.sim_speed == 1.0, status=status, on_abort=on_abort,
+        )  # fmt: skip
+        info = dataclasses.asdict(summary)
+    except ScenarioFileError as exc:
+        raise FlyUsageError(f"--scenario: {exc}") from None
+    except FlightAborted as exc:
+        if exc.summary is None:  # before the flight (its log failed at once): no summary to print
+            raise
+        info, code = dataclasses.asdict(exc.summary), exc.exit_code
+    if tty:
+        sys.stderr.write("\n")
+    if info.get("log_error") is not None:
+        sys.stderr.write(f"gcs fly: {info['log_error']} (what was written: gcs log repair {info['log']})\n")
     if args.json:
         sys.stdout.write(json.dumps(info) + "\n")
     else:

@@ -1,7 +1,9 @@
 """Entry point of the ``gcs`` command: dispatch to subcommands, turn typed errors into exit codes.
 
-Exit codes: 0 success; 1 I/O or other gcs error; 2 invalid input (mission, arguments);
-3 the mission is valid but cannot be planned.
+Exit codes are :class:`gcs.exitcode.ExitCode`: 0 success; 1 I/O or other gcs error; 2 invalid input
+(mission, arguments); 3 the mission is valid but cannot be planned; 4 and up, a flight's (docs/flying.md).
+The subcommands are thin: ``gcs plan`` and ``gcs fly`` are :func:`gcs.plan` and :func:`gcs.fly` (docs/api.md)
+with arguments and printing.
 """
 
 from __future__ import annotations

@@ -1,0 +1,149 @@
+"""The bundled vehicle as a process: ``gcs sim`` started on loopback for one flight, and stopped after it.
+
+:func:`start_bundled_vehicle` is the one place that starts it (``gcs fly`` without ``--connect``, and
+``gcs.fly(link=None)``); what it returns knows the process, its ports, its log, its clock, how to open
+the link to it and how to stop it.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from gcs.clock import Clock, ScaledClock, WallClock
+
+if TYPE_CHECKING:
+    from gcs.link.transport import Transport
+
+API_PORT = 14540  # instance i sends its API link to 14540 + i (like PX4 SITL); gcs listens there
+# The other loopback UDP ports of instance i (sim/endpoint.py): its API end, the GCS link's two ends.
+OTHER_PORTS = (14580, 14550, 18570)
+STOP_WAIT_S = 15.0  # after SIGTERM (it finishes its log), before it is killed
+
+
+@dataclass
+class BundledVehicle:
+    """A running bundled vehicle: instance ``i`` is system ``1 + i`` on API port ``14540 + i``.
+
+    ``clock`` is the flight's clock: the vehicle runs ``speed`` times real time. ``log_path`` is its own
+    log (ground truth, estimate, wind, its MAVLink), or None.
+    """
+
+    process: subprocess.Popen[bytes]
+    instance: int
+    speed: float
+    log_path: Path | None
+    clock: Clock
+    _key_file: Path | None = field(default=None, repr=False)  # a key given as bytes, written for it
+
+    @property
+    def api_port(self) -> int:
+        return API_PORT + self.instance
+
+    @property
+    def sysid(self) -> int:
+        return 1 + self.instance
+
+    @property
+    def connection(self) -> str:
+        return f"udpin:127.0.0.1:{self.api_port}"
+
+    def open(self) -> Transport:
+        """The link to it (gcs's end: it binds the API port the vehicle sends to)."""
+        from gcs.link import open_transport, parse_connection
+
+        return open_transport(parse_connection(self.connection))
+
+    def stop(self) -> None:
+        """SIGTERM (the vehicle finishes its log), killed if it has not exited in ``STOP_WAIT_S``."""
+        try:
+            if self.process.poll() is None:
+                self.process.send_signal(signal.SIGTERM)
+            try:
+                self.process.wait(timeout=STOP_WAIT_S)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait(timeout=5)
+        finally:
+            if self._key_file is not None:
+                self._key_file.unlink(missing_ok=True)
+                self._key_file = None
+
+    def __enter__(self) -> BundledVehicle:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def free_instance(start: int = 0, *, span: int = 100) -> int:
+    """The first instance from ``start`` whose loopback ports are all free now (for flights side by side;
+    another process may still take them before the vehicle starts)."""
+    for i in range(start, start + span):
+        socks: list[socket.socket] = []
+        try:
+            for port in (API_PORT, *OTHER_PORTS):
+                socks.append(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
+                socks[-1].bind(("127.0.0.1", port + i))
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+        return i
+    raise OSError(f"no bundled vehicle instance in {start}..{start + span - 1} has its ports free")
+
+
+def start_bundled_vehicle(
+    *,
+    instance: int = 0,
+    speed: float = 1.0,
+    record: Path | None = None,
+    signing_key: bytes | Path | None = None,
+    require_signing: bool = False,
+    vehicle_file: Path | None = None,
+    scenario: Path | None = None,
+    extra_args: Sequence[str] = (),
+) -> BundledVehicle:
+    """Start ``gcs sim`` (this Python, this gcs) for one flight; it runs until :meth:`BundledVehicle.stop`.
+
+    ``record``: its log; ``signing_key``: a key file, or the 32 key bytes (written to a private temporary
+    file for it); ``vehicle_file`` / ``scenario`` / ``extra_args``: what it flies (``gcs sim --vehicle``,
+    ``--scenario``, any other ``gcs sim`` argument). Its output is discarded. It runs in its own session:
+    Ctrl-C in the terminal is gcs's to handle (hold, land), then gcs stops it.
+    """
+    key_file, temp_key = None, None
+    if isinstance(signing_key, bytes):
+        fd, name = tempfile.mkstemp(prefix="gcs-sim-key-", suffix=".hex")  # mode 0600
+        with os.fdopen(fd, "w", encoding="ascii") as f:
+            f.write(signing_key.hex())
+        key_file = temp_key = Path(name)
+    elif signing_key is not None:
+        key_file = signing_key
+    args = ["--instance", str(instance), "--speed", str(speed)]
+    args += ["--record", str(record)] if record is not None else []
+    args += ["--signing-key", str(key_file)] if key_file is not None else []
+    args += ["--require-signing"] if require_signing else []
+    args += ["--vehicle", str(vehicle_file)] if vehicle_file is not None else []
+    args += ["--scenario", str(scenario)] if scenario is not None else []
+    args += list(extra_args)
+    try:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "gcs.cli.main", "sim", *args],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )  # fmt: skip
+    except BaseException:
+        if temp_key is not None:
+            temp_key.unlink(missing_ok=True)
+        raise
+    clock: Clock = ScaledClock(speed) if speed != 1.0 else WallClock()
+    return BundledVehicle(process, instance, speed, record, clock, temp_key)
