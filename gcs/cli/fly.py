@@ -102,15 +102,6 @@ def run(args: argparse.Namespace) -> int:
     if bundled:
         sim = SimOptions(instance=args.instance, speed=args.sim_speed, scenario=args.scenario,
                          args=tuple(args.sim_arg), require_signing=args.require_signing)  # fmt: skip
-    changes: dict[str, Any] = {
-        "mode": args.mode, "rate_hz": args.rate, "land": not args.no_land,
-        "failsafe": args.failsafe == "land", "ready_timeout_s": args.ready_timeout,
-        "estimate_disturbance": args.observer == "on",
-    }  # fmt: skip
-    if args.max_error:  # else the corridor's width, or 1 m
-        changes["max_error_m"] = args.max_error
-    if args.vehicle_fence == "off":  # else the mission's fence is put on the vehicle
-        changes["vehicle_fence"] = None
     tty = sys.stderr.isatty()
 
     def status(line: str) -> None:
@@ -124,7 +115,8 @@ def run(args: argparse.Namespace) -> int:
 
     code: int = ExitCode.OK
     try:
-        options = default_options(mission, link=args.connect, sim=sim, vehicle=args.vehicle, **changes)
+        options = default_options(mission, link=args.connect, sim=sim, vehicle=args.vehicle,
+                                  **_option_changes(args))  # fmt: skip
         summary = fly(
             mission, link=args.connect, sim=sim, options=options, vehicle=args.vehicle,
             clock=ScaledClock(args.sim_speed) if not bundled and args.sim_speed != 1.0 else None,
@@ -146,26 +138,44 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         sys.stdout.write(json.dumps(info) + "\n")
     else:
-        sys.stdout.write(
-            f"result    {info['result']}\n"
-            f"tracking  RMS {info['rms_error_m'] * 100:.1f} cm, max {info['max_error_m'] * 100:.1f} cm"
-            " (the vehicle's reported position against the plan, every phase)\n"
-            f"{_phases_line(info['phases'])}"
-            f"{_end_line(info)}"
-            f"duration  {info['duration_s']:.2f} s   setpoints {info['setpoints']}"
-            f" at {info['rate_hz']:.1f} Hz, period error p50 {info['period_p50_ms']:.2f} ms,"
-            f" p99 {info['period_p99_ms']:.2f} ms\n"
-            f"modes     {' → '.join(info['modes'])}\n"
-            f"log       {info['log']}\n"
-        )
-        fence = info["vehicle_fence"]
-        if fence is not None:
-            told = ", ".join(f"{k} = {v:g}" for k, v in fence["set"].items()) or "nothing set"
-            state = " (restored)" if fence["restored"] else (" (not restored)" if fence["set"] else "")
-            sys.stdout.write(f"fence     on the vehicle: {told}{state}\n")
-            for note in fence["notes"]:
-                sys.stdout.write(f"          {note}\n")
+        _print_summary(info)
     return code
+
+
+def _option_changes(args: argparse.Namespace) -> dict[str, Any]:
+    """The flight options the flags change from :func:`gcs.default_options`."""
+    changes: dict[str, Any] = {
+        "mode": args.mode, "rate_hz": args.rate, "land": not args.no_land,
+        "failsafe": args.failsafe == "land", "ready_timeout_s": args.ready_timeout,
+        "estimate_disturbance": args.observer == "on",
+    }  # fmt: skip
+    if args.max_error:  # else the corridor's width, or 1 m
+        changes["max_error_m"] = args.max_error
+    if args.vehicle_fence == "off":  # else the mission's fence is put on the vehicle
+        changes["vehicle_fence"] = None
+    return changes
+
+
+def _print_summary(info: dict[str, Any]) -> None:
+    sys.stdout.write(
+        f"result    {info['result']}\n"
+        f"tracking  RMS {info['rms_error_m'] * 100:.1f} cm, max {info['max_error_m'] * 100:.1f} cm"
+        " (the vehicle's reported position against the plan, every phase)\n"
+        f"{_phases_line(info['phases'])}"
+        f"{_end_line(info)}"
+        f"duration  {info['duration_s']:.2f} s   setpoints {info['setpoints']}"
+        f" at {info['rate_hz']:.1f} Hz, period error p50 {info['period_p50_ms']:.2f} ms,"
+        f" p99 {info['period_p99_ms']:.2f} ms\n"
+        f"modes     {' → '.join(info['modes'])}\n"
+        f"log       {info['log']}\n"
+    )
+    fence = info["vehicle_fence"]
+    if fence is not None:
+        told = ", ".join(f"{k} = {v:g}" for k, v in fence["set"].items()) or "nothing set"
+        state = " (restored)" if fence["restored"] else (" (not restored)" if fence["set"] else "")
+        sys.stdout.write(f"fence     on the vehicle: {told}{state}\n")
+        for note in fence["notes"]:
+            sys.stdout.write(f"          {note}\n")
 
 
 def _phases_line(phases: dict[str, dict[str, Any]]) -> str:
