@@ -86,6 +86,8 @@ class BundledVehicle:
                 self.process.kill()
                 self.process.wait(timeout=5)
         finally:
+            if self._link is not None:
+                self._link.close()  # the lockstep link, bound at the start (closing twice is harmless)
             if self._key_file is not None:
                 self._key_file.unlink(missing_ok=True)
                 self._key_file = None
