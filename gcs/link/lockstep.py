@@ -84,6 +84,7 @@ class LockstepLink:
         self._pace0: tuple[float, int] | None = None  # (wall, vehicle ms) of the first grant
         self.grants = 0
         self.resends = 0
+        self.stalled: str | None = None  # why the vehicle was given up, once it was
 
     # -- wiring ------------------------------------------------------------------------------------
     def use_sender(self, send: Callable[[Any], None]) -> None:
@@ -132,6 +133,8 @@ class LockstepLink:
         has arrived of a step that is still running would depend on the machine's speed). The grant is
         sent again after ``RESEND_S`` without the answer; after ``stall_s`` the vehicle is gone, whoever
         else keeps sending."""
+        if self.stalled is not None:
+            raise LinkTimeout(self.stalled)  # gone once, gone: no second wait of stall_s for each command
         self._pace(target_ms)
         self._granted_ms = target_ms
         self.grants += 1
@@ -141,8 +144,8 @@ class LockstepLink:
         while self._reached_ms < target_ms:
             now = self._wall()
             if now - start >= self.stall_s:
-                raise LinkTimeout(f"lockstep: the vehicle did not reach {target_ms} ms within "
-                                  f"{self.stall_s:g} s")  # fmt: skip
+                self.stalled = f"lockstep: the vehicle did not reach {target_ms} ms within {self.stall_s:g} s"
+                raise LinkTimeout(self.stalled)
             if now >= resend_at:
                 self.resends += 1
                 self._send_grant()

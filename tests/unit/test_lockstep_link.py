@@ -159,6 +159,11 @@ def test_a_silent_vehicle_is_asked_again_then_given_up() -> None:
         link.sleep_until(0.02)
     assert v.grants == [20] * 4  # the grant and three resends, RESEND_S apart
     assert link.resends == 3
+    wall = v.wall_s
+    with pytest.raises(LinkTimeout, match="did not reach 20 ms"):
+        link.sleep_until(0.03)  # given up once: the next wait fails at once, without another grant
+    assert v.wall_s == wall
+    assert v.grants == [20] * 4
 
 
 def test_an_answer_repeated_for_a_repeated_grant_reaches_the_session_once() -> None:
