@@ -22,12 +22,10 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.clock import Clock
-from gcs.link import ardupilot, px4
+from gcs.link import ardupilot, mav, px4
 from gcs.link.errors import CommandRejected, LinkError, LinkTimeout, ParamNotSet
 from gcs.link.transport import Transport
 
-RESULT_NAMES = {v.name: k for k, v in mavlink.enums["MAV_RESULT"].items()}
-_RESULT_BY_VALUE = {k: v.name for k, v in mavlink.enums["MAV_RESULT"].items()}
 _SIGNING_EPOCH_S = 1420070400  # 2015-01-01, MAVLink 2 signing timestamps count 10 µs from here
 _MAGIC_V1, _MAGIC_V2, _IFLAG_SIGNED, _SIGNATURE_LEN = 0xFE, 0xFD, 0x01, 13
 
@@ -52,15 +50,15 @@ class VehicleInfo:
 
     @property
     def armed(self) -> bool:
-        return bool(self.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        return bool(self.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
 
     @property
     def is_px4(self) -> bool:
-        return self.autopilot == mavlink.MAV_AUTOPILOT_PX4
+        return self.autopilot == mav.MAV_AUTOPILOT_PX4
 
     @property
     def is_ardupilot(self) -> bool:
-        return self.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+        return self.autopilot == mav.MAV_AUTOPILOT_ARDUPILOTMEGA
 
     @property
     def mode(self) -> str:
@@ -186,10 +184,10 @@ class MavlinkSession:
         self._next_heartbeat_s = nxt if now - nxt < period else now + period
         self.heartbeats_sent += 1
         self.send(mavlink.MAVLink_heartbeat_message(
-            mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3
+            mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE, mav.MAVLINK_VERSION
         ))  # fmt: skip
 
-    def recent_statustext(self, since_s: float, max_severity: int = mavlink.MAV_SEVERITY_NOTICE) -> list[str]:
+    def recent_statustext(self, since_s: float, max_severity: int = mav.MAV_SEVERITY_NOTICE) -> list[str]:
         """The vehicle's STATUSTEXTs since ``since_s`` (our clock) at ``max_severity`` or worse, in the order
         of their last saying, repeats dropped (ArduPilot repeats its current PreArm reasons every 30 s: the
         last one is the latest reason, not the first one ever said)."""
@@ -231,7 +229,9 @@ class MavlinkSession:
                 self.tap("in", msg)
             src = msg.get_srcSystem()
             first_heartbeat = (
-                msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1 and self.vehicle is None
+                msg.get_type() == "HEARTBEAT"
+                and msg.get_srcComponent() == mav.MAV_COMP_ID_AUTOPILOT1
+                and self.vehicle is None
             )
             if first_heartbeat and (self.target_sysid is None or src == self.target_sysid):
                 self.vehicle = VehicleInfo(src, msg.get_srcComponent(), msg.autopilot, msg.type)
@@ -245,7 +245,11 @@ class MavlinkSession:
             if msg.get_srcComponent() != self.vehicle.compid:
                 self.ignored_other_components += 1
                 continue
-            if msg.get_type() == "HEARTBEAT" and self.vehicle is not None and msg.get_srcComponent() == 1:
+            if (
+                msg.get_type() == "HEARTBEAT"
+                and self.vehicle is not None
+                and msg.get_srcComponent() == mav.MAV_COMP_ID_AUTOPILOT1
+            ):
                 v = self.vehicle
                 v.base_mode, v.custom_mode, v.system_status = (
                     msg.base_mode,
@@ -300,18 +304,22 @@ class MavlinkSession:
     ) -> int:
         """COMMAND_LONG with up to ``retries`` resends; returns MAV_RESULT_ACCEPTED or raises."""
         v = self._target()
-        known = mavlink.enums["MAV_CMD"].get(command)
-        label = name or (known.name if known is not None else str(command))
+        label = name or mav.command_name(command)
         p = list(params) + [0.0] * (7 - len(params))
         for attempt in range(retries + 1):
             self.send(mavlink.MAVLink_command_long_message(v.sysid, v.compid, command, attempt, *p[:7]))
             ack = self._wait_for(
-                lambda m: m.get_type() == "COMMAND_ACK" and m.command == command and m.result != 5, timeout_s
+                lambda m: (
+                    m.get_type() == "COMMAND_ACK"
+                    and m.command == command
+                    and m.result != mav.MAV_RESULT_IN_PROGRESS
+                ),
+                timeout_s,
             )
             if ack is None:
                 continue
-            if ack.result != mavlink.MAV_RESULT_ACCEPTED:
-                raise CommandRejected(label, int(ack.result), _RESULT_BY_VALUE.get(int(ack.result), "?"))
+            if ack.result != mav.MAV_RESULT_ACCEPTED:
+                raise CommandRejected(label, int(ack.result), mav.result_name(int(ack.result)))
             return int(ack.result)
         raise LinkTimeout(f"{label}: no COMMAND_ACK after {retries + 1} tries of {timeout_s:g} s")
 
@@ -324,7 +332,7 @@ class MavlinkSession:
     def ack_for(self, command: int) -> int | None:
         """The result of the latest COMMAND_ACK for ``command`` seen by :meth:`poll`, or None."""
         ack = self.latest.get("COMMAND_ACK")
-        if ack is not None and ack.command == command and ack.result != mavlink.MAV_RESULT_IN_PROGRESS:
+        if ack is not None and ack.command == command and ack.result != mav.MAV_RESULT_IN_PROGRESS:
             return int(ack.result)
         return None
 
@@ -341,9 +349,9 @@ class MavlinkSession:
             self.poll(min(remaining, 0.05))
 
     def set_mode_px4(self, main: int, sub: int = 0, *, timeout_s: float = 3.0) -> None:
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         self.command(
-            mavlink.MAV_CMD_DO_SET_MODE,
+            mav.MAV_CMD_DO_SET_MODE,
             base,
             main,
             sub,
@@ -354,16 +362,16 @@ class MavlinkSession:
 
     def set_mode_ardupilot(self, mode: int, *, timeout_s: float = 3.0) -> None:
         """DO_SET_MODE with ArduPilot's mode number in param 2; confirmed by the heartbeat."""
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        self.command(mavlink.MAV_CMD_DO_SET_MODE, base, mode, name=f"set mode {ardupilot.name(mode)}")
+        base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        self.command(mav.MAV_CMD_DO_SET_MODE, base, mode, name=f"set mode {ardupilot.name(mode)}")
         self._confirm(lambda v: v.custom_mode == mode, ardupilot.name(mode), timeout_s)
 
     def arm(self, *, force: bool = False, timeout_s: float = 3.0) -> None:
-        self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196 if force else 0, name="arm")
+        self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, mav.ARM_DISARM_FORCE if force else 0, name="arm")
         self._confirm(lambda v: v.armed, "armed", timeout_s)
 
     def disarm(self, *, force: bool = False, timeout_s: float = 3.0) -> None:
-        self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196 if force else 0, name="disarm")
+        self.command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, mav.ARM_DISARM_FORCE if force else 0, name="disarm")
         self._confirm(lambda v: not v.armed, "disarmed", timeout_s)
 
     # -- parameters --------------------------------------------------------------------------------
@@ -385,7 +393,7 @@ class MavlinkSession:
         param_id: str,
         value: float,
         *,
-        param_type: int = mavlink.MAV_PARAM_TYPE_REAL32,
+        param_type: int = mav.MAV_PARAM_TYPE_REAL32,
         retries: int = 3,
         timeout_s: float = 1.0,
     ) -> float:
@@ -416,12 +424,12 @@ class MavlinkSession:
 
 
 _INT_PARAM_TYPES = (
-    mavlink.MAV_PARAM_TYPE_INT32,
-    mavlink.MAV_PARAM_TYPE_UINT32,
-    mavlink.MAV_PARAM_TYPE_INT16,
-    mavlink.MAV_PARAM_TYPE_UINT16,
-    mavlink.MAV_PARAM_TYPE_INT8,
-    mavlink.MAV_PARAM_TYPE_UINT8,
+    mav.MAV_PARAM_TYPE_INT32,
+    mav.MAV_PARAM_TYPE_UINT32,
+    mav.MAV_PARAM_TYPE_INT16,
+    mav.MAV_PARAM_TYPE_UINT16,
+    mav.MAV_PARAM_TYPE_INT8,
+    mav.MAV_PARAM_TYPE_UINT8,
 )
 
 
@@ -496,7 +504,7 @@ def decode_param(value: float, param_type: int, *, bytewise: bool = True) -> flo
     """PX4 sends integer parameters byte-wise inside the float field (MAV_PARAM_TYPE_INT32 and smaller);
     ArduPilot casts them to float (``bytewise=False``)."""
     if bytewise and param_type in _INT_PARAM_TYPES:
-        fmt = "<I" if param_type == mavlink.MAV_PARAM_TYPE_UINT32 else "<i"
+        fmt = "<I" if param_type == mav.MAV_PARAM_TYPE_UINT32 else "<i"
         return float(struct.unpack(fmt, struct.pack("<f", value))[0])
     return float(value)
 
