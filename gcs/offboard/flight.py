@@ -26,7 +26,7 @@ from gcs.clock import Clock, stamp
 from gcs.errors import GcsError
 from gcs.exitcode import ExitCode
 from gcs.frames import vec_from_ned, vec_to_ned
-from gcs.link import MavlinkSession, ardupilot, px4
+from gcs.link import MavlinkSession, ardupilot, messages, px4, telemetry
 from gcs.link.errors import CommandRejected, LinkTimeout, ParamNotSet
 from gcs.link.flight_params import FlightParams
 from gcs.link.streams import StreamMonitor, flight_streams
@@ -300,17 +300,13 @@ class Flight:
             self.last_vehicle_msg_s = now
             if hasattr(msg, "time_boot_ms"):
                 self.vclock.observe(msg.time_boot_ms / 1000.0, now)
-            if (
-                kind == "TIMESYNC" and msg.tc1 != 0
-            ):  # the vehicle's answer to one of ours: ts1 is our send time
-                rtt = now - msg.ts1 / 1e9
-                if 0.0 <= rtt < 5.0:
-                    self.rtts_s.append(rtt)
+            rtt = telemetry.timesync_rtt_s(msg, now) if kind == "TIMESYNC" else None
+            if rtt is not None:
+                self.rtts_s.append(rtt)
         if kind == "LOCAL_POSITION_NED":
-            t_v = msg.time_boot_ms / 1000.0
+            report = telemetry.local_position(msg)
+            t_v, raw, vel = report.t_boot_s, report.pos_ned_m, report.vel_ned_mps
             self.last_telemetry_s = now
-            raw = np.array([msg.x, msg.y, msg.z])
-            vel = np.array([msg.vx, msg.vy, msg.vz])
             self._follow_reset(t_v, raw, vel)
             self.raw_positions.append(raw)
             pos = raw - self.origin_ned
@@ -318,7 +314,7 @@ class Flight:
             self.filter.update(t_v, pos, vel)
             self._judge(t_v, pos, vel)
             self._observe_disturbance(t_v)
-            telemetry = {
+            row = {
                 "timestamp": stamp(self.clock.now_ns()),
                 "pos_ned_m": pos.tolist(),
                 "vel_ned_mps": vel.tolist(),
@@ -327,14 +323,14 @@ class Flight:
                 "mode": self.mode,
                 "armed": self.armed,
             }
-            self.record("/telemetry", "gcs.Telemetry", telemetry)
+            self.record("/telemetry", "gcs.Telemetry", row)
             self.record("/vehicle/pose", "foxglove.PoseInFrame", {
-                "timestamp": telemetry["timestamp"], "frame_id": "map_ned",
+                "timestamp": row["timestamp"], "frame_id": "map_ned",
                 "pose": {"position": {"x": float(pos[0]), "y": float(pos[1]), "z": float(pos[2])},
                          "orientation": dict(zip("wxyz", (float(q) for q in self._q()), strict=True))},
             })  # fmt: skip
-        elif kind == "STATUSTEXT" and msg.severity <= mavlink.MAV_SEVERITY_WARNING:
-            self.event("warning", f"vehicle: {msg.text}")
+        elif kind == "STATUSTEXT" and (text := telemetry.warning_text(msg)) is not None:
+            self.event("warning", f"vehicle: {text}")
         elif (
             kind == "HEARTBEAT"
             and self.s.vehicle is not None
@@ -373,13 +369,7 @@ class Flight:
         })  # fmt: skip
 
     def _q(self) -> np.ndarray:
-        att = self.s.latest.get("ATTITUDE_QUATERNION")
-        if att is not None:
-            return np.array([att.q1, att.q2, att.q3, att.q4])
-        eul = self.s.latest.get("ATTITUDE")  # ArduPilot without ATTITUDE_QUATERNION: from the Euler angles
-        if eul is not None:
-            return _quat_from_euler(eul.roll, eul.pitch, eul.yaw)
-        return np.array([1.0, 0, 0, 0])
+        return telemetry.attitude_wxyz(self.s.latest)
 
     @property
     def mode(self) -> str:
@@ -411,7 +401,7 @@ class Flight:
         now = self.clock.monotonic()
         if now >= self._next_timesync_s:
             self._next_timesync_s = now + TIMESYNC_PERIOD_S
-            self.s.send(mavlink.MAVLink_timesync_message(0, round(now * 1e9)))
+            self.s.send(messages.timesync_request(round(now * 1e9)))
 
     def vehicle_time_s(self) -> float:
         """The vehicle's time now (seconds since its boot), estimated from its messages."""
@@ -1084,12 +1074,3 @@ class _Frozen(SetpointGenerator):
         correction: Correction | None = None,
     ) -> Setpoint:  # fmt: skip
         return super().setpoint(self.traj.start_time, est_pos_ned_m, est_vel_ned_mps, correction)
-
-
-def _quat_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """w, x, y, z of the FRD → NED rotation with ZYX Euler angles (ATTITUDE's roll, pitch, yaw)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])  # fmt: skip

@@ -18,9 +18,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.frames import body_to_frd, rotation_to_ned_frd, vec_to_ned, yaw_rate_to_ned, yaw_to_ned
+from gcs.link import messages
 from gcs.offboard.disturbance import Correction
 from gcs.offboard.instant import InstantSampler, attitude, quaternion_wxyz
 from gcs.offboard.thrust import ThrustModel
@@ -28,20 +28,6 @@ from gcs.planning.trajectory import Trajectory
 from gcs.vehicle import Vehicle
 
 FloatArray = np.ndarray
-
-# SET_POSITION_TARGET_LOCAL_NED type_mask: use position, velocity, acceleration, yaw and yaw rate (bit 512,
-# "force", must stay clear: PX4 rejects it).
-POSITION_MASK_ALL = 0
-# Position only, yaw (or not): velocity, acceleration and yaw rate ignored — a hold with nothing to
-# extrapolate (ArduPilot's GUIDED integrates a velocity/acceleration target until GUID_TIMEOUT).
-POSITION_MASK_HOLD = (
-    mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
-    | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
-)  # fmt: skip
-# SET_ATTITUDE_TARGET type_mask: use body rates, thrust and attitude (no bit set).
-ATTITUDE_MASK_ALL = 0
 
 
 @dataclass(frozen=True)
@@ -188,10 +174,9 @@ def attitude_target_message(
     sp: Setpoint, time_boot_ms: int, target_system: int, target_component: int
 ) -> object:
     """SET_ATTITUDE_TARGET (82) with attitude, body-rate feed-forward and normalised thrust."""
-    return mavlink.MAVLink_set_attitude_target_message(
-        time_boot_ms & 0xFFFFFFFF, target_system, target_component, ATTITUDE_MASK_ALL,
-        [float(x) for x in sp.q_wxyz], *(float(x) for x in sp.body_rate_radps), sp.thrust_norm,
-    )  # fmt: skip
+    return messages.attitude_target(
+        sp.q_wxyz, sp.body_rate_radps, sp.thrust_norm, time_boot_ms, target_system, target_component
+    )
 
 
 def position_target_message(
@@ -204,23 +189,13 @@ def position_target_message(
 ) -> object:
     """SET_POSITION_TARGET_LOCAL_NED (84) with position, velocity and acceleration, yaw and yaw rate; the
     position is the mission's plus ``origin_ned_m``, the mission origin in the vehicle's local frame."""
-    p, v, a = sp.pos_ned_m, sp.vel_ned_mps, sp.acc_ned_mps2
-    if origin_ned_m is not None:
-        p = p + origin_ned_m
-    return mavlink.MAVLink_set_position_target_local_ned_message(
-        time_boot_ms & 0xFFFFFFFF, target_system, target_component, mavlink.MAV_FRAME_LOCAL_NED,
-        POSITION_MASK_ALL, *(float(x) for x in p), *(float(x) for x in v), *(float(x) for x in a),
-        sp.yaw_rad, sp.yaw_rate_radps,
-    )  # fmt: skip
+    p = sp.pos_ned_m if origin_ned_m is None else sp.pos_ned_m + origin_ned_m
+    return messages.position_target(p, sp.vel_ned_mps, sp.acc_ned_mps2, sp.yaw_rad, sp.yaw_rate_radps,
+                                    time_boot_ms, target_system, target_component)  # fmt: skip
 
 
 def position_hold_message(
     pos_ned_m: FloatArray, yaw_rad: float | None, time_boot_ms: int, target_system: int, target_component: int
 ) -> object:
     """SET_POSITION_TARGET_LOCAL_NED with the position alone (and the yaw, when given): a hold."""
-    mask = POSITION_MASK_HOLD | (mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE if yaw_rad is None else 0)
-    return mavlink.MAVLink_set_position_target_local_ned_message(
-        time_boot_ms & 0xFFFFFFFF, target_system, target_component, mavlink.MAV_FRAME_LOCAL_NED, mask,
-        *(float(x) for x in pos_ned_m), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-        0.0 if yaw_rad is None else yaw_rad, 0.0,
-    )  # fmt: skip
+    return messages.position_hold(pos_ned_m, yaw_rad, time_boot_ms, target_system, target_component)
