@@ -30,6 +30,7 @@ from gcs.link import MavlinkSession, ardupilot, messages, px4, telemetry
 from gcs.link.errors import CommandRejected, LinkTimeout, ParamNotSet
 from gcs.link.flight_params import FlightParams
 from gcs.link.streams import StreamMonitor, flight_streams
+from gcs.link.vehicle_fence import FenceUpload, vehicle_fence
 from gcs.mission.model import Fence
 from gcs.offboard import preflight
 from gcs.offboard.disturbance import Correction, DisturbanceConfig, DisturbanceFilter
@@ -45,7 +46,6 @@ from gcs.offboard.setpoints import (
 )
 from gcs.offboard.thrust import ThrustModel
 from gcs.offboard.vclock import VehicleClock
-from gcs.offboard.vehicle_fence import FenceUpload, vehicle_fence
 from gcs.planning import Waypoints, plan_waypoints
 from gcs.planning.fence import FenceViolation, check_fence
 from gcs.planning.trajectory import Trajectory

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from gcs.link.vehicle_fence import CEILING, RADIUS, ardupilot_fence, px4_fence, vehicle_fence
 from gcs.mission.model import Fence
-from gcs.offboard.vehicle_fence import CEILING, RADIUS, ardupilot_fence, px4_fence, vehicle_fence
 
 
 def test_a_cylinder_is_the_radius_and_the_ceiling_above_home_in_either_frame() -> None:
