@@ -12,14 +12,21 @@ ArduCopter and PX4 SITL). What gcs waits for:
   position (the "EKF3 IMU0 is using GPS" moment), not in constant-position mode;
 - PX4's estimator, when it sends ESTIMATOR_STATUS: the same solution flags.
 
-``missing`` names what is still missing, each with the vehicle's own latest reason where it gave one.
+``missing`` names what is still missing, each with the vehicle's own latest reason where it gave one;
+:class:`ReadyCheck` asks it of one vehicle each time the flight looks (an autopilot may add what it needs
+done meanwhile: gcs.link.px4).
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs.link import mav
+
+if TYPE_CHECKING:
+    from gcs.link.session import MavlinkSession
 
 PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 EKF_NEEDED = (
@@ -60,3 +67,18 @@ def missing(latest: dict[str, Any], statustext: list[str], *, px4: bool, ardupil
         why = [t for t in statustext if t.startswith(PREARM_PREFIXES)]
         out.append("the pre-arm checks" + (f" ({why[-1]})" if why else ""))
     return out
+
+
+class ReadyCheck:
+    """One vehicle's readiness, looked at by the flight while it waits: :meth:`poll` is what it still lacks,
+    the reasons from its STATUSTEXTs since a minute before ``since_s``."""
+
+    def __init__(self, session: MavlinkSession, since_s: float, *, px4: bool, ardupilot: bool) -> None:
+        self.s = session
+        self.since_s = since_s
+        self.px4 = px4
+        self.ardupilot = ardupilot
+
+    def poll(self) -> list[str]:
+        texts = self.s.recent_statustext(self.since_s - 60.0, mav.MAV_SEVERITY_INFO)
+        return missing(self.s.latest, texts, px4=self.px4, ardupilot=self.ardupilot)

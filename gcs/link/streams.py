@@ -14,8 +14,15 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from gcs.link import mav, messages
+from gcs.link.errors import CommandRejected, LinkTimeout
+
+if TYPE_CHECKING:
+    from gcs.link.session import MavlinkSession
 
 RATE_WINDOW_S = 2.0  # arrivals counted over the last 2 s
 REQUEST_AGAIN_S = 1.0  # a short stream is asked for again at most this often
@@ -122,3 +129,41 @@ class StreamMonitor:
             if s.name in self.refused and s.data_stream is not None:
                 groups[s.data_stream] = max(groups.get(s.data_stream, 0.0), s.request_hz)
         return [(g, max(1, round(hz))) for g, hz in sorted(groups.items())]
+
+
+def request_streams(session: MavlinkSession, monitor: StreamMonitor, *, data_streams: bool) -> None:
+    """SET_MESSAGE_INTERVAL for every stream of ``monitor`` (each waiting briefly for its ACK; a refusal or
+    silence is noted in ``monitor.refused``), then — ``data_streams``, ArduPilot — REQUEST_DATA_STREAM for
+    the groups of those refused. An unanswered request is not fatal: the rates that arrive are what counts."""
+    for name, params in monitor.interval_commands():
+        try:
+            session.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, *params, retries=1, timeout_s=0.3,
+                            name=f"SET_MESSAGE_INTERVAL {name}")  # fmt: skip
+        except CommandRejected as exc:
+            monitor.refused[name] = exc.result
+        except LinkTimeout:
+            monitor.refused[name] = -1
+    v = session.vehicle
+    assert v is not None
+    if data_streams:
+        for stream_id, hz in monitor.data_stream_requests():
+            session.send(messages.request_data_stream(v.sysid, v.compid, stream_id, hz))
+
+
+def ask_again(
+    session: MavlinkSession, monitor: StreamMonitor, due: list[Stream], *, data_streams: bool
+) -> None:
+    """Ask again for streams that fell short, without waiting for an answer (the flight may be streaming):
+    SET_MESSAGE_INTERVAL, or REQUEST_DATA_STREAM for its group where the interval was refused and
+    ``data_streams`` (ArduPilot's fallback is fire-and-forget: a lost request or a rebooted vehicle would
+    otherwise never recover)."""
+    v = session.vehicle
+    assert v is not None
+    by_name = {st.name: st for st in due}
+    for name, params in monitor.interval_commands(due):
+        st = by_name[name]
+        if name in monitor.refused and data_streams and st.data_stream is not None:
+            hz = max(1, round(st.request_hz))
+            session.send(messages.request_data_stream(v.sysid, v.compid, st.data_stream, hz))
+        else:
+            session.send_command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, *params)
