@@ -17,20 +17,21 @@ import math
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, NoReturn
+from typing import Any
 
 import numpy as np
-from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.clock import Clock, stamp
 from gcs.errors import GcsError
 from gcs.exitcode import ExitCode
 from gcs.frames import vec_from_ned, vec_to_ned
-from gcs.link import MavlinkSession, ardupilot, messages, px4, telemetry
-from gcs.link.errors import CommandRejected, LinkTimeout, ParamNotSet
+from gcs.link import MavlinkSession, messages, procedures, telemetry
+from gcs.link.autopilot import Autopilot, autopilot_for
+from gcs.link.errors import ArmRefused, CommandRejected, LinkTimeout, ParamNotSet, UnsupportedAutopilot
 from gcs.link.flight_params import FlightParams
+from gcs.link.procedures import Step
 from gcs.link.streams import StreamMonitor, flight_streams
-from gcs.link.vehicle_fence import FenceUpload, vehicle_fence
+from gcs.link.vehicle_fence import FenceUpload
 from gcs.mission.model import Fence
 from gcs.offboard import preflight
 from gcs.offboard.disturbance import Correction, DisturbanceConfig, DisturbanceFilter
@@ -63,7 +64,8 @@ HOLD_TOLERANCE_M = 0.5  # --no-land: how far from the final frame a confirmed ho
 STREAM_CHECK_PERIOD_S = 0.5  # the setpoint loop's look at the telemetry rates
 RESET_JUMP_M = 0.25
 RESET_MAX_GAP_S = 0.2
-ARM_RETRY_S = 15.0  # a temporarily rejected arm is asked again for this long (flight clock)
+STEP_POLL_S = 0.05  # a link step outside the stream loop (arming) is polled this often
+COMMAND_TIMEOUT_S = 5.0  # a mode switch or land command streamed through must show in the heartbeat by then
 # A disturbance the model cannot explain: beyond max_disturbance_mps2 (OuterLoopGains) for this long, the
 # flight is a tracking abort (a broken propeller, a wrong vehicle, a storm), not a fight with the vehicle.
 # Longer than a heartbeat period (1 s on PX4, ArduPilot and the bundled vehicle): when the autopilot takes
@@ -73,9 +75,9 @@ DISTURBANCE_ABORT_S = 1.5
 
 
 class FlightAborted(GcsError):
-    """The flight ended early; ``exit_code`` says why (see the module constants)."""
+    """The flight ended early; ``exit_code`` says why (docs/flying.md, "Abort rules and exit codes")."""
 
-    def __init__(self, message: str, exit_code: int, summary: FlightSummary | None = None) -> None:
+    def __init__(self, message: str, exit_code: ExitCode, summary: FlightSummary | None = None) -> None:
         super().__init__(message)
         self.exit_code = exit_code
         self.summary = summary
@@ -199,7 +201,9 @@ class Flight:
         self.streams = StreamMonitor(flight_streams(), clock.monotonic)
         self.flight_params = FlightParams()
         self._next_stream_check_s = -math.inf
-        self.mode_before: int | None = None  # the vehicle's mode (custom_mode) before the flight, disarmed
+        # the vehicle's mode before the flight, disarmed, as its heartbeat says (for Autopilot.restore_mode)
+        self.mode_before: int | None = None
+        self._autopilot: tuple[int, Autopilot] | None = None  # (heartbeat's autopilot, its procedures)
 
     # -- the estimate ------------------------------------------------------------------------------
     @property
@@ -573,13 +577,25 @@ class Flight:
         return plan_waypoints(wp, method="min_snap", yaw_method="min_jerk", frame=self.traj.frame)
 
     @property
+    def autopilot(self) -> Autopilot:
+        """The procedures of the vehicle's autopilot (gcs.link.autopilot), as its heartbeat names it."""
+        v = self.s.vehicle
+        cached = self._autopilot
+        if v is None or cached is None or cached[0] != v.autopilot:
+            ap = autopilot_for(self.s, self.clock)  # raises without a vehicle, or for another autopilot
+            assert v is not None
+            self._autopilot = cached = (v.autopilot, ap)
+        return cached[1]
+
+    @property
     def ardupilot(self) -> bool:
+        """The vehicle is an ArduPilot (what the flight does about it is :attr:`autopilot`'s)."""
         return bool(self.s.vehicle is not None and self.s.vehicle.is_ardupilot)
 
     @property
     def offboard_mode(self) -> str:
         """The mode in which the vehicle follows our setpoints: PX4 OFFBOARD, ArduPilot GUIDED."""
-        return "GUIDED" if self.ardupilot else "OFFBOARD"
+        return self.autopilot.offboard_mode
 
     def event(self, level: str, text: str) -> None:
         self.record("/events", "foxglove.Log", m.log(self.clock.now_ns(), level, text, "gcs.flight"))
@@ -593,37 +609,29 @@ class Flight:
 
     def _run(self) -> FlightSummary:
         self.s.wait_heartbeat(timeout_s=self.o.discovery_timeout_s)
-        self._check_autopilot()
+        ap = self._check_autopilot()
         v = self.s.vehicle
         assert v is not None
         self.mode_before = None if v.armed else v.custom_mode
-        self.streams = StreamMonitor(
-            flight_streams(attitude_target=self.o.mode == "attitude",
-                           ardupilot=self.ardupilot), self.clock.monotonic)  # fmt: skip
+        self.streams = StreamMonitor(ap.flight_streams(attitude_target=self.o.mode == "attitude"),
+                                     self.clock.monotonic)  # fmt: skip
         preflight.request_streams(self)
         preflight.wait_ready(self)
         self._read_params()
         preflight.set_flight_params(self)
         self._upload_fence()
         preflight.set_origin(self)
-        if self.ardupilot:
-            self._take_off_ardupilot()
-        else:
-            if self.mode != "HOLD":  # after a disarm PX4 may sit in OFFBOARD, where arming is refused
-                self.s.set_mode_px4(*px4.HOLD)
-            self._arm()
-            self.s.command(mavlink.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 6), math.nan,
-                           name="takeoff")  # fmt: skip  # PX4: MIS_TAKEOFF_ALT above home
-            self._wait(self._took_off, self.o.takeoff_timeout_s, "takeoff")
+        self._take_off()
         if self.o.mode == "attitude":
             preflight.calibrate_hover(self)
         pos, _ = self.estimate_now()
         transfer = self.transfer_to_start(pos)
         first = transfer if transfer is not None else self.traj
         hold_start = _Frozen(self._generator(first))
-        if not self.ardupilot:  # GUIDED follows targets at once; PX4 wants them streaming before OFFBOARD
+        engage = ap.engage()
+        if engage is not None:  # PX4 wants setpoints streaming before OFFBOARD; GUIDED follows them at once
             self._stream(hold_start, self.o.prestream_s, require_offboard=False, track=False)
-            self._switch_to_offboard(hold_start)
+            self._switch_to_offboard(hold_start, engage)
             # From where the vehicle is now: in gusts the autopilot's own hold wanders (measured: 16-23 cm
             # in 3 m/s of wind with 2 m/s gusts), and a transfer from where it was would start that far off.
             pos, _ = self.estimate_now()
@@ -645,37 +653,18 @@ class Flight:
         return self.summary
 
     def _arm(self) -> None:
-        """Arm; a refusal carries the vehicle's own reasons (its STATUSTEXTs: "PreArm: …", "Arming
-        denied")."""
-        since = self.clock.monotonic() - 1.0
-        retry_until = self.clock.monotonic() + ARM_RETRY_S
-        while True:
-            try:
-                self.s.arm()
-                return
-            except CommandRejected as exc:
-                # "Temporarily rejected": a check the vehicle expects to pass soon (measured: PX4 SIH refused
-                # with "Preflight Fail: Yaw estimate error" right after landing the flight before, its
-                # pre-arm bit set) — asked again every second for a while, with the reasons if it stays.
-                temporary = exc.result == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-                if not temporary or self.clock.monotonic() >= retry_until:
-                    self._refused(exc, since)
-                self._wait_quietly(1.0)
+        """Arm (gcs.link.procedures.Arming: asked again while temporarily rejected), reading the telemetry
+        meanwhile; a refusal carries the vehicle's own reasons (its STATUSTEXTs: "PreArm: …", "Arming
+        denied", PX4's EVENT ids)."""
+        try:
+            self._until_done(self.autopilot.arm())
+        except ArmRefused as exc:
+            raise FlightAborted(f"{exc}", ExitCode.PREFLIGHT) from exc
 
-    def _refused(self, exc: CommandRejected, since: float) -> NoReturn:
-        """Arming refused: the vehicle's own reasons (STATUSTEXT, PX4 EVENT ids) into the abort."""
-        self._wait_quietly(0.5)  # the reason may follow the ACK
-        said = self.s.recent_statustext(since)
-        why = f"; the vehicle says: {' | '.join(said[-5:])}" if said else ""
-        events = [f"0x{eid:08x}" for t, eid, _ in self.s.events if t >= since]
-        if events:  # PX4's reasons as event ids (their text needs PX4's event metadata)
-            why += f"; its EVENTs: {', '.join(dict.fromkeys(events))}"
-        raise FlightAborted(f"{exc}{why}", ExitCode.PREFLIGHT) from exc
-
-    def _wait_quietly(self, duration_s: float) -> None:
-        end = self.clock.monotonic() + duration_s
-        while self.clock.monotonic() < end:
-            self._drain(min(0.05, max(end - self.clock.monotonic(), 0.0)))
+    def _until_done(self, step: Step) -> None:
+        """Poll ``step`` between telemetry reads until it is done (its own deadlines bound it)."""
+        while not step.poll():
+            self._drain(STEP_POLL_S)
 
     def _ask_again(self) -> None:
         """While streaming: a needed telemetry stream that fell short is asked for again (without waiting);
@@ -688,13 +677,15 @@ class Flight:
         if due:
             preflight.ask_again(self, due)
 
-    def _check_autopilot(self) -> None:
-        v = self.s.vehicle
-        assert v is not None
-        self.summary.autopilot = "PX4" if v.is_px4 else ("ArduPilot" if v.is_ardupilot else str(v.autopilot))
-        if not (v.is_px4 or v.is_ardupilot):
-            raise FlightAborted("this flight needs a PX4 (OFFBOARD) or ArduPilot (GUIDED) vehicle; the "
-                                f"heartbeat says autopilot {v.autopilot}", ExitCode.PREFLIGHT)  # fmt: skip
+    def _check_autopilot(self) -> Autopilot:
+        """The autopilot's procedures; one gcs cannot fly ends the flight here."""
+        try:
+            ap = self.autopilot
+        except UnsupportedAutopilot as exc:
+            self.summary.autopilot = str(exc.autopilot)
+            raise FlightAborted(f"{exc}", ExitCode.PREFLIGHT) from exc
+        self.summary.autopilot = ap.name
+        return ap
 
     def _param(self, name: str) -> float | None:
         try:
@@ -705,29 +696,31 @@ class Flight:
         return value
 
     def _read_params(self) -> None:
-        """PX4: the offboard-loss timeout bounds our period; the hover thrust makes the thrust model
-        (PX4's ``MPC_THR_HOVER``, ArduPilot's ``MOT_THST_HOVER``; both measured again in the hover, see
-        preflight.calibrate_hover)."""
-        if self.ardupilot:
-            if self.o.mode == "attitude":
-                self._thrust_from_hover_param("MOT_THST_HOVER")
+        """The autopilot's offboard-loss timeout bounds our period (PX4's ``COM_OF_LOSS_T``); in attitude
+        mode its hover thrust makes the thrust model (PX4's ``MPC_THR_HOVER``, ArduPilot's
+        ``MOT_THST_HOVER``; both measured again in the hover, see preflight.calibrate_hover) and its
+        attitude lag enters the observer's model (PX4's, from ``MC_ROLL_P`` and ``MC_PITCH_P``)."""
+        ap = self.autopilot
+        loss = ap.offboard_loss(self._param)
+        if loss is not None:
+            if not loss.read:
+                self.event("warning", f"{loss.param} not readable: assuming {ap.name}'s default "
+                           f"{loss.timeout_s:g} s")  # fmt: skip
+            period_s = 1.0 / self.o.rate_hz
+            if period_s > loss.timeout_s / 4:
+                why = (f"--rate {self.o.rate_hz:g} Hz: the period {period_s:g} s is more than a quarter of "
+                       f"the offboard-loss timeout, {loss.param} = {loss.timeout_s:g} s; one lost datagram "
+                       "would put it in failsafe")  # fmt: skip
+                raise FlightAborted(why, ExitCode.PREFLIGHT)
+        if self.o.mode != "attitude":
             return
-        loss_s = self._param("COM_OF_LOSS_T")
-        if loss_s is None:
-            self.event("warning", "COM_OF_LOSS_T not readable: assuming PX4's default 1 s")
-            loss_s = 1.0
-        period_s = 1.0 / self.o.rate_hz
-        if period_s > loss_s / 4:
-            raise FlightAborted(f"--rate {self.o.rate_hz:g} Hz: the period {period_s:g} s is more than a "
-                                f"quarter of the offboard-loss timeout, COM_OF_LOSS_T = {loss_s:g} s; "
-                                "one lost datagram would put it in failsafe", ExitCode.PREFLIGHT)  # fmt: skip
-        if self.o.mode == "attitude":
-            self._thrust_from_hover_param("MPC_THR_HOVER")
-            gains = [self._param(name) for name in px4.ATTITUDE_GAIN_PARAMS]
-            self.attitude_lag_s = px4.attitude_lag_s([g for g in gains if g is not None])
-            self.event("info", f"disturbance observer: PX4's tilt lags an attitude setpoint by "
-                       f"{self.attitude_lag_s * 1000:.0f} ms (its MC_ROLL_P, MC_PITCH_P): commands enter the "
-                       "model that late")  # fmt: skip
+        self._thrust_from_hover_param(ap.hover_thrust_param)
+        lag = ap.attitude_lag(self._param)
+        if lag is not None:
+            self.attitude_lag_s = lag.lag_s
+            self.event("info", f"disturbance observer: {ap.name}'s tilt lags an attitude setpoint by "
+                       f"{lag.lag_s * 1000:.0f} ms (its {', '.join(lag.params)}): commands enter the model "
+                       "that late")  # fmt: skip
 
     def _thrust_from_hover_param(self, name: str) -> None:
         hover = self._param(name)
@@ -754,7 +747,7 @@ class Flight:
         a parameter that cannot be set stops the flight here, before anything has moved."""
         if self.o.vehicle_fence is None:
             return
-        wanted = vehicle_fence(self.o.vehicle_fence, self.traj.frame, ardupilot=self.ardupilot)
+        wanted = self.autopilot.fence(self.o.vehicle_fence, self.traj.frame)
         up = self.fence_upload = FenceUpload(wanted)
         pos, _ = self.estimate_now()
         radius = self.o.vehicle_fence.radius_m
@@ -820,8 +813,7 @@ class Flight:
             raise FlightAborted(why, ExitCode.PREFLIGHT) from exc
 
     def _write_param(self, name: str, value: float, is_int: bool) -> float:
-        kind = mavlink.MAV_PARAM_TYPE_INT32 if is_int else mavlink.MAV_PARAM_TYPE_REAL32
-        return self.s.set_param(name, value, param_type=kind, retries=5, timeout_s=0.5)
+        return procedures.write_param(self.s, name, value, is_int)
 
     def _put_back(self, changes: FlightParams | FenceUpload, what: str, *, in_air_ok: bool) -> None:
         """Restore ``changes`` unless the vehicle is still armed (and ``in_air_ok`` is not) or the link is
@@ -844,67 +836,76 @@ class Flight:
         self._put_back(up, "vehicle fence", in_air_ok=False)
         self.summary.vehicle_fence = up.as_dict()
 
-    def _take_off_ardupilot(self) -> None:
-        """GUIDED, arm, MAV_CMD_NAV_TAKEOFF to the trajectory's start height (at least 1 m)."""
-        pos, _ = self.estimate_now()
+    def _take_off(self) -> None:
+        """Arm and take off the autopilot's way: to the trajectory's start height where the autopilot climbs
+        to the height it is given (ArduPilot), else to its own take-off height (PX4: MIS_TAKEOFF_ALT)."""
+        if self.autopilot.climbs_to_given_height:
+            self._take_off_ardupilot()
+        else:
+            self._take_off_px4()
+
+    def _start_height_m(self, pos_ned: np.ndarray) -> float:
+        """The trajectory's start height above ``pos_ned`` (at least 1 m)."""
         start_ned = vec_to_ned(self.traj.position(self.traj.start_time), self.traj.frame)
-        alt_m = max(1.0, float(-(start_ned[2] - pos[2])))
-        self.s.set_mode_ardupilot(ardupilot.GUIDED)
+        return max(1.0, float(-(start_ned[2] - pos_ned[2])))
+
+    def _take_off_ardupilot(self) -> None:
+        """ArduPilot's way: its arming mode (GUIDED), arm, take off to the trajectory's start height; done in
+        its hold mode within 10 % of that height, steady."""
+        ap = self.autopilot
+        pos, _ = self.estimate_now()
+        alt_m = self._start_height_m(pos)
+        ap.prepare_arm()
         self._arm()
-        self.s.command(mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, alt_m,
-                       name="takeoff")  # fmt: skip
+        ap.take_off(alt_m)
         ground_z = float(pos[2])
 
         def climbed() -> bool:
             p, vel = self.estimate_now()
-            return self.mode == "GUIDED" and ground_z - p[2] > 0.9 * alt_m and abs(vel[2]) < 0.2
+            return self.mode == ap.hold_mode and ground_z - p[2] > 0.9 * alt_m and abs(vel[2]) < 0.2
 
         self._wait(climbed, self.o.takeoff_timeout_s, "takeoff")
+
+    def _take_off_px4(self) -> None:
+        """PX4's way: its arming mode (HOLD), arm, take off to its own height; done in its hold mode above
+        0.5 m, steady."""
+        ap = self.autopilot
+        pos, _ = self.estimate_now()
+        ap.prepare_arm()
+        self._arm()
+        ap.take_off(self._start_height_m(pos))  # PX4: MIS_TAKEOFF_ALT above home, whatever is asked
+        self._wait(self._took_off, self.o.takeoff_timeout_s, "takeoff")
 
     def _generator(self, traj: Trajectory) -> SetpointGenerator:
         return SetpointGenerator(traj, self.vehicle, self.o.gains, attitude=self.o.mode == "attitude",
                                  thrust_model=self.thrust_model,
                                  drag_n_per_mps=self.feedforward_drag_n_per_mps)  # fmt: skip
 
-    def _switch_to_offboard(self, gen: SetpointGenerator, timeout_s: float = 5.0) -> None:
-        """DO_SET_MODE OFFBOARD while the setpoints keep streaming; confirmed by the heartbeat."""
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        self._command_streaming(gen, mavlink.MAV_CMD_DO_SET_MODE, (base, *px4.OFFBOARD), "OFFBOARD",
-                                lambda: self.mode == "OFFBOARD", timeout_s)  # fmt: skip
-
-    def _command_streaming(
-        self,
-        gen: SetpointGenerator,
-        cmd: int,
-        params: tuple[float, ...],
-        what: str,
-        reached: Callable[[], bool],
-        timeout_s: float,
+    def _switch_to_offboard(
+        self, gen: SetpointGenerator, step: Step | None = None, timeout_s: float = COMMAND_TIMEOUT_S
     ) -> None:
-        """COMMAND_LONG ``cmd`` while the setpoints keep streaming, re-sent every 0.5 s until answered, until
-        the heartbeat shows ``reached()``. PX4 leaves OFFBOARD the moment setpoints stop (``COM_OF_LOSS_T``),
-        so a command that blocks for its ACK on a lossy link would trip that failsafe by itself."""
-        self.s.latest.pop("COMMAND_ACK", None)
-        sent_at = [-1.0]
+        """Into the autopilot's offboard mode while the setpoints keep streaming (PX4: OFFBOARD, confirmed by
+        the heartbeat); ``step``: the autopilot's ``engage()`` already made."""
+        step = step if step is not None else self.autopilot.engage()
+        if step is not None:
+            self._command_streaming(gen, step, timeout_s)
+
+    def _command_streaming(self, gen: SetpointGenerator, step: Step, timeout_s: float) -> None:
+        """Stream ``gen`` while the link's ``step`` (a command re-sent until answered, confirmed by the
+        heartbeat) is polled each tick, until it is done; a refusal ends the flight (exit 13)."""
 
         def done(t: float) -> bool:
-            result = self.s.ack_for(cmd)
-            if result is not None and result != mavlink.MAV_RESULT_ACCEPTED:
-                raise FlightAborted(
-                    f"{what} refused by the vehicle (MAV_RESULT {result})", ExitCode.PREFLIGHT
-                )
-            if reached():
-                return True
-            if result is None and (sent_at[0] < 0 or t - sent_at[0] > 0.5):  # (re)send until answered
-                self.s.send_command(cmd, *params)
-                sent_at[0] = t
-            return False
+            try:
+                return step.poll()
+            except CommandRejected as exc:
+                raise FlightAborted(f"{exc.command} refused by the vehicle (MAV_RESULT {exc.result})",
+                                    ExitCode.PREFLIGHT) from exc  # fmt: skip
 
         self._stream(gen, timeout_s, require_offboard=False, track=False, until=done)
 
     def _took_off(self) -> bool:
         pos, vel = self.estimate_now()
-        return self.mode == "HOLD" and -pos[2] > 0.5 and abs(vel[2]) < 0.2
+        return self.mode == self.autopilot.hold_mode and -pos[2] > 0.5 and abs(vel[2]) < 0.2
 
     def _finish_stats(self) -> None:
         self._estimated()
@@ -927,13 +928,11 @@ class Flight:
         LOITER follows the pilot's sticks, and with none the throttle is low: a copter fell out of the
         sky)."""
         self._release()
-        if self.ardupilot:
-            if self.mode != "GUIDED":
-                self.s.set_mode_ardupilot(ardupilot.GUIDED)
+        ap = self.autopilot
+        ap.hold()
+        if ap.holds_on_target:
             pos, _ = self.estimate_now()
             self._hold_at(pos)
-        else:
-            self.s.set_mode_px4(*px4.HOLD)
 
     def _hold_at(self, pos_ned: np.ndarray, yaw_rad: float | None = None) -> None:
         """ArduPilot: a position-only GUIDED target (velocity and acceleration zero: nothing to extrapolate),
@@ -954,30 +953,27 @@ class Flight:
         """Land and wait for the disarm (or hold, ``--no-land``, and watch the hold); with ``gen`` (the
         trajectory's generator) the vehicle is first held on its final frame: PX4 gets the command while the
         final setpoint keeps streaming, ArduPilot a position-only target there."""
+        ap = self.autopilot
         final = _Final(gen) if gen is not None else None
-        if final is not None and self.ardupilot:
+        if final is not None and ap.holds_on_target:
             yaw = float(final.setpoint(0.0).yaw_rad)
             self._hold_at(self.final_ned(), yaw)
         if not self.o.land:
             if final is None:
                 self.hold()
-            elif not self.ardupilot:
-                base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                return
+            step = ap.hold_streaming()
+            if step is not None:
                 self._release()  # the autopilot's from the command on
-                self._command_streaming(final, mavlink.MAV_CMD_DO_SET_MODE, (base, *px4.HOLD), "HOLD",
-                                        lambda: self.mode == "HOLD", 5.0)  # fmt: skip
-            if final is not None:
-                self._confirm_hold()
+                self._command_streaming(final, step, COMMAND_TIMEOUT_S)
+            self._confirm_hold()
             return
-        if self.ardupilot:
-            self.s.set_mode_ardupilot(ardupilot.LAND)  # disarms on touchdown
-        elif final is None or self.mode != "OFFBOARD":
-            self.s.command(mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan,
-                           name="land")  # fmt: skip
+        step = ap.land_streaming() if final is not None and self.mode == ap.offboard_mode else None
+        if final is None or step is None:
+            ap.land()  # it disarms on touchdown
         else:
             self._release()  # the autopilot's from the command on
-            self._command_streaming(final, mavlink.MAV_CMD_NAV_LAND, (0, 0, 0, math.nan, math.nan, math.nan,
-                                    math.nan), "LAND", lambda: self.mode == "AUTO.LAND", 5.0)  # fmt: skip
+            self._command_streaming(final, step, COMMAND_TIMEOUT_S)
         self._wait(lambda: not self.armed, self.o.land_timeout_s, "landing and disarm")
         if gen is not None:
             self.summary.landing_error_m = float(np.linalg.norm((self.last_pos_ned - self.final_ned())[:2]))
@@ -985,7 +981,7 @@ class Flight:
     def _confirm_hold(self) -> None:
         """``--no-land``: the vehicle must keep the final frame on its own — still armed, in its hold mode,
         within 0.5 m of it — for ``hold_confirm_s`` after gcs stopped commanding it."""
-        want = "GUIDED" if self.ardupilot else "HOLD"
+        want = self.autopilot.hold_mode
         end = self.clock.monotonic() + self.o.hold_confirm_s
         worst = 0.0
         while self.clock.monotonic() < end:
@@ -1035,15 +1031,7 @@ class Flight:
         if self.clock.monotonic() - self.last_vehicle_msg_s > self.o.heartbeat_timeout_s:
             return
         try:
-            if self.ardupilot:
-                if v.custom_mode != want:
-                    self.s.set_mode_ardupilot(want)
-            else:
-                main, sub = px4.decode(want)
-                if (main, sub) == px4.OFFBOARD:
-                    main, sub = px4.HOLD
-                if v.custom_mode != px4.custom_mode(main, sub):
-                    self.s.set_mode_px4(main, sub)
+            self.autopilot.restore_mode(want)
         except GcsError as exc:
             self.event("warning", f"mode not restored: {exc}")
 

@@ -9,11 +9,9 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.exitcode import ExitCode
-from gcs.link import flight_params, px4, readiness
-from gcs.link.errors import CommandRejected, LinkError, LinkTimeout
+from gcs.link.errors import LinkError
 from gcs.link.streams import Stream
 
 if TYPE_CHECKING:
@@ -22,7 +20,6 @@ if TYPE_CHECKING:
 SHORT_STREAM_TRIES = 4  # a needed stream still short after this many requests (1 s apart) is refused
 STATUS_PERIOD_S = 1.0
 GROUND_SAMPLES = 25  # reported positions averaged for the ground height (half a second at 50 Hz)
-HOLD_RETRY_S = 2.0
 HOVER_STILL_MPS = 0.15  # the hover thrust is measured only while the vehicle is this still
 
 
@@ -34,54 +31,32 @@ def _aborted(flight: Flight, message: str) -> Exception:
 
 
 def request_streams(flight: Flight) -> None:
-    """SET_MESSAGE_INTERVAL for every message the flight uses; ArduPilot's REQUEST_DATA_STREAM groups for
-    those it refuses. An unanswered request is not fatal here: the rates that arrive are what counts
-    (:func:`wait_ready`)."""
-    s, mon = flight.s, flight.streams
-    for name, params in mon.interval_commands():
-        try:
-            s.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, *params, retries=1, timeout_s=0.3,
-                      name=f"SET_MESSAGE_INTERVAL {name}")  # fmt: skip
-        except CommandRejected as exc:
-            mon.refused[name] = exc.result
-        except LinkTimeout:
-            mon.refused[name] = -1
-    v = s.vehicle
-    assert v is not None
-    if flight.ardupilot:
-        for stream_id, hz in mon.data_stream_requests():
-            s.send(mavlink.MAVLink_request_data_stream_message(v.sysid, v.compid, stream_id, hz, 1))
+    """Every message the flight uses, asked for the autopilot's way (gcs.link.streams: SET_MESSAGE_INTERVAL;
+    ArduPilot's REQUEST_DATA_STREAM groups for those it refuses). An unanswered request is not fatal here:
+    the rates that arrive are what counts (:func:`wait_ready`)."""
+    mon = flight.streams
+    flight.autopilot.request_streams(mon)
     if mon.refused:
         flight.event("info", f"message intervals refused or unanswered: {sorted(mon.refused)}")
 
 
 def ask_again(flight: Flight, due: list[Stream]) -> None:
-    """Ask again for streams that fell short, without waiting for an answer (the flight may be streaming):
-    SET_MESSAGE_INTERVAL, or REQUEST_DATA_STREAM for its group where an ArduPilot refused the interval
-    (its fallback is fire-and-forget: a lost request or a rebooted vehicle would otherwise never recover)."""
-    mon, s = flight.streams, flight.s
-    v = s.vehicle
-    assert v is not None
-    by_name = {st.name: st for st in due}
-    for name, params in mon.interval_commands(due):
-        st = by_name[name]
-        flight.event("warning", f"{name} at {mon.rate_hz(name):.1f} Hz: asked again")
-        if name in mon.refused and flight.ardupilot and st.data_stream is not None:
-            hz = max(1, round(st.request_hz))
-            s.send(mavlink.MAVLink_request_data_stream_message(v.sysid, v.compid, st.data_stream, hz, 1))
-        else:
-            s.send_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, *params)
+    """Ask again for streams that fell short, without waiting for an answer (the flight may be streaming)."""
+    mon = flight.streams
+    for st in due:
+        flight.event("warning", f"{st.name} at {mon.rate_hz(st.name):.1f} Hz: asked again")
+    flight.autopilot.ask_again(mon, due)
 
 
 def wait_ready(flight: Flight) -> None:
-    """Wait, up to ``ready_timeout_s``, until the vehicle can arm (gcs.link.readiness) and every needed
-    stream arrives at its rate; what is still missing is shown meanwhile and is the error at the end."""
-    s, mon, clock = flight.s, flight.streams, flight.clock
-    v = s.vehicle
-    assert v is not None
+    """Wait, up to ``ready_timeout_s``, until the vehicle can arm (its autopilot's readiness check,
+    gcs.link.readiness) and every needed stream arrives at its rate; what is still missing is shown meanwhile
+    and is the error at the end."""
+    mon, clock = flight.streams, flight.clock
     start = clock.monotonic()
     deadline = start + flight.o.ready_timeout_s
-    next_status = next_hold = start
+    next_status = start
+    ready = flight.autopilot.readiness(start)
     tries = {st.name: 1 for st in mon.streams}
     while True:
         flight._drain(0.05)
@@ -97,13 +72,7 @@ def wait_ready(flight: Flight) -> None:
                                f"{st.min_hz:g} Hz or more (a router in between with slower streams? raise "
                                "them, or connect to the vehicle directly)")  # fmt: skip
             ask_again(flight, [st])
-        if v.is_px4 and not v.armed and flight.mode != "HOLD" and now >= next_hold:
-            # PX4's pre-arm bit is "can arm in this mode": after an offboard flight it sits in OFFBOARD, where
-            # it cannot without a stream. HOLD is accepted once it has a position estimate.
-            next_hold = now + HOLD_RETRY_S
-            s.send_command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *px4.HOLD)
-        texts = s.recent_statustext(start - 60.0, mavlink.MAV_SEVERITY_INFO)
-        lacking = readiness.missing(s.latest, texts, px4=v.is_px4, ardupilot=v.is_ardupilot)
+        lacking = ready.poll()  # PX4 left in OFFBOARD is asked for HOLD meanwhile (gcs.link.px4)
         lacking += [f"{st.name} at {st.min_hz:g} Hz (now {mon.rate_hz(st.name):.1f})" for st in short
                     if mon.seen(st.name)]  # fmt: skip
         if settled and not lacking and not short:
@@ -127,11 +96,8 @@ def set_flight_params(flight: Flight) -> None:
         return flight.s.read_param(name, retries=3, timeout_s=0.5)
 
     try:
-        if flight.ardupilot:
-            changes = flight_params.ardupilot_changes(read, fp, attitude=flight.o.mode == "attitude",
-                                                      failsafe=flight.o.failsafe)  # fmt: skip
-        else:
-            changes = flight_params.px4_changes(read, fp, failsafe=flight.o.failsafe)
+        changes = flight.autopilot.flight_param_changes(read, fp, attitude=flight.o.mode == "attitude",
+                                                        failsafe=flight.o.failsafe)  # fmt: skip
         fp.apply(changes, flight._write_param)
     except LinkError as exc:
         flight.summary.flight_params = fp.as_dict()
