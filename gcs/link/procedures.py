@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol
@@ -34,6 +35,12 @@ ARM_REASONS_SHOWN = 5
 
 
 class Step(Protocol):
+    @property
+    def due_s(self) -> float:
+        """The flight clock's time of its next send or decision (−inf: none scheduled): a flight waiting
+        on the step alone need not poll it sooner."""
+        ...
+
     def poll(self) -> bool:
         """Advance: send or re-send what is due, check the answer; True once done. Raises the link's typed
         errors (:class:`~gcs.link.errors.CommandRejected`, ...) when the vehicle refuses."""
@@ -63,6 +70,10 @@ class CommandStep:
         self.what = what
         self.reached = reached
         self._sent_at_s: float | None = None
+
+    @property
+    def due_s(self) -> float:
+        return -math.inf if self._sent_at_s is None else self._sent_at_s + RESEND_S
 
     def poll(self) -> bool:
         if self._sent_at_s is None:
@@ -97,6 +108,11 @@ class Arming:
         self.retry_until_s = now + ARM_RETRY_S
         self._next_try_s = now
         self._refusal: tuple[CommandRejected, float] | None = None
+
+    @property
+    def due_s(self) -> float:
+        """The next try, or the end of the wait for the refusal's reasons."""
+        return self._next_try_s if self._refusal is None else self._refusal[1] + ARM_REASON_WAIT_S
 
     def poll(self) -> bool:
         now = self.clock.monotonic()

@@ -662,9 +662,11 @@ class Flight:
             raise FlightAborted(f"{exc}", ExitCode.PREFLIGHT) from exc
 
     def _until_done(self, step: Step) -> None:
-        """Poll ``step`` between telemetry reads until it is done (its own deadlines bound it)."""
+        """Poll ``step`` between telemetry reads until it is done (its own deadlines bound it): again at its
+        due time, or after ``STEP_POLL_S`` when it waits for the vehicle."""
         while not step.poll():
-            self._drain(STEP_POLL_S)
+            wait_s = step.due_s - self.clock.monotonic()
+            self._drain(min(wait_s, STEP_POLL_S) if wait_s > 0 else STEP_POLL_S)
 
     def _ask_again(self) -> None:
         """While streaming: a needed telemetry stream that fell short is asked for again (without waiting);
