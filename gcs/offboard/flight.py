@@ -2,9 +2,12 @@
 hold the final frame → land (or hold and confirm it).
 
 It composes the plan (gcs.planning), the setpoints (flatness feed-forward plus an outer loop on the filtered
-telemetry) and the link (gcs.link). The mission frame's origin is the vehicle's LOCAL_POSITION_NED origin
-horizontally and the ground where it arms vertically (an estimator's origin is not the ground: PX4 reads
-z = +1…+2 m on it), so mission heights are heights above the arming point, as the vehicle's fence is.
+telemetry) and the link (gcs.link): what the autopilot does its own way — modes, arming, take-off, hold,
+landing, telemetry requests, readiness, parameters, the fence — is its procedures' (gcs.link.autopilot,
+chosen from the heartbeat), so this module knows no MAVLink number. The mission frame's origin is the
+vehicle's LOCAL_POSITION_NED origin horizontally and the ground where it arms vertically (an estimator's
+origin is not the ground: PX4 reads z = +1…+2 m on it), so mission heights are heights above the arming
+point, as the vehicle's fence is.
 Abort rules, each with its own exit code: tracking error beyond ``max_error_m`` (hold, then land),
 heartbeat lost for more than ``heartbeat_timeout_s``, the vehicle leaving OFFBOARD (failsafe or pilot: stop
 streaming and do not fight it), Ctrl-C (hold, then land).
