@@ -52,10 +52,11 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.errors import GcsError
 from gcs.link import px4
-from gcs.link.session import split_frames
 from rig.ports import API_PORT, VEHICLE_API_PORT, VEHICLE_GCS_PORT
 from rig.procs import REPO, gcs_command
-from rig.watch import AUTOPILOT_COMPID, SIGNING_EPOCH_S, GroundLink
+from rig.watch import AUTOPILOT_COMPID, GroundLink
+from wire.framing import split_frames
+from wire.signing import signing_timestamp
 
 MAX_UDP_PAYLOAD = 65507
 
@@ -366,7 +367,7 @@ class HostileTraffic:
             src = (self.protect, AUTOPILOT_COMPID)
         if sign is None:
             return self._pack(msg, *src)
-        now = int((self.wall_time() - SIGNING_EPOCH_S) * 100_000)
+        now = signing_timestamp(self.wall_time())
         signer = mavlink.MAVLink(None)
         signer.signing.secret_key = self.key if sign == "replayed" and self.key else self._bytes(32)
         signer.signing.sign_outgoing = True

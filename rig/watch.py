@@ -25,9 +25,9 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from gcs.link import ardupilot, px4
 from rig.ports import GCS_LINK_PORT, VEHICLE_GCS_PORT
+from wire.signing import signing_timestamp
 
 AUTOPILOT_COMPID = 1
-SIGNING_EPOCH_S = 1420070400  # MAVLink 2 signing timestamps count 10 µs from 2015-01-01
 _REPORT = re.compile(r"(\w+)=(\d+)")
 
 
@@ -68,7 +68,7 @@ class GroundLink:
             self.mav.signing.secret_key = key
             self.mav.signing.sign_outgoing = True
             self.mav.signing.link_id = 1
-            self.mav.signing.timestamp = int((time.time() - SIGNING_EPOCH_S) * 100_000)
+            self.mav.signing.timestamp = signing_timestamp(time.time())
         self.parser = mavlink.MAVLink(None)
         self.parser.robust_parsing = True
         self.mode = ""

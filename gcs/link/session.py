@@ -12,7 +12,7 @@ import hashlib
 import struct
 import time
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,9 +25,10 @@ from gcs.clock import Clock
 from gcs.link import ardupilot, mav, px4
 from gcs.link.errors import CommandRejected, LinkError, LinkTimeout, ParamNotSet
 from gcs.link.transport import Transport
+from wire.framing import IFLAG_SIGNED, MAGIC_V2, SIGNATURE_LEN, split_frames
+from wire.signing import signing_timestamp
 
-_SIGNING_EPOCH_S = 1420070400  # 2015-01-01, MAVLink 2 signing timestamps count 10 µs from here
-_MAGIC_V1, _MAGIC_V2, _IFLAG_SIGNED, _SIGNATURE_LEN = 0xFE, 0xFD, 0x01, 13
+_MAGIC_V2, _IFLAG_SIGNED, _SIGNATURE_LEN = MAGIC_V2, IFLAG_SIGNED, SIGNATURE_LEN
 
 Tap = Callable[[str, Any], None]
 EVENT_MSG_ID = 410  # PX4's EVENT (development dialect): its arming-check reasons, as event ids
@@ -123,7 +124,7 @@ class MavlinkSession:
         s.secret_key = key
         s.sign_outgoing = True
         s.link_id = link_id
-        s.timestamp = int((time.time() - _SIGNING_EPOCH_S) * 100_000)
+        s.timestamp = signing_timestamp(time.time())
 
     # -- raw I/O -----------------------------------------------------------------------------------
     def send(self, msg: Any) -> None:
@@ -477,30 +478,6 @@ def _event_fields(payload: bytes) -> tuple[int, bytes]:
     component and system, log levels u8, arguments u8[40]; MAVLink 2 trims trailing zeros)."""
     padded = payload + bytes(max(0, 53 - len(payload)))
     return struct.unpack_from("<I", padded)[0], padded[13:53]
-
-
-def split_frames(data: bytes) -> Iterator[bytes | None]:
-    """Cut one UDP datagram into MAVLink 1/2 frames by their length fields; ``None`` for each stretch of
-    bytes that is not a frame (garbage, a truncated tail). Nothing is checked beyond the lengths."""
-    i, n = 0, len(data)
-    while i < n:
-        if data[i] not in (_MAGIC_V1, _MAGIC_V2):
-            nxt = [j for j in (data.find(b"\xfd", i + 1), data.find(b"\xfe", i + 1)) if j >= 0]
-            yield None
-            i = min(nxt) if nxt else n
-            continue
-        if i + 3 > n:
-            yield None
-            return
-        if data[i] == _MAGIC_V2:
-            length = 12 + data[i + 1] + (_SIGNATURE_LEN if data[i + 2] & _IFLAG_SIGNED else 0)
-        else:
-            length = 8 + data[i + 1]
-        if i + length > n:
-            yield None
-            return
-        yield data[i : i + length]
-        i += length
 
 
 def decode_param(value: float, param_type: int, *, bytewise: bool = True) -> float:
