@@ -1098,8 +1098,8 @@ def check(case: Case, plan: Run, fly: Run, path: str, leftovers: list[str]) -> l
             bad.append(
                 f"fly: plan exits 0 but fly {fly.code} without reaching the vehicle: {fly.stderr[:300]!r}"
             )
-        elif fly.reached != ["socket" if case.connect else "subprocess"]:
-            bad.append(f"fly: reached {fly.reached}")
+        elif fly.reached != ["socket"]:  # --connect's link; the bundled vehicle's lockstep link is bound
+            bad.append(f"fly: reached {fly.reached}")  # before its process starts (nothing it says is lost)
     if case.alt_m is not None and plan.code in (0, 3):
         home = parse_mission(case.data.decode("utf-8"), source=path).home
         if home is None or home.alt_m != case.alt_m:

@@ -48,12 +48,18 @@ def test_bad_missions_are_refused_located_and_never_flown(case: Case) -> None:
 def test_a_valid_mission_reaches_the_stubbed_process_or_socket(tmp_path: Path) -> None:
     path = tmp_path / "m.yaml"
     path.write_text(GOOD)
+    # in lockstep (the default) gcs binds the bundled vehicle's link before it starts the vehicle
     bundled = run_cli(["fly", str(path), "--log", str(tmp_path / "a.mcap")])
-    assert (bundled.code, bundled.reached, bundled.error) == (None, ["subprocess"], "")
+    assert (bundled.code, bundled.reached, bundled.error) == (None, ["socket"], "")
+    free = run_cli(["fly", str(path), "--log", str(tmp_path / "c.mcap"), "--lockstep", "off"])
+    assert (free.code, free.reached, free.error) == (None, ["subprocess"], "")
     udp = ["--connect", "udpin:127.0.0.1:14999"]
     connect = run_cli(["fly", str(path), "--log", str(tmp_path / "b.mcap"), *udp])
     assert (connect.code, connect.reached, connect.error) == (None, ["socket"], "")
-    assert (tmp_path / "a.mcap").exists()  # a valid mission does get as far as its flight log
+    # a valid mission does get as far as its flight log (opened before a connection; with the bundled
+    # vehicle just after it starts, since the vehicle's link can be the flight's clock)
+    assert (tmp_path / "b.mcap").exists()
+    assert not (tmp_path / "a.mcap").exists()
 
 
 def test_the_checks_catch_a_mission_wrongly_accepted_or_refused() -> None:
