@@ -208,6 +208,7 @@ class Endpoint:
         self._partner_addr: tuple[str, int] | None = None
         self._deferred: list[tuple[str, bytes, tuple[str, int]]] = []
         self._granted = False
+        self.lockstep = self.config.lockstep  # until released (:meth:`release_lockstep`)
 
     # ----- lifecycle ----------------------------------------------------------------------------------------
     def close(self) -> None:
@@ -252,7 +253,7 @@ class Endpoint:
                 except OSError:  # e.g. ICMP port unreachable surfacing on Linux
                     break
                 n += 1
-                if not self.config.lockstep:
+                if not self.lockstep:
                     self.handle_datagram(link.name, data, addr)
                 elif not _is_system_time(data):
                     self._deferred.append((link.name, data, addr))
@@ -286,6 +287,14 @@ class Endpoint:
         if int(msg.time_boot_ms) > self.grant_ms:
             self.grant_ms = int(msg.time_boot_ms)
             self.counters.lockstep_grants += 1
+
+    def release_lockstep(self) -> None:
+        """From now on the vehicle runs on its clock: what waited for a grant is handled now, in order,
+        and what arrives later at once."""
+        self.lockstep = False
+        pending, self._deferred = self._deferred, []
+        for name, d, a in pending:
+            self.handle_datagram(name, d, a)
 
     @property
     def lockstep_partner(self) -> bool:
@@ -404,7 +413,7 @@ class Endpoint:
                     msg.time_usec, msg.seq, msg.get_srcSystem(), msg.get_srcComponent()
                 )
                 self._send(link, reply, addr)
-        elif mid == M.MAVLINK_MSG_ID_SYSTEM_TIME and self.config.lockstep:
+        elif mid == M.MAVLINK_MSG_ID_SYSTEM_TIME and self.lockstep:
             self._grant(link, msg, addr)
         elif mid == M.MAVLINK_MSG_ID_TIMESYNC and msg.tc1 == 0:
             self._send(link, link.mav.timesync_encode(round(self.t_s * 1e9), msg.ts1), addr)

@@ -421,6 +421,7 @@ class Simulation:
                 elif ep.lockstep_partner and time.monotonic() - last_grant > self.config.lockstep_release_s:
                     self.autopilot.event(ap.WARNING, "lockstep partner silent: running on the clock")
                     ep.send_events()
+                    ep.release_lockstep()
                     return True
             if status is not None and self.config.status_interval_s > 0 and time.monotonic() >= next_status:
                 next_status = time.monotonic() + self.config.status_interval_s

@@ -36,6 +36,7 @@ QUANTUM_MS = 10  # the longest grant while gcs waits for a message: it reacts wi
 RESEND_S = 5.0  # wall seconds of silence before a grant is sent again (lost on a full socket buffer)
 STALL_S = 20.0  # wall seconds of silence while waiting: the vehicle is gone
 START_S = 30.0  # wall seconds for the vehicle's first datagram (a process starting: imports, sockets)
+MAX_DRAIN = 1000  # datagrams read at once after the first (a flood cannot keep one read going)
 
 
 def system_time_ms(data: bytes) -> int | None:
@@ -188,7 +189,10 @@ class LockstepLink:
         if data is None:
             return
         self._keep(data)
-        while (more := self.inner.recv(0.0)) is not None:
+        for _ in range(MAX_DRAIN):
+            more = self.inner.recv(0.0)
+            if more is None:
+                return
             self._keep(more)
 
     def _first_word(self) -> None:

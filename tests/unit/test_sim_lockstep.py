@@ -118,13 +118,26 @@ def test_a_grant_from_another_system_is_not_a_grant(lockstep: Any) -> None:
     assert sim.endpoint.counters.lockstep_foreign == 1
 
 
+def _request(ground: Ground, sysid: int) -> None:
+    ground.send(mavlink.MAVLink_command_long_message(sysid, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0))  # fmt: skip
+
+
 def test_a_silent_partner_releases_the_vehicle_to_its_clock(lockstep: Any) -> None:
-    _sim, ground, _stop, released = lockstep
+    sim, ground, _stop, released = lockstep
     ground.grant(10)
     ground.receive(5.0, until="SYSTEM_TIME", until_ms=10)
+    _request(ground, 1 + sim.config.instance)  # waits for a grant that never comes
     said = ground.receive(3.0, until="STATUSTEXT")
     assert said[-1].text.startswith("lockstep partner silent")
     deadline = time.monotonic() + 2.0
     while not released and time.monotonic() < deadline:
         time.sleep(0.01)
     assert released == [True]
+    assert not sim.endpoint.lockstep
+    assert sim.endpoint.counters.commands == 1  # what waited was handled at the release
+    _request(ground, 1 + sim.config.instance)
+    end = time.monotonic() + 3.0
+    while sim.endpoint.counters.commands < 2 and time.monotonic() < end:
+        sim.endpoint.poll(0.05)  # (its loop has returned: the test polls) handled at once, no grant
+    assert sim.endpoint.counters.commands == 2
