@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -82,19 +82,7 @@ class SimOptions:
     require_signing: bool = False
 
 
-@dataclass
-class FlightSummary(_FlightSummary):
-    """What the flight did (the fields of :class:`gcs.offboard.flight.FlightSummary`), and what the link and
-    the log did: ``link``, what gcs received and dropped (other systems, bad data, bad signatures, ...);
-    ``log_error``, the flight log's failure (None: written). ``gcs fly --json`` prints exactly
-    ``dataclasses.asdict`` of it."""
-
-    link: dict[str, int] = field(default_factory=dict)
-    log_error: str | None = None
-
-    @classmethod
-    def of(cls, summary: _FlightSummary) -> FlightSummary:
-        return cls(**{f.name: getattr(summary, f.name) for f in dataclasses.fields(_FlightSummary)})
+FlightSummary = _FlightSummary  # what the flight, the link and the log did; ``gcs fly --json`` is its asdict
 
 
 def vehicle_model(vehicle: Vehicle, *, where: str, drag_known: bool, observer: bool) -> str:
@@ -437,12 +425,12 @@ def _fly(
 def _summary(flight: Any, session: Any, log_path: Path | None, log: FlightLog,
              aborted: FlightAborted | None) -> FlightSummary:  # fmt: skip
     """The flight's summary with the link's and the log's; raised with the abort, if there was one."""
-    from pymavlink.dialects.v20 import common as mavlink
+    from gcs.link.mav import MAV_SEVERITY_WARNING
 
-    summary = FlightSummary.of(flight.summary)
+    summary: FlightSummary = flight.summary
     summary.log = str(log_path) if log_path is not None else None
     # the vehicle's own warnings and errors, as it said them last
-    said = session.recent_statustext(-math.inf, mavlink.MAV_SEVERITY_WARNING)
+    said = session.recent_statustext(-math.inf, MAV_SEVERITY_WARNING)
     summary.vehicle_messages = said[-VEHICLE_MESSAGES:]
     summary.link = session.counters()  # what gcs received and dropped (other systems, bad data, ...)
     summary.log_error = str(log.failed) if log.failed is not None else None

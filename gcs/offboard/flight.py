@@ -142,11 +142,13 @@ class FlightSummary:
     flight_params: dict[str, Any] | None = None  # failsafes and options set for the flight, restored after
     streams_hz: dict[str, float] = field(default_factory=dict)  # telemetry rates measured before arming
     hover_thrust: float | None = None  # attitude mode: the normalised hover thrust flown with
-    vehicle_model: str = ""  # which model the setpoints used (gcs.cli.fly.flown_vehicle)
+    vehicle_model: str = ""  # which model the setpoints used (gcs.fly_api.vehicle_model)
     origin_ned_m: list[float] = field(default_factory=list)  # the mission origin in the vehicle's frame
     vehicle_messages: list[str] = field(default_factory=list)  # its warnings and errors (STATUSTEXT, CLI)
     estimator_resets: list[list[float]] = field(default_factory=list)  # local-frame jumps followed, NED m
     disturbance: dict[str, Any] | None = None  # attitude mode: what the observer found (Flight._estimated)
+    link: dict[str, int] = field(default_factory=dict)  # what gcs received and dropped (session.counters)
+    log_error: str | None = None  # the flight log's failure (None: written)
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
