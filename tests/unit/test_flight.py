@@ -1,4 +1,5 @@
-"""The flight executor's preflight and streaming rules, against a scripted session (no sockets)."""
+"""The flight executor's preflight and streaming rules, against a vehicle scripted behind a real session
+(gcs.link.loopback.MockTransport; no sockets, a ManualClock)."""
 
 from __future__ import annotations
 
@@ -11,8 +12,10 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from gcs.clock import ManualClock
 from gcs.exitcode import ExitCode
-from gcs.link.errors import LinkTimeout, ParamNotSet
-from gcs.link.session import VehicleInfo
+from gcs.link import MavlinkSession
+from gcs.link.errors import LinkTimeout
+from gcs.link.loopback import MockTransport
+from gcs.link.session import decode_param
 from gcs.mission.model import Fence
 from gcs.offboard.flight import Flight, FlightAborted, FlightOptions
 from gcs.offboard.setpoints import SetpointGenerator
@@ -22,62 +25,66 @@ from gcs.vehicle import default_vehicle
 VEHICLE = default_vehicle()
 
 
-class ScriptedSession:
-    """What Flight needs of a MavlinkSession: parameters from a dict, sends recorded, a ManualClock."""
+class ScriptedPx4:
+    """A vehicle in a few lines behind a real ``MavlinkSession`` (gcs.link.loopback.MockTransport): it keeps
+    parameters (``read_only`` ones refuse new values; missing ones are never answered), answers commands
+    with ``ack`` (None: silence), and records what gcs sends; each message costs ``send_cost_s`` of the
+    flight's clock. Its one heartbeat says PX4; a test makes it ArduPilot by changing the session's
+    ``vehicle`` (what that heartbeat would have set), and parameters then travel as ArduPilot's do."""
 
     def __init__(self, clock: ManualClock, params: dict[str, float], *, send_cost_s: float = 0.0) -> None:
         self.clock = clock
         self.params = params
         self.send_cost_s = send_cost_s
-        self.vehicle = VehicleInfo(sysid=1, compid=1, autopilot=mavlink.MAV_AUTOPILOT_PX4, vehicle_type=2)
-        self.latest: dict[str, Any] = {}
-        self.sent: list[tuple[float, Any]] = []
+        self.sent: list[tuple[float, Any]] = []  # (time, setpoint or command) of all but TIMESYNC
         self.commands: list[tuple[int, tuple[float, ...]]] = []
         self.ack: int | None = None
-        self.timesyncs = 0
         self.read_only: set[str] = set()
         self.param_sets: list[tuple[str, float]] = []
+        self.transport = MockTransport(self, clock=clock)
+        self.transport.push(mavlink.MAVLink_heartbeat_message(2, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 3, 3))
+        self.session = MavlinkSession(self.transport, clock=clock, heartbeat_period_s=None)
+        self.session.wait_heartbeat(1.0)
 
-    def poll(self, timeout_s: float = 0.0) -> list[Any]:
-        self.vehicle.last_heartbeat_s = self.clock.monotonic()
-        return []
+    @property
+    def vehicle(self) -> Any:
+        return self.session.vehicle
 
-    def send(self, msg: Any) -> None:
-        if msg.get_type() == "TIMESYNC":
-            self.timesyncs += 1
-            return
+    def _value(self, name: str) -> Any:
+        """PARAM_VALUE of a parameter as a float (what both autopilots' sessions read back as is)."""
+        kind, count = mavlink.MAV_PARAM_TYPE_REAL32, len(self.params)
+        return mavlink.MAVLink_param_value_message(name.encode(), self.params[name], kind, count, 0)
+
+    def __call__(self, msg: Any) -> list[Any]:
+        kind = msg.get_type()
+        if kind == "TIMESYNC":
+            return []
         self.sent.append((self.clock.monotonic(), msg))
         self.clock.advance(self.send_cost_s)
-
-    def read_param(self, name: str, *, retries: int = 3, timeout_s: float = 1.0) -> float:
-        if name not in self.params:
-            raise LinkTimeout(f"parameter {name}: no PARAM_VALUE")
-        return self.params[name]
-
-    def set_param(self, name: str, value: float, **kwargs: Any) -> float:
-        if name not in self.params:
-            raise LinkTimeout(f"parameter {name}: no PARAM_VALUE")
-        if name in self.read_only:
-            raise ParamNotSet(name, value, self.params[name])
-        self.params[name] = float(np.float32(value))
-        self.param_sets.append((name, self.params[name]))
-        return self.params[name]
-
-    def send_command(self, command: int, *params: float, confirmation: int = 0) -> None:
-        self.commands.append((command, params))
-
-    def ack_for(self, command: int) -> int | None:
-        return self.ack if any(c == command for c, _ in self.commands) else None  # answers come after asking
+        if kind == "COMMAND_LONG":
+            self.commands.append((msg.command, (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
+                                                msg.param6, msg.param7)))  # fmt: skip
+            return [] if self.ack is None else [mavlink.MAVLink_command_ack_message(msg.command, self.ack)]
+        if kind == "PARAM_REQUEST_READ" and msg.param_id in self.params:
+            return [self._value(msg.param_id)]
+        if kind == "PARAM_SET" and msg.param_id in self.params:
+            bytewise = not self.session.vehicle.is_ardupilot  # type: ignore[union-attr]
+            value = decode_param(msg.param_value, msg.param_type, bytewise=bytewise)
+            if msg.param_id not in self.read_only:
+                self.params[msg.param_id] = float(np.float32(value))
+                self.param_sets.append((msg.param_id, self.params[msg.param_id]))
+            return [self._value(msg.param_id)]
+        return []
 
 
 def _flight(
     params: dict[str, float], rate_hz: float = 100.0, send_cost_s: float = 0.0, fence: Fence | None = None
-) -> tuple[Flight, ScriptedSession, list[dict[str, Any]]]:
+) -> tuple[Flight, ScriptedPx4, list[dict[str, Any]]]:
     wp = Waypoints(times=np.array([0.0, 2.0]), pos=np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0]]),
                    yaw=np.zeros(2), stops=np.zeros(2, dtype=bool))  # fmt: skip
     traj = plan_waypoints(wp, method="min_snap", yaw_method="min_jerk", frame="enu")
     clock = ManualClock()
-    session = ScriptedSession(clock, params, send_cost_s=send_cost_s)
+    px4 = ScriptedPx4(clock, params, send_cost_s=send_cost_s)
     events: list[dict[str, Any]] = []
 
     def record(topic: str, schema: str, msg: dict[str, Any]) -> None:
@@ -85,10 +92,10 @@ def _flight(
             events.append(msg)
 
     options = FlightOptions(rate_hz=rate_hz, vehicle_fence=fence)
-    flight = Flight(session, traj, VEHICLE, options, clock, record=record)  # type: ignore[arg-type]
+    flight = Flight(px4.session, traj, VEHICLE, options, clock, record=record)
     flight.vclock.observe(0.0, 0.0)
     flight.filter.update(0.0, np.array([0.0, -0.0, -2.0]), np.zeros(3))  # one position estimate, NED
-    return flight, session, events
+    return flight, px4, events
 
 
 def test_a_period_too_long_for_the_offboard_loss_timeout_is_refused() -> None:
@@ -101,11 +108,12 @@ def test_a_period_too_long_for_the_offboard_loss_timeout_is_refused() -> None:
 def test_the_thrust_model_comes_from_the_hover_thrust_parameter() -> None:
     flight, _, _ = _flight({"COM_OF_LOSS_T": 1.0, "MPC_THR_HOVER": 0.6})
     flight._read_params()
-    assert flight.thrust_model.max_thrust_n == pytest.approx(VEHICLE.weight_n / 0.6)
-    assert flight.summary.params == {"COM_OF_LOSS_T": 1.0, "MPC_THR_HOVER": 0.6}
+    assert flight.thrust_model.max_thrust_n == pytest.approx(VEHICLE.weight_n / 0.6, rel=1e-7)
+    hover = float(np.float32(0.6))  # PARAM_VALUE carries a float32
+    assert flight.summary.params == {"COM_OF_LOSS_T": 1.0, "MPC_THR_HOVER": hover}
     # and it reaches the setpoints: hovering at the start commands 0.6 (the trajectory starts at rest)
     sp = flight._generator(flight.traj).setpoint(0.0)
-    assert sp.thrust_norm == pytest.approx(0.6, rel=1e-9)
+    assert sp.thrust_norm == pytest.approx(hover, rel=1e-9)
 
 
 def test_missing_parameters_fall_back_with_warnings() -> None:
@@ -189,7 +197,7 @@ def test_an_unanswered_command_ends_the_flight_as_an_abort_with_its_code() -> No
     def no_heartbeat(timeout_s: float = 10.0) -> None:
         raise LinkTimeout("arm: no COMMAND_ACK after 4 tries of 1 s")
 
-    session.wait_heartbeat = no_heartbeat  # type: ignore[attr-defined]
+    session.session.wait_heartbeat = no_heartbeat  # type: ignore[method-assign]
     with pytest.raises(FlightAborted, match="no COMMAND_ACK") as err:
         flight.run()
     assert err.value.exit_code == ExitCode.PREFLIGHT
