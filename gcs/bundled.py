@@ -157,13 +157,13 @@ def start_bundled_vehicle(
     args += ["--scenario", str(scenario)] if scenario is not None else []
     args += list(extra_args)
     link = None
-    if lockstep:
-        from gcs.link.lockstep import LockstepLink
-        from gcs.link.transport import UdpTransport, parse_connection
-
-        link = LockstepLink(UdpTransport(parse_connection(f"udpin:127.0.0.1:{API_PORT + instance}")),
-                            speed=speed)  # fmt: skip
     try:
+        if lockstep:  # bound before the vehicle starts: nothing it says is lost (a port in use: LinkError)
+            from gcs.link.lockstep import LockstepLink
+            from gcs.link.transport import UdpTransport, parse_connection
+
+            udp = UdpTransport(parse_connection(f"udpin:127.0.0.1:{API_PORT + instance}"))
+            link = LockstepLink(udp, speed=speed)
         process = subprocess.Popen(
             [sys.executable, "-m", "gcs.cli.main", "sim", *args],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
