@@ -166,7 +166,7 @@ def _signing_key(key: bytes | str | Path | None) -> tuple[bytes | None, Path | N
         if len(key) != 32:
             raise FlyUsageError("a MAVLink 2 signing key is 32 bytes")
         return key, None
-    from gcs.cli.sim import read_signing_key
+    from gcs.link.keys import read_signing_key
 
     return read_signing_key(Path(key)), Path(key)
 

@@ -636,7 +636,7 @@ def fly_under_attack(
     OFFBOARD, send ``datagrams`` hostile datagrams at ``rate_per_s`` to its two ports and to gcs's port.
     With ``signing_key_file`` the flight is signed with signing required and the authority kinds join in.
     Every process and socket is stopped before returning, also on failure."""
-    from gcs.cli.sim import read_signing_key
+    from gcs.link.keys import read_signing_key
 
     key = read_signing_key(signing_key_file) if signing_key_file is not None else None
     sysid = 1 + instance

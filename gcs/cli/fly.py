@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
     if not (args.ready_timeout > 0 and math.isfinite(args.ready_timeout)):
         sys.stderr.write("gcs fly: --ready-timeout must be positive\n")
         return ExitCode.USAGE
-    from gcs.cli.sim import read_signing_key
+    from gcs.link.keys import read_signing_key
 
     key = read_signing_key(args.signing_key) if args.signing_key else None  # refused first (exit 2)
     if args.require_signing and key is None:

@@ -11,22 +11,8 @@ import threading
 from pathlib import Path
 from typing import Any
 
-from gcs.errors import GcsError
 from gcs.exitcode import ExitCode
-
-
-class SigningKeyError(GcsError):
-    exit_code = ExitCode.USAGE
-
-
-def read_signing_key(path: Path) -> bytes:
-    """The 32-byte MAVLink 2 secret from a file of 64 hex characters, refused if others can read it."""
-    from wire.signing import KeyFileError, read_key
-
-    try:
-        return read_key(path, private=True)
-    except KeyFileError as exc:
-        raise SigningKeyError(str(exc)) from None
+from gcs.link.keys import read_signing_key
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
