@@ -113,9 +113,13 @@ def test_a_grant_from_another_system_is_not_a_grant(lockstep: Any) -> None:
     other.sock, other.vehicle = ground.sock, ground.vehicle
     other.mav = mavlink.MAVLink(None, srcSystem=77, srcComponent=190)
     other.grant(500)
-    time.sleep(0.3)
-    assert sim.t_s == pytest.approx(0.010)
+    end = time.monotonic() + 5.0
+    while sim.endpoint.counters.lockstep_foreign == 0 and time.monotonic() < end:
+        time.sleep(0.01)  # until the vehicle has read it (its loop polls every 50 ms)
     assert sim.endpoint.counters.lockstep_foreign == 1
+    ground.grant(20)  # the partner's next grant is served: the stranger's 500 ms was not
+    ground.receive(5.0, until="SYSTEM_TIME", until_ms=20)
+    assert sim.t_s == pytest.approx(0.020)
 
 
 def _request(ground: Ground, sysid: int) -> None:
