@@ -128,6 +128,7 @@ def start_bundled_vehicle(
     scenario: Path | None = None,
     extra_args: Sequence[str] = (),
     lockstep: bool = True,
+    home: tuple[float, float, float] | None = None,
 ) -> BundledVehicle:
     """Start ``gcs sim`` (this Python, this gcs) for one flight; it runs until :meth:`BundledVehicle.stop`.
 
@@ -135,7 +136,9 @@ def start_bundled_vehicle(
     file for it); ``vehicle_file`` / ``scenario`` / ``extra_args``: what it flies (``gcs sim --vehicle``,
     ``--scenario``, any other ``gcs sim`` argument). ``lockstep`` (default): ``gcs sim --lockstep``, its
     time granted by the link (``speed`` may then be ``math.inf``). Its output is discarded. It runs in its
-    own session: Ctrl-C in the terminal is gcs's to handle (hold, land), then gcs stops it.
+    own session: Ctrl-C in the terminal is gcs's to handle (hold, land), then gcs stops it. ``home``: its
+    home (latitude, longitude in degrees, altitude in m above mean sea level): the mission's, so its GPS track
+    lies where the plan is on a map.
     """
     if not (speed > 0 and (lockstep or math.isfinite(speed))):
         raise ValueError(f"speed must be positive (math.inf only in lockstep), got {speed}")
@@ -155,6 +158,7 @@ def start_bundled_vehicle(
     args += ["--require-signing"] if require_signing else []
     args += ["--vehicle", str(vehicle_file)] if vehicle_file is not None else []
     args += ["--scenario", str(scenario)] if scenario is not None else []
+    args += ["--home", ",".join(f"{x:.9g}" for x in home)] if home is not None else []
     args += list(extra_args)
     link = None
     try:

@@ -318,7 +318,14 @@ def _start(setup: _Setup) -> BundledVehicle:
         signing_key=setup.key_file or setup.key, require_signing=sim.require_signing,
         vehicle_file=setup.sim_vehicle_file, extra_args=sim.args,
         scenario=Path(sim.scenario) if sim.scenario is not None else None, lockstep=sim.lockstep,
+        home=_home_of(setup.plan.mission),
     )  # fmt: skip
+
+
+def _home_of(mission: Any) -> tuple[float, float, float] | None:
+    """The mission's home for the bundled vehicle (none: the vehicle's default, PX4 SITL's)."""
+    h = mission.home
+    return None if h is None else (h.lat_deg, h.lon_deg, h.alt_m)
 
 
 def _session(link: Any, spec: Any, bv: BundledVehicle | None, clock: Clock, sysid: int | None,
@@ -386,7 +393,7 @@ def _fly(
         if setup.key is not None:
             session.setup_signing(setup.key)
         flight = Flight(session, p.trajectory, p.vehicle, setup.options, flight_clock, record=log.write,
-                        status=status)  # fmt: skip
+                        status=status, home=p.mission.home)  # fmt: skip
         flight.summary.vehicle_model = setup.model
         flight.event("info", f"vehicle model: {setup.model}")
         if realtime:

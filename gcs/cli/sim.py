@@ -35,6 +35,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         type=Path,
         help="vehicle file (default: the packaged 0.468 kg quadrotor; wins over a scenario's)",
     )
+    p.add_argument(
+        "--home", type=_home, metavar="LAT,LON,ALT", help="the vehicle's home: WGS-84 degrees and metres "
+        "above mean sea level (default PX4 SITL's, 47.397742,8.545594,488); gcs fly gives the mission's",
+    )  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and of a scenario's wind")
     p.add_argument(
         "--record", type=Path, help="write ground truth, estimate, wind and all MAVLink to this MCAP file"
@@ -46,6 +50,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     add_scenario_arguments(p)
     p.set_defaults(run=run)
+
+
+def _home(text: str) -> tuple[float, float, float]:
+    """``--home LAT,LON,ALT``: three finite numbers, latitude in [-90, 90], longitude in [-180, 180]."""
+    parts = text.split(",")
+    try:
+        lat, lon, alt = (float(x) for x in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT (three numbers), got {text!r}") from None
+    if not all(math.isfinite(x) for x in (lat, lon, alt)) or abs(lat) > 90 or abs(lon) > 180:
+        raise argparse.ArgumentTypeError(f"expected latitude in [-90, 90] and longitude in [-180, 180] "
+                                         f"degrees and a finite altitude, got {text!r}")  # fmt: skip
+    return lat, lon, alt
 
 
 def run(args: argparse.Namespace) -> int:
@@ -74,7 +91,9 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         scenario=scenario,
         lockstep=args.lockstep,
-    )
+        **({} if args.home is None else dict(zip(("home_lat_deg", "home_lon_deg", "home_alt_m"), args.home,
+                                                 strict=True))),
+    )  # fmt: skip
     status = sys.stderr if sys.stderr.isatty() else None  # a one-line status, refreshed, on a terminal
     # SIGTERM ends the loop between steps (within 50 ms), never inside one: what was sent is recorded.
     stop = threading.Event()
@@ -118,6 +137,7 @@ class _RecordingHooks:
         self.codec = mavlink.MAVLink(None)
         self.codec.robust_parsing = True
         self.failed: Exception | None = None
+        self._next_model_s = -math.inf
 
     def _write(self, topic: str, schema: str, msg: dict[str, Any], t_ns: int) -> None:
         """A failed recording (disk full, ...) stops the recording, never the vehicle: it may be flying."""
@@ -180,9 +200,17 @@ class _RecordingHooks:
                 "cov_diag": [float(x) for x in est.cov_diag],
             }, t_ns)  # fmt: skip
             self._wind(t_ns)
-        if not hasattr(self, "_tf_done"):
-            self._write("/tf", "foxglove.FrameTransform", m.ned_in_map(t_ns), t_ns)
-            self._tf_done = True
+        # the frame tree (gcs.recorder.scene): map → map_ned → base_link_truth, at the truth's rate, and
+        # the true vehicle's model frame-locked to it once a second
+        from gcs.recorder import scene
+
+        tf = scene.frame_transforms(t_ns, (scene.TRUTH_FRAME, truth.pos_ned_m, truth.q_wxyz))
+        self._write(scene.TOPIC_TF, "foxglove.FrameTransforms", tf, t_ns)
+        if truth.t_s >= self._next_model_s and self.sim is not None:
+            self._next_model_s = truth.t_s + 1.0
+            arm = float(self.sim.vehicle.params.arm_length_m)
+            model = scene.vehicle_model(t_ns, scene.TRUTH_FRAME, arm, None, ghost=True)
+            self._write("/sim/truth/model", "foxglove.SceneUpdate", model, t_ns)
 
     def _wind(self, t_ns: int) -> None:
         """The air the vehicle flies in (``/sim/wind``), when its scenario has any wind."""

@@ -64,3 +64,14 @@ def quat_from_euler(roll: float, pitch: float, yaw: float) -> np.ndarray:
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
     return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
                      cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])  # fmt: skip
+
+
+def global_position(msg: Any) -> tuple[float, float, float]:
+    """GLOBAL_POSITION_INT: latitude and longitude (degrees, WGS-84) and altitude (m above mean sea level)."""
+    return msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0
+
+
+def home_position(msg: Any) -> tuple[float, float, float]:
+    """HOME_POSITION: the vehicle's home, latitude and longitude (degrees) and altitude (m above mean sea
+    level)."""
+    return msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0

@@ -18,7 +18,8 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,7 +36,7 @@ from gcs.link.flight_params import FlightParams
 from gcs.link.procedures import Step
 from gcs.link.streams import StreamMonitor, flight_streams
 from gcs.link.vehicle_fence import FenceUpload
-from gcs.mission.model import Fence
+from gcs.mission.model import Fence, Home
 from gcs.offboard import preflight
 from gcs.offboard.disturbance import Correction, DisturbanceConfig, DisturbanceFilter
 from gcs.offboard.estimator import TelemetryFilter
@@ -54,6 +55,7 @@ from gcs.planning import Waypoints, plan_waypoints
 from gcs.planning.fence import FenceViolation, check_fence
 from gcs.planning.trajectory import Trajectory
 from gcs.recorder import messages as m
+from gcs.recorder.scene import FlightScene
 from gcs.vehicle import Vehicle
 
 MAX_FENCE_HEIGHT_M = 1e9  # an unbounded side of the vehicle's held fence, for the check
@@ -170,6 +172,7 @@ class Flight:
         *,
         record: Callable[[str, str, dict[str, Any]], None] | None = None,
         status: Status | None = None,
+        home: Home | None = None,
     ) -> None:
         self.s = session
         self.traj = traj
@@ -209,6 +212,10 @@ class Flight:
         # the vehicle's mode before the flight, disarmed, as its heartbeat says (for Autopilot.restore_mode)
         self.mode_before: int | None = None
         self._autopilot: tuple[int, Autopilot] | None = None  # (heartbeat's autopilot, its procedures)
+        # the flight as a Foxglove scene: frame tree, vehicle model, flown path, setpoint, GPS track
+        self.scene = FlightScene(self.record, clock, arm_length_m=vehicle.arm_length_m,
+                                 mass_kg=vehicle.mass_kg, home=home, event=self.event)  # fmt: skip
+        self._armed_seen: bool | None = None  # the armed state the last heartbeat showed (for its events)
 
     # -- the estimate ------------------------------------------------------------------------------
     @property
@@ -323,11 +330,13 @@ class Flight:
             self.filter.update(t_v, pos, vel)
             self._judge(t_v, pos, vel)
             self._observe_disturbance(t_v)
+            q = self._q()
+            self.scene.telemetry(pos, q)
             row = {
                 "timestamp": stamp(self.clock.now_ns()),
                 "pos_ned_m": pos.tolist(),
                 "vel_ned_mps": vel.tolist(),
-                "q_wxyz": self._q().tolist(),
+                "q_wxyz": q.tolist(),
                 "body_rate_radps": [0.0, 0.0, 0.0],
                 "mode": self.mode,
                 "armed": self.armed,
@@ -336,16 +345,28 @@ class Flight:
             self.record("/vehicle/pose", "foxglove.PoseInFrame", {
                 "timestamp": row["timestamp"], "frame_id": "map_ned",
                 "pose": {"position": {"x": float(pos[0]), "y": float(pos[1]), "z": float(pos[2])},
-                         "orientation": dict(zip("wxyz", (float(q) for q in self._q()), strict=True))},
+                         "orientation": dict(zip("wxyz", (float(x) for x in q), strict=True))},
             })  # fmt: skip
+        elif kind == "GLOBAL_POSITION_INT" and v is not None and msg.get_srcSystem() == v.sysid:
+            self.scene.global_position(*telemetry.global_position(msg))
+        elif kind == "HOME_POSITION" and v is not None and msg.get_srcSystem() == v.sysid:
+            self.scene.vehicle_home(*telemetry.home_position(msg))
         elif kind == "STATUSTEXT" and (text := telemetry.warning_text(msg)) is not None:
             self.event("warning", f"vehicle: {text}")
-        elif (
-            kind == "HEARTBEAT"
-            and self.s.vehicle is not None
-            and (not self.summary.modes or self.summary.modes[-1] != self.mode)
-        ):
+        elif kind == "HEARTBEAT" and v is not None and msg.get_srcSystem() == v.sysid:
+            self._heartbeat_events()
+
+    def _heartbeat_events(self) -> None:
+        """The vehicle's modes (in the summary) and its mode changes, arming and disarming as events."""
+        if not self.summary.modes or self.summary.modes[-1] != self.mode:
+            if self.summary.modes:
+                self.event("info", f"mode {self.summary.modes[-1]} → {self.mode}", "gcs.vehicle")
+            else:
+                self.event("info", f"mode {self.mode}", "gcs.vehicle")
             self.summary.modes.append(self.mode)
+        if self._armed_seen is not None and self.armed != self._armed_seen:
+            self.event("info", "armed" if self.armed else "disarmed", "gcs.vehicle")
+        self._armed_seen = self.armed
 
     def _follow_reset(self, t_v: float, raw: np.ndarray, vel: np.ndarray) -> None:
         """An estimator reset moves the vehicle's local frame under it (PX4's EKF on a GPS or height
@@ -447,6 +468,7 @@ class Flight:
         self.s.send(msg)
         self.summary.setpoints += 1
         self.record("/setpoint", "gcs.Setpoint", sp.record(stamp(self.clock.now_ns()), self.o.mode))
+        self.scene.setpoint(sp.pos_ned_m, sp.q_wxyz, sp.thrust_n)
 
     def _stream(
         self,
@@ -602,8 +624,25 @@ class Flight:
         """The mode in which the vehicle follows our setpoints: PX4 OFFBOARD, ArduPilot GUIDED."""
         return self.autopilot.offboard_mode
 
-    def event(self, level: str, text: str) -> None:
-        self.record("/events", "foxglove.Log", m.log(self.clock.now_ns(), level, text, "gcs.flight"))
+    def event(self, level: str, text: str, name: str = "gcs.flight") -> None:
+        """A ``foxglove.Log`` on ``/events``; ``name`` says who: ``gcs.flight.<phase>`` for a phase of the
+        flight, ``gcs.vehicle`` for what the vehicle did."""
+        self.record("/events", "foxglove.Log", m.log(self.clock.now_ns(), level, text, name))
+
+    @contextmanager
+    def phase(self, name: str, detail: str = "") -> Iterator[None]:
+        """A phase of the flight as two events: its start, and its end with its duration and result (done,
+        or the reason it failed, at error level)."""
+        t0 = self.clock.monotonic()
+        self.event("info", f"{name}: started{f' ({detail})' if detail else ''}", f"gcs.flight.{name}")
+        try:
+            yield
+        except (GcsError, KeyboardInterrupt) as exc:
+            why = "interrupted (Ctrl-C)" if isinstance(exc, KeyboardInterrupt) else str(exc)
+            self.event("error", f"{name}: failed after {self.clock.monotonic() - t0:.2f} s: {why}",
+                       f"gcs.flight.{name}")  # fmt: skip
+            raise
+        self.event("info", f"{name}: done in {self.clock.monotonic() - t0:.2f} s", f"gcs.flight.{name}")
 
     def run(self) -> FlightSummary:
         """The whole flight; a command that is refused or never answered ends it as a FlightAborted."""
@@ -613,44 +652,60 @@ class Flight:
             raise FlightAborted(f"{exc}", ExitCode.PREFLIGHT) from exc
 
     def _run(self) -> FlightSummary:
-        self.s.wait_heartbeat(timeout_s=self.o.discovery_timeout_s)
-        ap = self._check_autopilot()
-        v = self.s.vehicle
-        assert v is not None
+        self.scene.static()
+        with self.phase("connect"):
+            self.s.wait_heartbeat(timeout_s=self.o.discovery_timeout_s)
+            ap = self._check_autopilot()
+            v = self.s.vehicle
+            assert v is not None
+            state = "armed" if v.armed else "disarmed"
+            self.event("info", f"connected to {ap.name} (system {v.sysid}, component {v.compid}), mode "
+                       f"{self.mode}, {state}", "gcs.flight.connect")  # fmt: skip
         self.mode_before = None if v.armed else v.custom_mode
         self.streams = StreamMonitor(ap.flight_streams(attitude_target=self.o.mode == "attitude"),
                                      self.clock.monotonic)  # fmt: skip
-        preflight.request_streams(self)
-        preflight.wait_ready(self)
-        self._read_params()
-        preflight.set_flight_params(self)
-        self._upload_fence()
-        preflight.set_origin(self)
+        with self.phase("telemetry"):
+            preflight.request_streams(self)
+        with self.phase("ready"):
+            preflight.wait_ready(self)
+        with self.phase("params"):
+            self._read_params()
+            preflight.set_flight_params(self)
+        with self.phase("fence"):
+            self._upload_fence()
+        with self.phase("origin"):
+            preflight.set_origin(self)
         self._take_off()
         if self.o.mode == "attitude":
-            preflight.calibrate_hover(self)
+            with self.phase("hover-calibration"):
+                preflight.calibrate_hover(self)
         pos, _ = self.estimate_now()
         transfer = self.transfer_to_start(pos)
         first = transfer if transfer is not None else self.traj
         hold_start = _Frozen(self._generator(first))
         engage = ap.engage()
         if engage is not None:  # PX4 wants setpoints streaming before OFFBOARD; GUIDED follows them at once
-            self._stream(hold_start, self.o.prestream_s, require_offboard=False, track=False)
-            self._switch_to_offboard(hold_start, engage)
+            with self.phase("offboard", ap.offboard_mode):
+                self._stream(hold_start, self.o.prestream_s, require_offboard=False, track=False)
+                self._switch_to_offboard(hold_start, engage)
             # From where the vehicle is now: in gusts the autopilot's own hold wanders (measured: 16-23 cm
             # in 3 m/s of wind with 2 m/s gusts), and a transfer from where it was would start that far off.
             pos, _ = self.estimate_now()
             transfer = self.transfer_to_start(pos)
         started = self.vehicle_time_s()  # the flight's duration is the vehicle's, like its trajectory time
         if transfer is not None:
-            self._stream(self._generator(transfer), transfer.duration,
-                         require_offboard=True, track=False, phase="transfer")  # fmt: skip
+            with self.phase("transfer", f"{transfer.duration:.2f} s to the trajectory's start"):
+                self._stream(self._generator(transfer), transfer.duration,
+                             require_offboard=True, track=False, phase="transfer")  # fmt: skip
         self.errors.clear()
         self.ticks.clear()
         main = self._generator(self.traj)
-        self._stream(main, self.traj.duration, require_offboard=True, track=True, phase="trajectory")
+        what = f"{self.traj.duration:.2f} s, {self.o.mode} mode, {self.o.rate_hz:g} Hz"
+        with self.phase("trajectory", what):
+            self._stream(main, self.traj.duration, require_offboard=True, track=True, phase="trajectory")
         self._finish_stats()
-        self._stream(_Final(main), self.o.hold_final_s, require_offboard=True, track=False, phase="hold")
+        with self.phase("hold", f"{self.o.hold_final_s:g} s on the final frame"):
+            self._stream(_Final(main), self.o.hold_final_s, require_offboard=True, track=False, phase="hold")
         self.summary.duration_s = self.vehicle_time_s() - started
         self._finish_stats()
         self.land_or_hold(main)
@@ -661,10 +716,11 @@ class Flight:
         """Arm (gcs.link.procedures.Arming: asked again while temporarily rejected), reading the telemetry
         meanwhile; a refusal carries the vehicle's own reasons (its STATUSTEXTs: "PreArm: …", "Arming
         denied", PX4's EVENT ids)."""
-        try:
-            self._until_done(self.autopilot.arm())
-        except ArmRefused as exc:
-            raise FlightAborted(f"{exc}", ExitCode.PREFLIGHT) from exc
+        with self.phase("arm"):
+            try:
+                self._until_done(self.autopilot.arm())
+            except ArmRefused as exc:
+                raise FlightAborted(f"{exc}", ExitCode.PREFLIGHT) from exc
 
     def _until_done(self, step: Step) -> None:
         """Poll ``step`` between telemetry reads until it is done (its own deadlines bound it): again at its
@@ -864,14 +920,15 @@ class Flight:
         alt_m = self._start_height_m(pos)
         ap.prepare_arm()
         self._arm()
-        ap.take_off(alt_m)
         ground_z = float(pos[2])
 
         def climbed() -> bool:
             p, vel = self.estimate_now()
             return self.mode == ap.hold_mode and ground_z - p[2] > 0.9 * alt_m and abs(vel[2]) < 0.2
 
-        self._wait(climbed, self.o.takeoff_timeout_s, "takeoff")
+        with self.phase("take-off", f"to {alt_m:.2f} m"):
+            ap.take_off(alt_m)
+            self._wait(climbed, self.o.takeoff_timeout_s, "takeoff")
 
     def _take_off_px4(self) -> None:
         """PX4's way: its arming mode (HOLD), arm, take off to its own height; done in its hold mode above
@@ -880,8 +937,9 @@ class Flight:
         pos, _ = self.estimate_now()
         ap.prepare_arm()
         self._arm()
-        ap.take_off(self._start_height_m(pos))  # PX4: MIS_TAKEOFF_ALT above home, whatever is asked
-        self._wait(self._took_off, self.o.takeoff_timeout_s, "takeoff")
+        with self.phase("take-off", "to the autopilot's take-off height"):
+            ap.take_off(self._start_height_m(pos))  # PX4: MIS_TAKEOFF_ALT above home, whatever is asked
+            self._wait(self._took_off, self.o.takeoff_timeout_s, "takeoff")
 
     def _generator(self, traj: Trajectory) -> SetpointGenerator:
         return SetpointGenerator(traj, self.vehicle, self.o.gains, attitude=self.o.mode == "attitude",
@@ -970,20 +1028,27 @@ class Flight:
                 self.hold()
                 return
             step = ap.hold_streaming()
-            if step is not None:
-                self._release()  # the autopilot's from the command on
-                self._command_streaming(final, step, COMMAND_TIMEOUT_S)
-            self._confirm_hold()
+            with self.phase("hold-confirm", f"{self.o.hold_confirm_s:g} s in {ap.hold_mode} without gcs"):
+                if step is not None:
+                    self._release()  # the autopilot's from the command on
+                    self._command_streaming(final, step, COMMAND_TIMEOUT_S)
+                self._confirm_hold()
+            self.scene.flush_path()
             return
         step = ap.land_streaming() if final is not None and self.mode == ap.offboard_mode else None
-        if final is None or step is None:
-            ap.land()  # it disarms on touchdown
-        else:
-            self._release()  # the autopilot's from the command on
-            self._command_streaming(final, step, COMMAND_TIMEOUT_S)
-        self._wait(lambda: not self.armed, self.o.land_timeout_s, "landing and disarm")
+        with self.phase("land"):
+            if final is None or step is None:
+                ap.land()  # it disarms on touchdown
+            else:
+                self._release()  # the autopilot's from the command on
+                self._command_streaming(final, step, COMMAND_TIMEOUT_S)
+        with self.phase("touchdown", "until the vehicle disarms"):
+            self._wait(lambda: not self.armed, self.o.land_timeout_s, "landing and disarm")
+        self.scene.flush_path()
         if gen is not None:
             self.summary.landing_error_m = float(np.linalg.norm((self.last_pos_ned - self.final_ned())[:2]))
+            self.event("info", f"landed {self.summary.landing_error_m * 100:.1f} cm from the final waypoint",
+                       "gcs.flight.touchdown")  # fmt: skip
 
     def _confirm_hold(self) -> None:
         """``--no-land``: the vehicle must keep the final frame on its own — still armed, in its hold mode,
@@ -1006,9 +1071,14 @@ class Flight:
         """After an abort: tracking, Ctrl-C, a failed log: hold, then land; otherwise leave the vehicle be."""
         self._finish_stats()
         self.summary.result = f"aborted: {reason}"
-        if reason.exit_code in (ExitCode.TRACKING, ExitCode.INTERRUPTED, ExitCode.LOG_FAILED):
+        recover = reason.exit_code in (ExitCode.TRACKING, ExitCode.INTERRUPTED, ExitCode.LOG_FAILED)
+        then = ("holding, then landing" if self.o.land else "holding") if recover else "leaving it be"
+        label = ExitCode(reason.exit_code).label
+        self.event("error", f"abort ({label}): {reason}; {then}", "gcs.flight.abort")
+        if recover:
             try:
-                self.hold()
+                with self.phase("abort-hold"):
+                    self.hold()
                 if self.o.land:
                     self.land_or_hold()
             except GcsError:
@@ -1021,11 +1091,12 @@ class Flight:
         it once gcs's heartbeats stop (the fence stays until the user lands it)."""
         fp = self.flight_params
         hovering = not self.o.land and not math.isnan(self.summary.hold_error_m)
-        if fp.set:
-            self._put_back(fp, "flight parameters", in_air_ok=hovering)
-            self.summary.flight_params = fp.as_dict()
-        self.restore_vehicle_fence()
-        self._restore_mode()
+        with self.phase("restore", "parameters, fence and mode as before the flight"):
+            if fp.set:
+                self._put_back(fp, "flight parameters", in_air_ok=hovering)
+                self.summary.flight_params = fp.as_dict()
+            self.restore_vehicle_fence()
+            self._restore_mode()
 
     def _restore_mode(self) -> None:
         """Landed and disarmed: the mode the vehicle was in before the flight (PX4 would otherwise sit in

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from gcs.clock import stamp
-from gcs.mission import Corridor, Mission
+from gcs.mission import Corridor, Fence, Mission
 from gcs.planning.analysis import dense_times
 from gcs.planning.trajectory import Trajectory
 
@@ -24,11 +24,11 @@ LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
 _ZERO = {"sec": 0, "nsec": 0}
 
 
-def vec3(v: Sequence[float]) -> dict[str, float]:
+def vec3(v: Sequence[float] | np.ndarray) -> dict[str, float]:
     return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
 
 
-def quat(q_wxyz: Sequence[float]) -> dict[str, float]:
+def quat(q_wxyz: Sequence[float] | np.ndarray) -> dict[str, float]:
     return {"x": float(q_wxyz[1]), "y": float(q_wxyz[2]), "z": float(q_wxyz[3]), "w": float(q_wxyz[0])}
 
 
@@ -36,7 +36,7 @@ def yaw_quat_wxyz(yaw_rad: float) -> tuple[float, float, float, float]:
     return (math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2))
 
 
-def pose(pos: Sequence[float], q_wxyz: Sequence[float]) -> dict[str, Any]:
+def pose(pos: Sequence[float] | np.ndarray, q_wxyz: Sequence[float] | np.ndarray) -> dict[str, Any]:
     return {"position": vec3(pos), "orientation": quat(q_wxyz)}
 
 
@@ -45,7 +45,9 @@ def frame_of(traj_or_frame: Trajectory | str) -> str:
     return NED_FRAME if frame == "ned" else MAP_FRAME
 
 
-def pose_in_frame(t_ns: int, frame_id: str, pos: Sequence[float], q_wxyz: Sequence[float]) -> dict[str, Any]:
+def pose_in_frame(
+    t_ns: int, frame_id: str, pos: Sequence[float] | np.ndarray, q_wxyz: Sequence[float] | np.ndarray
+) -> dict[str, Any]:
     return {"timestamp": stamp(t_ns), "frame_id": frame_id, "pose": pose(pos, q_wxyz)}
 
 
@@ -58,7 +60,11 @@ def poses_in_frame(t_ns: int, frame_id: str, positions: np.ndarray, yaws: np.nda
 
 
 def frame_transform(
-    t_ns: int, parent: str, child: str, translation: Sequence[float], q_wxyz: Sequence[float]
+    t_ns: int,
+    parent: str,
+    child: str,
+    translation: Sequence[float] | np.ndarray,
+    q_wxyz: Sequence[float] | np.ndarray,
 ) -> dict[str, Any]:
     return {
         "timestamp": stamp(t_ns),
@@ -148,6 +154,24 @@ def _segment_cube(a: np.ndarray, b: np.ndarray, corridor: Corridor) -> dict[str,
     return {"pose": pose(centre, q), "size": vec3((length + 2 * w, 2 * w, 2 * w)), "color": colour}
 
 
+def fence_entity(t_ns: int, frame_id: str, fence: Fence, extent_m: float) -> dict[str, Any]:
+    """A scene entity for the mission's fence: its box, or its cylinder (between its z bounds, or
+    ``extent_m`` either side of the origin where it has none), translucent red."""
+    colour = _color(0.9, 0.2, 0.2, 0.08)
+    bounds = fence.axis_bounds()
+    lo = [b[0] if b is not None else -extent_m for b in bounds]
+    hi = [b[1] if b is not None else extent_m for b in bounds]
+    centre = [(a + b) / 2 for a, b in zip(lo, hi, strict=True)]
+    size = [b - a for a, b in zip(lo, hi, strict=True)]
+    if fence.radius_m is not None:
+        d = 2.0 * fence.radius_m
+        cyl = {"pose": pose((0.0, 0.0, centre[2]), (1.0, 0.0, 0.0, 0.0)), "size": vec3((d, d, size[2])),
+               "bottom_scale": 1.0, "top_scale": 1.0, "color": colour}  # fmt: skip
+        return _entity(t_ns, frame_id, "plan/fence", cylinders=[cyl])
+    cube = {"pose": pose(centre, (1.0, 0.0, 0.0, 0.0)), "size": vec3(size), "color": colour}
+    return _entity(t_ns, frame_id, "plan/fence", cubes=[cube])
+
+
 def plan_scene(t_ns: int, traj: Trajectory, mission: Mission | None = None) -> dict[str, Any]:
     """``foxglove.SceneUpdate``: the planned path as a line strip, the waypoints, and the corridors."""
     frame_id = frame_of(traj)
@@ -184,6 +208,9 @@ def plan_scene(t_ns: int, traj: Trajectory, mission: Mission | None = None) -> d
             if corridor is not None:
                 cubes.append(_segment_cube(wp[i], wp[i + 1], corridor))
         entities.append(_entity(t_ns, frame_id, "plan/corridors", cubes=cubes))
+        if mission.fence is not None:
+            reach = float(np.max(np.abs(traj.position(t)))) + 2.0
+            entities.append(fence_entity(t_ns, frame_id, mission.fence, reach))
     return {"deletions": [], "entities": entities}
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from gcs.mission import Mission
 from gcs.planning.trajectory import Trajectory
 from gcs.recorder import messages as m
+from gcs.recorder.scene import TOPIC_TF, frame_transforms
 from gcs.recorder.writer import Recorder
 
 TOPIC_TRAJECTORY = "/plan/trajectory"
@@ -12,14 +13,12 @@ TOPIC_SCENE = "/plan/scene"
 TOPIC_PATH = "/plan/path"
 TOPIC_EVENTS = "/events"
 TOPIC_HOME = "/home"
-TOPIC_TF = "/tf"
 
 
 def record_plan(rec: Recorder, traj: Trajectory, mission: Mission | None, summary: str = "") -> None:
     """Everything needed to see a plan in Foxglove before it is flown."""
     t = rec.clock.now_ns()
-    if traj.frame == "ned":
-        rec.write(TOPIC_TF, "foxglove.FrameTransform", m.ned_in_map(t), t)
+    rec.write(TOPIC_TF, "foxglove.FrameTransforms", frame_transforms(t), t)  # map → map_ned
     rec.write(TOPIC_TRAJECTORY, "gcs.Trajectory", traj.to_dict(), t)
     rec.write(TOPIC_SCENE, "foxglove.SceneUpdate", m.plan_scene(t, traj, mission), t)
     rec.write(TOPIC_PATH, "foxglove.PosesInFrame", m.planned_path(t, traj), t)

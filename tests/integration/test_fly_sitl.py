@@ -110,6 +110,17 @@ def _run(cmd: list[str], timeout_wall_s: float = 300.0) -> dict[str, Any]:
     return summary
 
 
+def _diagnosis(kind: str, mission: str, mode: str, s: dict[str, Any], obs: GroundLink) -> str:
+    """What a failed assertion shows: enough of the flight to tell what happened without its log (CI keeps
+    none): the result, the modes, the estimator resets gcs followed, the origin, the errors by phase, the
+    vehicle's own words (gcs's and the observer's, as far as it has read) and gcs's stderr."""
+    keys = ("rms_error_m", "max_error_m", "landing_error_m", "modes", "estimator_resets", "origin_ned_m",
+            "phases", "vehicle_messages", "streams_hz", "link", "log")  # fmt: skip
+    lines = [f"{kind} {mission} {mode}: {s['result']}", *(f"  {k}: {s.get(k)}" for k in keys)]
+    lines += [f"  observer heard: {obs.texts[-15:]}", f"  stderr: {s['_stderr'][-600:]}"]
+    return "\n".join(lines)
+
+
 def _final_ned(mission: str) -> np.ndarray:
     """The mission's last waypoint, NED, from the file itself (x east, y north, z up)."""
     import yaml
@@ -140,7 +151,7 @@ def _flights_then_faults(kind: str, sitl: Sitl, tmp_path: Path) -> None:
             s = _run(_fly(sitl, speed, mission, mode, tmp_path / f"{i}-{mission}-{mode}.mcap",
                           *EXTRA.get((name, mission, mode), ())))  # fmt: skip
             rows.append((mission, mode, s))
-            what = f"{kind} {mission} {mode}: {s['result']} {s['_stderr'][-400:]}"
+            what = _diagnosis(kind, mission, mode, s, obs)
             assert s["_returncode"] == 0, what
             assert s["result"] == "completed", what
             assert s["landing_error_m"] <= 0.5, what

@@ -313,6 +313,14 @@ EXAMPLES: dict[str, tuple[list[Json], list[Json]]] = {
             with_changes(FRAME_TRANSFORM, _set(("rotation", "w"), "1")),
         ],
     ),
+    "foxglove.FrameTransforms": (
+        [{"transforms": [FRAME_TRANSFORM, FRAME_TRANSFORM]}, {"transforms": []}],
+        [
+            {},
+            {"transforms": FRAME_TRANSFORM},
+            {"transforms": [dropped(FRAME_TRANSFORM, "parent_frame_id")]},
+        ],
+    ),
     "foxglove.SceneUpdate": (
         [SCENE_UPDATE, {"deletions": [], "entities": []}],
         [
