@@ -22,9 +22,9 @@ Topics written by :class:`FlightScene` (rates are caps, in the recorder's clock)
 - ``/vehicle/path`` (``foxglove.SceneUpdate``): the flown path so far as one line (a point every 0.1 s,
   thinned to at most ``MAX_PATH_POINTS``), 1 Hz — each message whole, so a seek shows it at once;
 - ``/setpoint/pose`` (``foxglove.PoseInFrame``, ``map_ned``): the commanded pose, 25 Hz;
-- ``/vehicle/fix`` (``foxglove.LocationFix``): the vehicle's GLOBAL_POSITION_INT, 5 Hz; where the vehicle
-  gives none for 2 s, the mission's home plus the local position (WGS-84 through ``pymap3d``), marked by
-  ``frame_id`` ``"home+local"``;
+- ``/vehicle/fix`` (``foxglove.LocationFix``, ``base_link``): the vehicle's GLOBAL_POSITION_INT, 5 Hz;
+  where the vehicle gives none for 2 s, the mission's home plus the local position (WGS-84 through
+  ``pymap3d``), said once in ``/events``;
 - ``/vehicle/home`` (``foxglove.LocationFix``): the vehicle's own HOME_POSITION, on change; a warning
   event when it lies more than ``HOME_TOLERANCE_M`` from the mission's home.
 """
@@ -49,7 +49,6 @@ TOPIC_FIX = "/vehicle/fix"
 TOPIC_VEHICLE_HOME = "/vehicle/home"
 BODY_FRAME = "base_link"
 TRUTH_FRAME = "base_link_truth"
-DERIVED_FIX_FRAME = "home+local"
 
 MODEL_PERIOD_S = 0.1
 PATH_PERIOD_S = 1.0
@@ -156,13 +155,18 @@ class FlightScene:
         self._samples = 0
         self._next: dict[str, float] = {}
         self._last_fix_s = -math.inf
+        self._first_report_s: float | None = None
+        self._deriving = False
         self._vehicle_home: tuple[float, float, float] | None = None
         self.home_offset_m: float | None = None
 
     def _due(self, what: str, period_s: float, now_s: float) -> bool:
-        if now_s < self._next.get(what, -math.inf):
+        """``what`` is due at most once per ``period_s``, on a schedule that does not drift with the
+        caller's timing (within a microsecond of its time counts as on time)."""
+        due = self._next.get(what, -math.inf)
+        if now_s < due - 1e-6:
             return False
-        self._next[what] = now_s + period_s
+        self._next[what] = due + period_s if now_s - due < period_s else now_s + period_s
         return True
 
     def static(self) -> None:
@@ -188,17 +192,23 @@ class FlightScene:
                 "foxglove.SceneUpdate",
                 path_line(t_ns, m.NED_FRAME, "vehicle/flown", self._points, (0.95, 0.3, 0.1, 1.0)),
             )
-        if (self.home is not None and now_s - self._last_fix_s > FIX_STALE_S
-                and self._due("fix", FIX_PERIOD_S, now_s)):  # fmt: skip
+        if self._first_report_s is None:
+            self._first_report_s = now_s
+        stale = now_s - max(self._last_fix_s, self._first_report_s) > FIX_STALE_S
+        if self.home is not None and stale and self._due("fix", FIX_PERIOD_S, now_s):
             import pymap3d
 
+            if not self._deriving:
+                self._deriving = True
+                self.event("info", f"GPS track: no GLOBAL_POSITION_INT from the vehicle for {FIX_STALE_S:g} "
+                           "s; /vehicle/fix is the mission's home plus the local position")  # fmt: skip
             h = self.home
             n, e, d = (float(x) for x in pos_ned_m)
             lat, lon, alt = pymap3d.ned2geodetic(n, e, d, h.lat_deg, h.lon_deg, h.alt_m)
             self.record(
                 TOPIC_FIX,
                 "foxglove.LocationFix",
-                m.location_fix(t_ns, DERIVED_FIX_FRAME, float(lat), float(lon), float(alt)),
+                m.location_fix(t_ns, BODY_FRAME, float(lat), float(lon), float(alt)),
             )
 
     def _add_point(self, pos_ned_m: np.ndarray) -> None:
@@ -229,6 +239,7 @@ class FlightScene:
         """The vehicle's own global position (GLOBAL_POSITION_INT)."""
         now_s = self.clock.monotonic()
         self._last_fix_s = now_s
+        self._deriving = False
         if self._due("fix", FIX_PERIOD_S, now_s):
             self.record(
                 TOPIC_FIX,

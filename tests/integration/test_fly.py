@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from gcs.recorder import check, inspect
+from tests.scene_checks import assert_flight_scene
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -51,6 +52,8 @@ def test_fly_the_square_with_the_bundled_vehicle(
         "/mavlink/out",
         "/plan/trajectory",
     } <= topics
+    # both logs together are one Foxglove scene: frame tree, model, paths, GPS track, every phase's events
+    assert_flight_scene(log, log.with_name("flight-vehicle.mcap"), summary, mode)
 
 
 def test_infeasible_mission_is_refused_before_connecting(tmp_path: Path) -> None:

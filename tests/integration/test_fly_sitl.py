@@ -37,8 +37,11 @@ from rig.watch import GroundLink
 
 REPO = Path(__file__).resolve().parents[2]
 # Vehicle time runs this many times real time (gcs's --sim-speed alike). ArduCopter flies the same at 4x as at
-# 1x; PX4's position loop on SIH lags more at 4x (warehouse peak 0.31 m against 0.27 m at 1x): 2x there.
-SPEEDS = {"arducopter": 4.0, "px4": 2.0}
+# 1x on an idle machine, but not on a busy one: with two other processes spinning on this 2-core box, a stall
+# of gcs of 0.25 s wall is a second of vehicle time at 4x, beyond GUID_TIMEOUT (measured: square position RMS
+# 12.7 cm, peak 44 cm); PX4's position loop on SIH lags more at 4x (warehouse peak 0.31 m against 0.27 m at
+# 1x). Both at 2x.
+SPEEDS = {"arducopter": 2.0, "px4": 2.0}
 OBSERVER_SYSID = 251
 
 # (mission, mode) in flight order: each mission twice in a row on the same autopilot. The square starts and
@@ -156,8 +159,8 @@ def _flights_then_faults(kind: str, sitl: Sitl, tmp_path: Path) -> None:
             assert s["result"] == "completed", what
             assert s["landing_error_m"] <= 0.5, what
             rms, peak = BOUNDS[(name, mission, mode)]
-            assert s["rms_error_m"] <= rms, (what, s["phases"])
-            assert s["max_error_m"] <= peak, (what, s["phases"])
+            assert s["rms_error_m"] <= rms, what
+            assert s["max_error_m"] <= peak, what
             assert {"trajectory", "hold"} <= set(s["phases"]), s["phases"]
             if i == 3:  # the second warehouse starts where the first ended, at (6, 6): a transfer first
                 assert s["phases"]["transfer"]["samples"] > 0, s["phases"]
