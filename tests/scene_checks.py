@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from gcs.recorder.layout import layout
 from gcs.recorder.reader import iter_records
 
 R_EARTH_M = 6_378_137.0
@@ -101,6 +102,7 @@ def assert_tree(logs: list[dict[str, list[tuple[int, Any]]]]) -> set[str]:
 def assert_flight_scene(flight_log: Path, vehicle_log: Path, summary: dict[str, Any], mode: str) -> None:
     f, v = records(flight_log), records(vehicle_log)
     frames = assert_tree([f, v])
+    assert_layout_matches([f, v], layout())
     assert {"map", "map_ned", "base_link", "base_link_truth"} <= frames
 
     # base_link is the reported position and attitude, message for message
@@ -173,3 +175,39 @@ def assert_flight_scene(flight_log: Path, vehicle_log: Path, summary: dict[str, 
     assert changes == summary["modes"][1:], (changes, summary["modes"])
     assert not [msg for _, msg, level in events if level >= 4], "no errors in a completed flight"
     assert not [msg for _, msg, _ in events if "from the mission's home" in msg], "the homes agree"
+
+
+def layout_paths(layout: dict[str, Any]) -> list[str]:
+    """Every message path and topic the layout names (plots, state transitions, 3D topics, map, log)."""
+    out = []
+    for pid, cfg in layout["configById"].items():
+        out += [p["value"] for p in cfg.get("paths", [])]
+        out += list(cfg.get("topics", {}))
+        out += [cfg[k] for k in ("followTopic", "topicToRender") if k in cfg]
+        del pid
+    return out
+
+
+def resolve(msg: Any, path: str) -> Any:
+    """A Foxglove message path's value in ``msg`` (``field.sub[2]``)."""
+    node = msg
+    for part in path.split("."):
+        name, _, index = part.partition("[")
+        node = node[name]
+        if index:
+            node = node[int(index.rstrip("]"))]
+    return node
+
+
+def assert_layout_matches(logs: list[dict[str, list[tuple[int, Any]]]], layout: dict[str, Any]) -> None:
+    """Every topic the layout names is in these logs, and every field path resolves to a number, a string or
+    a boolean in its last message."""
+    topics: dict[str, Any] = {}
+    for topic_msgs in logs:
+        topics.update({t: msgs[-1][1] for t, msgs in topic_msgs.items()})
+    for path in layout_paths(layout):
+        topic = max((t for t in topics if path == t or path.startswith(t + ".")), key=len, default=None)
+        assert topic is not None, f"the layout names {path}, which no log has"
+        if path != topic:
+            value = resolve(topics[topic], path[len(topic) + 1 :])
+            assert isinstance(value, int | float | str | bool), (path, value)

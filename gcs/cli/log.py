@@ -30,6 +30,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     plot.add_argument("file", type=Path)
     plot.add_argument("-o", "--out", type=Path, default=Path("plot.png"))
     plot.set_defaults(run=run_plot)
+    lay = logs.add_parser("layout", help="the Foxglove layout for these logs (3D, map, events, plots)")
+    lay.add_argument("-o", "--out", type=Path, help="write it here (default: standard output)")
+    lay.set_defaults(run=run_layout)
     exp = logs.add_parser("export", help="a topic's messages flattened to CSV")
     exp.add_argument("file", type=Path)
     exp.add_argument("--topic", required=True)
@@ -98,6 +101,18 @@ def run_plot(args: argparse.Namespace) -> int:
     fig = plot_log(args.file)
     fmt = args.out.suffix.lstrip(".").lower() or "png"
     write_atomic(args.out, lambda tmp: save_figure(fig, tmp, fmt=fmt))
+    sys.stdout.write(f"{args.out}\n")
+    return ExitCode.OK
+
+
+def run_layout(args: argparse.Namespace) -> int:
+    from gcs.recorder.layout import layout_json
+
+    text = layout_json()
+    if args.out is None:
+        sys.stdout.write(text)
+        return ExitCode.OK
+    write_atomic(args.out, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     sys.stdout.write(f"{args.out}\n")
     return ExitCode.OK
 
