@@ -17,6 +17,9 @@ from typing import Protocol
 from gcs.link.errors import LinkError
 
 MAX_DATAGRAM = 65535
+# A TCP read takes at most this much of the stream (about 100 messages): a backlog is handled a piece at a
+# time between setpoints rather than as one 64 kB read of 1,500 messages.
+TCP_CHUNK = 4096
 MAX_UDP_READ = 8000  # bytes read of a datagram, the rest is discarded (PX4 SITL reads 5 × 1600 per datagram)
 
 
@@ -135,7 +138,7 @@ class TcpTransport:
         ready, _, _ = select.select([self.sock], [], [], max(timeout_s, 0.0))
         if not ready:
             return None
-        data = self.sock.recv(MAX_DATAGRAM)
+        data = self.sock.recv(TCP_CHUNK)
         if not data:
             raise LinkError(f"{self.spec}: connection closed by the peer")
         return data

@@ -70,6 +70,7 @@ STREAM_CHECK_PERIOD_S = 0.5  # the setpoint loop's look at the telemetry rates
 RESET_JUMP_M = 0.25
 RESET_MAX_GAP_S = 0.2
 STEP_POLL_S = 0.05  # a link step outside the stream loop (arming) is polled this often
+DRAIN_BUDGET_S = 0.05  # one _drain's reading time outside the stream loop (inside: half a period)
 COMMAND_TIMEOUT_S = 5.0  # a mode switch or land command streamed through must show in the heartbeat by then
 # A disturbance the model cannot explain: beyond max_disturbance_mps2 (OuterLoopGains) for this long, the
 # flight is a tracking abort (a broken propeller, a wrong vehicle, a storm), not a fight with the vehicle.
@@ -299,13 +300,25 @@ class Flight:
         }
 
     # -- telemetry ---------------------------------------------------------------------------------
-    def _drain(self, wait_s: float = 0.0) -> None:
-        for i in range(200):  # bounded: at most 200 datagrams per call
+    def _drain(self, wait_s: float = 0.0, budget_s: float = DRAIN_BUDGET_S) -> None:
+        """Read what is waiting (the first read waits up to ``wait_s``) and handle it, for at most 200 reads
+        and ``budget_s`` of our clock after the first: what is left waits for the next call. Without the
+        time bound a vehicle that sends faster than a starved gcs handles (ArduCopter SITL over TCP on a
+        busy machine: 2,000 messages backlogged) kept the setpoint loop reading for 23 s without sending a
+        setpoint, and the autopilot's GUIDED timeout let the vehicle drift 6 m. In lockstep the clock does
+        not move while gcs works: the count bounds it there."""
+        start = None
+        for i in range(200):
             msgs = self.s.poll(wait_s if i == 0 else 0.0)
             if not msgs and i > 0:
                 return
             for msg in msgs:
                 self._on_message(msg)
+            now = self.clock.monotonic()
+            if start is None:
+                start = now
+            elif now - start > budget_s:
+                return
 
     def _on_message(self, msg: Any) -> None:
         kind = msg.get_type()
@@ -393,6 +406,13 @@ class Flight:
         d_pos = pos - ref[0]
         err = float(np.linalg.norm(d_pos))
         self.judge.add(err)
+        if self.judge.active == "trajectory" and err > self.o.max_error_m:
+            # the reported position itself, whatever the setpoint loop managed to send meanwhile
+            raise FlightAborted(
+                f"tracking error {err:.2f} m (reported position against the plan at vehicle "
+                f"time {t_v:.2f} s) is beyond {self.o.max_error_m:g} m",
+                ExitCode.TRACKING,
+            )
         self.record("/tracking_error", "gcs.TrackingError", {
             "timestamp": stamp(self.clock.now_ns()), "pos_error_m": d_pos.tolist(), "norm_m": err,
             "vel_error_mps": (vel - ref[1]).tolist(), "phase": self.judge.active,
@@ -530,7 +550,7 @@ class Flight:
         t_last: float,
         k: int,
     ) -> None:
-        self._drain(0.0)
+        self._drain(0.0, budget_s=0.5 * period)
         while True:
             lead = self.lead_s
             t = max(self.vehicle_time_s() + lead - tv0, t_last)  # the time at which this setpoint applies
@@ -576,7 +596,7 @@ class Flight:
             # Telemetry after the send: the setpoint leaves at a steady instant after the wake-up, whatever
             # arrived; the estimate is predicted to each send anyway.
             self._timesync()
-            self._drain(0.0)
+            self._drain(0.0, budget_s=0.5 * period)  # the next setpoint first, whatever is still waiting
             self._ask_again()
             k += 1
             now = self.clock.monotonic()

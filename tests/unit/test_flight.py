@@ -327,3 +327,45 @@ def test_an_ardupilot_radius_counts_as_the_vehicles_own_only_when_enabled() -> N
         flight._upload_fence()
         assert session.params["FENCE_RADIUS"] == radius_after
         assert session.params["FENCE_ENABLE"] == 1.0
+
+
+def _position_report(t_ms: int, pos: tuple[float, float, float]) -> Any:
+    return mavlink.MAVLink_local_position_ned_message(t_ms, *pos, 0.0, 0.0, 0.0)
+
+
+def test_a_telemetry_backlog_does_not_hold_the_setpoints_back() -> None:
+    # 3,000 position reports waiting (a starved gcs behind a fast vehicle), each costing 1 ms to handle:
+    # handled all at once they would hold the first setpoint back 3 s; the loop keeps its ticks instead.
+    rate = 100.0
+    flight, px4, _ = _flight({}, rate_hz=rate)
+    clock = px4.clock
+
+    def costly(topic: str, schema: str, msg: dict[str, Any]) -> None:
+        if topic == "/telemetry":
+            clock.advance(0.001)
+
+    flight.record = costly
+    # stamped a millisecond apart: the vehicle's clock, as the reports tell it, runs with ours
+    px4.transport.push(*(_position_report(k, (0.0, 0.0, -2.0)) for k in range(3000)))
+    flight._stream(SetpointGenerator(flight.traj, VEHICLE), 0.5, require_offboard=False, track=False)
+    times = np.array([t for t, m in px4.sent if m.get_type() == "SET_ATTITUDE_TARGET"])
+    assert times[0] < 0.01, "the first setpoint is not held back by the backlog"
+    assert len(times) >= 0.9 * rate * 0.5, "a setpoint every tick while the backlog is read"
+    assert np.diff(times).max() < 2.0 / rate
+    handled = flight.filter.updates
+    assert 100 < handled < 3000, "the backlog is read between the ticks, a part each time"
+
+
+def test_a_reported_position_beyond_the_bound_aborts_the_trajectory_from_the_telemetry() -> None:
+    # The setpoint loop's own check needs a tick; the reported position is judged as it arrives.
+    flight, px4, _ = _flight({})
+    flight.judge.begin("trajectory", flight.traj, 0.0)
+    px4.transport.push(_position_report(500, (0.0, 0.2, -2.0)))  # 0.2 m off: fine
+    flight._drain(0.0)
+    px4.transport.push(_position_report(1000, (3.0, 0.0, -2.0)))  # 3 m off
+    with pytest.raises(FlightAborted, match="reported position") as err:
+        flight._drain(0.0)
+    assert err.value.exit_code == ExitCode.TRACKING
+    flight.judge.end()
+    px4.transport.push(_position_report(1500, (3.0, 0.0, -2.0)))
+    flight._drain(0.0)  # outside the trajectory the bound is the loop's business
