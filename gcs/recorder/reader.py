@@ -35,7 +35,7 @@ from mcap.records import (
     Schema,
     Statistics,
 )
-from mcap.stream_reader import CRCValidationError, breakup_chunk
+from mcap.stream_reader import CRCValidationError, get_chunk_data_stream
 from mcap.writer import CompressionType, Writer
 
 from gcs.errors import GcsError
@@ -64,6 +64,8 @@ def _why(exc: BaseException) -> str:
     if isinstance(exc, CRCValidationError):
         return f"fails its CRC (stored 0x{exc.expected:08x}, computed 0x{exc.actual:08x})"
     text = str(exc)
+    if isinstance(exc, _ChunkMismatch):
+        return f"does not read: {text}"
     if type(exc).__name__ == "ZstdError":
         return f"does not decompress (zstd: {text.removeprefix('decompression error: ')})"
     return (
@@ -222,6 +224,37 @@ def _take(s: Scan, record: Any) -> None:
         s.messages.append(record)
 
 
+class _ChunkMismatch(ValueError):
+    pass
+
+
+def _chunk_records(chunk: Chunk) -> list[Any]:
+    """The schema, channel and message records of a chunk, all or nothing: its data must decompress to
+    its stated size and CRC, and its stated log-time range must be its messages' (no CRC covers that)."""
+    stream, size = get_chunk_data_stream(chunk, validate_crc=True)
+    if size != chunk.uncompressed_size:
+        raise _ChunkMismatch(f"decompresses to {size} bytes, its header says {chunk.uncompressed_size}")
+    records: list[Any] = []
+    while stream.count < size:
+        opcode = stream.read1()
+        length = stream.read8()
+        if opcode == Opcode.SCHEMA:
+            records.append(Schema.read(stream))
+        elif opcode == Opcode.CHANNEL:
+            records.append(Channel.read(stream))
+        elif opcode == Opcode.MESSAGE:
+            records.append(Message.read(stream, length))
+        else:
+            stream.read(length)
+    if stream.count != size:
+        raise _ChunkMismatch(f"its records overrun its {size} bytes of data")
+    times = [r.log_time for r in records if isinstance(r, Message)]
+    if times and (min(times), max(times)) != (chunk.message_start_time, chunk.message_end_time):
+        said = f"{chunk.message_start_time}–{chunk.message_end_time}"
+        raise _ChunkMismatch(f"its header says log times {said}, its messages span {min(times)}–{max(times)}")
+    return records
+
+
 def _read_data(f: IO[bytes], s: Scan, data_end_at: int | None) -> None:
     """The data section record by record, from the header to the DataEnd record (or where it stops)."""
     limit = data_end_at if data_end_at is not None else s.size
@@ -240,7 +273,10 @@ def _read_data(f: IO[bytes], s: Scan, data_end_at: int | None) -> None:
                              "a finished file has")  # fmt: skip
             return
         if len(head) < 9:
-            s.stopped = f"truncated at byte {s.size} inside the record at byte {pos} (its first 9 bytes)"
+            if s.header is None:
+                raise LogError(f"{s.path}: truncated at byte {s.size} inside the Header record at byte 8 (in "
+                               "its opcode and length): nothing readable")  # fmt: skip
+            s.stopped = f"truncated at byte {s.size} inside the opcode and length of the record at byte {pos}"
             return
         opcode, length = struct.unpack("<BQ", head)
         name = _name(opcode)
@@ -276,7 +312,12 @@ def _read_data(f: IO[bytes], s: Scan, data_end_at: int | None) -> None:
                 s.header = Header.read(r)
             elif opcode == Opcode.CHUNK:
                 chunk = Chunk.read(r)
-                for record in breakup_chunk(chunk, validate_crc=True):
+                clen = len(chunk.compression.encode())
+                (said,) = struct.unpack_from("<Q", body, 32 + clen)
+                if not said == len(chunk.data) == length - 40 - clen:
+                    raise _ChunkMismatch(f"its data length says {said} bytes, the record holds "
+                                         f"{length - 40 - clen}")  # fmt: skip
+                for record in _chunk_records(chunk):
                     _take(s, record)
                 s.chunks += 1
             elif opcode == Opcode.SCHEMA:
