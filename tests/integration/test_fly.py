@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from gcs.recorder import check, inspect
+from tests.mcap_independent import assert_counts_match
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -42,6 +43,7 @@ def test_fly_the_square_with_the_bundled_vehicle(
         info = inspect(path)
         assert info.finished
         assert check(path).ok
+        assert sum(assert_counts_match(path).values()) == info.messages  # the mcap package reads the same
     topics = {c.topic for c in inspect(log).channels}
     assert {
         "/setpoint",

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from gcs.recorder import check, inspect, iter_records
+from tests.mcap_independent import assert_counts_match
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -78,6 +79,7 @@ def test_sigkill_loses_at_most_the_last_flush_window_and_repair_recovers_the_res
     assert flushed > 0
     info = inspect(path)
     assert not info.finished
+    killed = assert_counts_match(path)  # the mcap package's stream reader gets the same complete chunks
     res = gcs("log", "info", path)
     assert res.returncode == 0
     assert "UNFINISHED" in res.stdout
@@ -89,6 +91,7 @@ def test_sigkill_loses_at_most_the_last_flush_window_and_repair_recovers_the_res
     assert res.returncode == 0, res.stderr
     recovered = list(iter_records(fixed))
     assert len(recovered) >= flushed
+    assert assert_counts_match(fixed) == killed
     # Nothing but whole, in-order messages: x counts up from 0 without a gap.
     xs = [r.decoded()["pose"]["position"]["x"] for r in recovered]
     assert xs == [float(i) for i in range(len(xs))]
@@ -114,6 +117,7 @@ def test_sigterm_finishes_the_file_with_its_index(tmp_path: Path) -> None:
     assert info.finished
     assert info.messages > 0
     assert check(path).ok
+    assert sum(assert_counts_match(path).values()) == info.messages
 
 
 def test_gcs_plan_log_writes_the_plan_for_foxglove(tmp_path: Path) -> None:
@@ -148,15 +152,19 @@ def test_plan_log_with_home_records_a_location_fix(tmp_path: Path) -> None:
     assert (fix["latitude"], fix["longitude"], fix["altitude"]) == (47.3977, 8.5456, 488.0)
 
 
-@pytest.mark.parametrize("action", ["info", "check", "repair", "plot"])
+@pytest.mark.parametrize("action", ["info", "check", "repair", "plot", "export"])
 def test_log_commands_on_a_missing_or_garbage_file_fail_cleanly(tmp_path: Path, action: str) -> None:
-    res = gcs("log", action, tmp_path / "nope.mcap")
+    extra = ["--topic", "/events", "--csv", tmp_path / "x.csv"] if action == "export" else []
+    res = gcs("log", action, tmp_path / "nope.mcap", *extra)
     assert res.returncode == 1
     assert "no such file" in res.stderr
     garbage = tmp_path / "garbage.mcap"
     garbage.write_bytes(b"not an mcap file at all" * 10)
-    res = gcs("log", action, garbage)
+    res = gcs("log", action, garbage, *extra)
     assert "Traceback" not in res.stderr
-    if action in ("check", "repair", "plot"):
-        assert res.returncode == 1
+    assert res.returncode == 1
+    assert (
+        res.stderr == f"gcs log: {garbage}: not an MCAP file (starts with b'not an m'; MCAP starts with "
+        "b'\\x89MCAP0\\r\\n')\n"
+    )
     json.dumps(res.stdout)  # printable

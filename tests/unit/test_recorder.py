@@ -18,6 +18,7 @@ from gcs.planning import mission_waypoints, plan_mission, plan_waypoints
 from gcs.recorder import Recorder, RecorderError, check, inspect, iter_records, known_schemas
 from gcs.recorder import messages as m
 from gcs.recorder.reader import export_csv, flatten, repair
+from tests.mcap_independent import assert_counts_match
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -88,6 +89,7 @@ def test_every_message_kind_round_trips_and_validates(tmp_path: Path) -> None:
     result = check(path)
     assert result.ok, result.problems
     assert result.messages == len(kinds)
+    assert sum(assert_counts_match(path).values()) == len(kinds)
 
 
 def test_check_reports_a_message_that_breaks_its_schema(tmp_path: Path) -> None:
@@ -150,6 +152,7 @@ def test_repair_of_a_finished_file_keeps_every_message(tmp_path: Path) -> None:
     result = repair(path, fixed)
     assert result.messages == 300
     assert check(fixed).ok
+    assert assert_counts_match(fixed) == assert_counts_match(path) == {("/events", "foxglove.Log"): 300}
     assert [r.decoded()["message"] for r in iter_records(fixed)] == [f"event {i}" for i in range(300)]
 
 
