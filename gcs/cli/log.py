@@ -15,7 +15,7 @@ from pathlib import Path
 from gcs.cli.output import write_atomic
 from gcs.exitcode import ExitCode
 from gcs.recorder import check, inspect, repair
-from gcs.recorder.reader import export_topic, probe
+from gcs.recorder.reader import export_topic, readable_scan
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -64,8 +64,8 @@ def _when(t_ns: int | None) -> str:
 
 
 def _exists(path: Path) -> None:
-    """The check every action shares: the file exists, is not empty and starts with the MCAP magic."""
-    probe(path)
+    """The check every action shares: the file exists, is MCAP, and something in it can be read."""
+    readable_scan(path)
 
 
 def run_info(args: argparse.Namespace) -> int:

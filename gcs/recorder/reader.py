@@ -52,6 +52,11 @@ class LogError(GcsError):
     exit_code = ExitCode.FAILED
 
 
+class TruncatedLog(LogError):
+    """A file that ends before its first complete record past the header: empty, cut inside the magic or
+    the header (what a file being written can look like for a moment: the writer buffers its start)."""
+
+
 def _name(opcode: int) -> str:
     try:
         return "".join(w.title() for w in Opcode(opcode).name.split("_"))  # "Chunk", "DataEnd"
@@ -95,10 +100,10 @@ def probe(path: str | Path) -> int:
         except OSError as exc:
             raise LogError(f"{p}: cannot read: {exc.strerror or exc}") from None
     if not head:
-        raise LogError(f"{p}: empty file (0 bytes), not an MCAP file")
+        raise TruncatedLog(f"{p}: empty file (0 bytes), not an MCAP file")
     if head != MAGIC:
         if MAGIC.startswith(head):
-            raise LogError(f"{p}: truncated at byte {len(head)} inside the MCAP magic (8 bytes)")
+            raise TruncatedLog(f"{p}: truncated at byte {len(head)} inside the MCAP magic (8 bytes)")
         raise LogError(f"{p}: not an MCAP file (starts with {head!r}; MCAP starts with {MAGIC!r})")
     return size
 
@@ -274,8 +279,8 @@ def _read_data(f: IO[bytes], s: Scan, data_end_at: int | None) -> None:
             return
         if len(head) < 9:
             if s.header is None:
-                raise LogError(f"{s.path}: truncated at byte {s.size} inside the Header record at byte 8 (in "
-                               "its opcode and length): nothing readable")  # fmt: skip
+                raise TruncatedLog(f"{s.path}: truncated at byte {s.size} inside the Header record at byte 8 "
+                                   "(in its opcode and length): nothing readable")  # fmt: skip
             s.stopped = f"truncated at byte {s.size} inside the opcode and length of the record at byte {pos}"
             return
         opcode, length = struct.unpack("<BQ", head)
@@ -285,8 +290,8 @@ def _read_data(f: IO[bytes], s: Scan, data_end_at: int | None) -> None:
         present = limit - pos - 9
         if length > present:
             if s.header is None:
-                raise LogError(f"{s.path}: truncated at byte {s.size} inside the Header record at byte 8 "
-                               f"({length} bytes, {present} present): nothing readable")  # fmt: skip
+                raise TruncatedLog(f"{s.path}: truncated at byte {s.size} inside the Header record at byte 8 "
+                                   f"({length} bytes, {present} present): nothing readable")  # fmt: skip
             if s.footer:
                 s.damage.append(f"the {name} record at byte {pos} claims {length} bytes, past the summary "
                                 f"at byte {limit}: the data section cannot be framed past it")  # fmt: skip
@@ -471,9 +476,13 @@ def inspect(path: str | Path) -> LogInfo:
 
 
 def iter_records(path: str | Path) -> Iterator[Record]:
-    """Readable messages of a finished, unfinished or damaged file, in file order (:class:`LogError` if
-    it is no MCAP file or nothing in it can be read)."""
-    s = readable_scan(path)
+    """Readable messages of a finished, unfinished or damaged file, in file order. A file still being
+    written gives what it holds so far (nothing while it is empty or no chunk has closed); a file that is
+    missing or not MCAP is a :class:`LogError`."""
+    try:
+        s = scan(path)
+    except TruncatedLog:
+        return
     names = {sid: sc.name for sid, sc in s.schemas.items()}
     for msg, ch in s.readable():
         yield Record(

@@ -387,3 +387,16 @@ def test_foxglove_typescript_reader_agrees(log: Path, tmp_path: Path) -> None:
     got = node_read(part)
     assert got["mode"] == "stream"
     assert got["messages"] == sum(c[2] for c in ch[:3]) == inspect(part).messages
+
+
+def test_iter_records_reads_a_file_being_written_but_not_a_file_that_is_not_mcap(
+    log: Path, tmp_path: Path
+) -> None:
+    # A recorder buffers its start: for a moment the file is empty, then it has a header and no chunk.
+    first = chunks(log)[0]
+    for n in (0, 5, 12, first[0], first[0] + first[1] // 2):
+        assert list(iter_records(cut(log, tmp_path / "w.mcap", n))) == []
+    assert len(list(iter_records(cut(log, tmp_path / "w.mcap", first[0] + first[1])))) == first[2]
+    (tmp_path / "t.mcap").write_text("not a log")
+    with pytest.raises(LogError, match="not an MCAP file"):
+        list(iter_records(tmp_path / "t.mcap"))
