@@ -618,6 +618,8 @@ def _repair_advice(path: str | Path, s: Scan) -> str:
         dry = repair(path, None)
     except LogError as exc:
         return f"nothing can be recovered ({exc})"
+    if s.finished and not s.damage and s.chunks > 0 and s.chunk_indexes == 0:
+        return f"`gcs log repair` writes the same {dry.messages} messages with a chunk index"
     if dry.messages > dry.readable_before or (not s.finished and dry.messages > 0):
         lost = f"; {dry.lost} counted by the summary are lost" if dry.lost else ""
         return (f"`gcs log repair` recovers {dry.messages} messages on {dry.channels} channels into a "

@@ -400,3 +400,26 @@ def test_iter_records_reads_a_file_being_written_but_not_a_file_that_is_not_mcap
     (tmp_path / "t.mcap").write_text("not a log")
     with pytest.raises(LogError, match="not an MCAP file"):
         list(iter_records(tmp_path / "t.mcap"))
+
+
+def test_a_finished_file_without_a_chunk_index_is_told_repair_adds_one(tmp_path: Path) -> None:
+    import json
+
+    from mcap.writer import CompressionType, IndexType, Writer
+
+    from gcs.recorder import schema_text
+
+    path = tmp_path / "noindex.mcap"
+    with path.open("wb") as f:
+        w = Writer(f, compression=CompressionType.ZSTD, index_types=IndexType.NONE)
+        w.start("gcs", "test")
+        sid = w.register_schema("foxglove.Log", "jsonschema", schema_text("foxglove.Log"))
+        cid = w.register_channel("/events", "json", sid)
+        for i in range(5):
+            w.add_message(cid, i, json.dumps(m.log(i, "info", f"event {i}")).encode(), i)
+        w.finish()
+    result = check(path)
+    assert result.problems == ["no chunk index"]
+    assert result.advice == "`gcs log repair` writes the same 5 messages with a chunk index"
+    assert repair(path, tmp_path / "fixed.mcap").messages == 5
+    assert check(tmp_path / "fixed.mcap").ok
