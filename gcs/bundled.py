@@ -14,6 +14,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -159,6 +160,10 @@ def start_bundled_vehicle(
     args += ["--vehicle", str(vehicle_file)] if vehicle_file is not None else []
     args += ["--scenario", str(scenario)] if scenario is not None else []
     args += ["--home", ",".join(f"{x:.9g}" for x in home)] if home is not None else []
+    # In lockstep both logs share one time base: the flight's clock reads epoch + granted vehicle time, and
+    # the vehicle stamps its log epoch + its simulated time (without it they were 0.74 s apart)
+    epoch_ns = time.time_ns()
+    args += ["--record-epoch-ns", str(epoch_ns)] if lockstep and record is not None else []
     args += list(extra_args)
     link = None
     try:
@@ -167,7 +172,7 @@ def start_bundled_vehicle(
             from gcs.link.transport import UdpTransport, parse_connection
 
             udp = UdpTransport(parse_connection(f"udpin:127.0.0.1:{API_PORT + instance}"))
-            link = LockstepLink(udp, speed=speed)
+            link = LockstepLink(udp, speed=speed, start_ns=epoch_ns)
         process = subprocess.Popen(
             [sys.executable, "-m", "gcs.cli.main", "sim", *args],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,

@@ -44,6 +44,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--record", type=Path, help="write ground truth, estimate, wind and all MAVLink to this MCAP file"
     )
     p.add_argument(
+        "--record-epoch-ns", type=int, metavar="NS", help="the log's time of simulated time 0, Unix-epoch "
+        "nanoseconds (default: the start); gcs fly gives its flight log's, so both logs share one time base",
+    )  # fmt: skip
+    p.add_argument(
         "--lockstep", action="store_true", help="simulated time advances only as the ground station grants "
         "it (SYSTEM_TIME time_boot_ms; what gcs fly does), so a flight is the same at any speed; after 5 s "
         "without a grant the vehicle runs on its clock (--speed)",
@@ -108,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
         clock = ScaledClock(args.speed)
         meta = {"source": "gcs sim", "speed": str(args.speed)}
         with Recorder(args.record, clock=clock, metadata=meta) as rec:
-            hooks = _RecordingHooks(rec, clock.now_ns())
+            start_ns = clock.now_ns() if args.record_epoch_ns is None else args.record_epoch_ns
+            hooks = _RecordingHooks(rec, start_ns)
             run_sim(config, clock_or_speed=args.speed, on_mavlink=hooks.mavlink, on_truth=hooks.truth,
                     on_ready=hooks.ready, status=status, stop_event=stop)  # fmt: skip
     except OSError as exc:
