@@ -102,7 +102,10 @@ def assert_tree(logs: list[dict[str, list[tuple[int, Any]]]]) -> set[str]:
 def assert_flight_scene(flight_log: Path, vehicle_log: Path, summary: dict[str, Any], mode: str) -> None:
     f, v = records(flight_log), records(vehicle_log)
     frames = assert_tree([f, v])
-    assert_layout_matches([f, v], layout())
+    # the disturbance observer runs in attitude mode only (position mode: the autopilot's own loops)
+    assert_layout_matches(
+        [f, v], layout(), optional={"/estimate/disturbance"} if mode == "position" else set()
+    )
     assert {"map", "map_ned", "base_link", "base_link_truth"} <= frames
 
     # base_link is the reported position and attitude, message for message
@@ -199,14 +202,18 @@ def resolve(msg: Any, path: str) -> Any:
     return node
 
 
-def assert_layout_matches(logs: list[dict[str, list[tuple[int, Any]]]], layout: dict[str, Any]) -> None:
-    """Every topic the layout names is in these logs, and every field path resolves to a number, a string or
-    a boolean in its last message."""
+def assert_layout_matches(
+    logs: list[dict[str, list[tuple[int, Any]]]], layout: dict[str, Any], optional: set[str] | None = None
+) -> None:
+    """Every topic the layout names is in these logs (but those in ``optional``), and every field path
+    resolves to a number, a string or a boolean in its last message."""
     topics: dict[str, Any] = {}
     for topic_msgs in logs:
         topics.update({t: msgs[-1][1] for t, msgs in topic_msgs.items()})
     for path in layout_paths(layout):
         topic = max((t for t in topics if path == t or path.startswith(t + ".")), key=len, default=None)
+        if topic is None and any(path == t or path.startswith(t + ".") for t in optional or ()):
+            continue
         assert topic is not None, f"the layout names {path}, which no log has"
         if path != topic:
             value = resolve(topics[topic], path[len(topic) + 1 :])

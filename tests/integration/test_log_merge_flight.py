@@ -68,16 +68,22 @@ def test_merging_a_flight_puts_its_vehicle_log_on_the_flight_time_base(flight: P
     with out.open("rb") as f:
         meta = {md.name: dict(md.metadata) for md in make_reader(f).iter_metadata() if md.name == "gcs.merge"}
     offset_ns = int(meta["gcs.merge"]["offset_ns"])
-    # The two logs' epochs differ by the vehicle process's start-up (measured here: 0.74 s).
-    assert 0 < offset_ns < 10_000_000_000
-    assert f"the vehicle log's clock reads {offset_ns / 1e9:.3f} s ahead of the flight log's" in res.stdout
+    # In lockstep gcs fly gives the vehicle its flight clock's epoch (gcs sim --record-epoch-ns): the two
+    # logs share one time base, up to the stamping of a message on each side (measured: 9 ms; 0.74 s before
+    # the epochs were shared).
+    assert abs(offset_ns) < 50_000_000
+    ahead = "ahead of" if offset_ns >= 0 else "behind"
+    assert (
+        f"the vehicle log's clock reads {abs(offset_ns) / 1e9:.3f} s {ahead} the flight log's" in res.stdout
+    )
     assert int(meta["gcs.merge"]["offset_pairs"]) > 5000
     # On one time base the simulator's truth and the flight's telemetry agree (measured: median 7 mm,
-    # 95 % 3.8 cm); kept as recorded they are ~0.7 s apart (median 0.38 m, 95 % 1.66 m at 2.4 m/s).
+    # 95 % 3.8 cm), whether the merge moves the vehicle's times by its measured offset or keeps them.
     aligned = _truth_vs_telemetry_m(out)
     assert np.median(aligned) < 0.03
     assert np.percentile(aligned, 95) < 0.10
     kept = tmp_path / "kept.mcap"
     res = gcs("log", "merge", flight, "-o", kept, "--keep-times")
     assert res.returncode == 0, res.stderr
-    assert np.percentile(_truth_vs_telemetry_m(kept), 95) > 0.5
+    assert np.median(_truth_vs_telemetry_m(kept)) < 0.03
+    assert np.percentile(_truth_vs_telemetry_m(kept), 95) < 0.10

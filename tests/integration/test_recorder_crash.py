@@ -128,6 +128,7 @@ def test_gcs_plan_log_writes_the_plan_for_foxglove(tmp_path: Path) -> None:
     assert info.finished
     topics = {c.topic: c.schema for c in info.channels}
     assert topics == {
+        "/tf": "foxglove.FrameTransforms",  # map → map_ned, so the plan has its frame tree
         "/plan/trajectory": "gcs.Trajectory",
         "/plan/scene": "foxglove.SceneUpdate",
         "/plan/path": "foxglove.PosesInFrame",
