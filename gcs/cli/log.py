@@ -26,9 +26,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     rep.add_argument("file", type=Path)
     rep.add_argument("-o", "--out", type=Path, help="output (default FILE.repaired.mcap)")
     rep.set_defaults(run=run_repair)
-    plot = logs.add_parser("plot", help="planned vs flown path, tracking error, setpoint rate")
+    plot = logs.add_parser("plot", help="reference vs estimate vs truth: path, position, velocity, tracking "
+                           "error, thrust, setpoint rate")  # fmt: skip
     plot.add_argument("file", type=Path)
     plot.add_argument("-o", "--out", type=Path, default=Path("plot.png"))
+    plot.add_argument("--vehicle", type=Path, metavar="VEHICLE.mcap",
+                      help="the bundled vehicle's log, for its ground truth (default: FILE's own "
+                      "/sim/truth, a merged log's, else the sibling <stem>-vehicle.mcap if there is one)",
+                      )  # fmt: skip
     plot.set_defaults(run=run_plot)
     exp = logs.add_parser("export", help="a topic's messages flattened to CSV")
     exp.add_argument("file", type=Path)
@@ -95,7 +100,9 @@ def run_plot(args: argparse.Namespace) -> int:
     from gcs.plotting import save_figure
     from gcs.recorder.plot import plot_log
 
-    fig = plot_log(args.file)
+    if args.vehicle is not None:
+        _exists(args.vehicle)
+    fig = plot_log(args.file, args.vehicle)
     fmt = args.out.suffix.lstrip(".").lower() or "png"
     write_atomic(args.out, lambda tmp: save_figure(fig, tmp, fmt=fmt))
     sys.stdout.write(f"{args.out}\n")
