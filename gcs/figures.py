@@ -1,14 +1,24 @@
-"""The paper's figures 2–6, rendered from the missions in ``missions/paper/``.
+"""The paper's figures 2–10, rendered from the missions in ``missions/paper/``.
 
-Each renderer takes the figure's mission and returns a matplotlib Figure; :func:`render_all` finds the
+Each renderer takes the figure's mission and returns a matplotlib Figure; :func:`find_missions` finds the
 missions by their file name prefix (``fig2_*.yaml`` ...). ``swing`` is the figure of merit of figure 2:
 the largest deviation from the straight-line (linear-in-time) interpolation.
+
+Figures 2–8 are plans. Figures 9 and 10 are a flight: the paper's minimum-snap trajectory through waypoints
+tracked by a quadrotor and its controller. Its mission (``fig9_tracking.yaml``, figure 10 shares it) is
+flown once per process (:func:`flown`, cached) on the bundled vehicle — lockstep, as fast as the machine
+goes, a fixed seed, so the figures are the same on any machine — and read back from its two logs
+(:mod:`gcs.recorder.series`): the plan, gcs's telemetry (the vehicle's estimate) and the simulator's ground
+truth on the flight's clock.
 """
 
 from __future__ import annotations
 
+import math
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -27,6 +37,9 @@ from gcs.planning import (
 from gcs.planning.analysis import dense_times
 from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
 from gcs.planning.runge import global_through_virtual, swing_from_line, virtual_times
+
+if TYPE_CHECKING:
+    from gcs.recorder.series import FlightSeries, Samples
 
 _STYLE = {
     "linear": ("k", "-"),
@@ -292,6 +305,174 @@ def fig8(mission: Mission) -> Figure:
     return fig
 
 
+# -- figures 9 and 10: a flight -----------------------------------------------------------------------
+FLIGHT_SEED = 0  # the bundled vehicle's sensor noise (gcs sim --seed)
+# Instances 200..249 (ports 14740 + ..., systems 201..250): not the default instance 0 of a gcs fly or gcs
+# sim of the user's, nor the test suite's rigs (17..199); the first whose ports are free.
+FLIGHT_INSTANCES = (200, 50)
+FLIGHT_TRIES = 3  # a free instance taken by another process before the vehicle binds it: the next one
+_FLOWN: dict[Mission, FlightSeries] = {}
+
+
+def fly_for_figures(mission: Mission, folder: Path, *, status: Callable[[str], None] | None = None) -> Path:
+    """Fly ``mission`` on the bundled vehicle as figures 9 and 10 need it: lockstep, as fast as the machine
+    goes, seed :data:`FLIGHT_SEED`, on a free instance of :data:`FLIGHT_INSTANCES`, with ``gcs fly``'s
+    default options. Returns the flight log (``folder/flight.mcap``, the vehicle's ``flight-vehicle.mcap``
+    beside it); raises ``gcs.FlightAborted`` when the flight did not complete."""
+    from gcs.bundled import free_instance
+    from gcs.fly_api import SimOptions, fly
+    from gcs.link.errors import LinkError, LinkTimeout
+
+    log = folder / "flight.mcap"
+    start, span = FLIGHT_INSTANCES
+    for attempt in range(FLIGHT_TRIES):
+        instance = free_instance(start, span=span - (start - FLIGHT_INSTANCES[0]))
+        sim = SimOptions(instance=instance, speed=math.inf, lockstep=True, args=("--seed", str(FLIGHT_SEED)))
+        if status is not None:
+            status(f"flying {mission.name} on the bundled vehicle (instance {instance}, lockstep, seed "
+                   f"{FLIGHT_SEED}) for figures 9 and 10")  # fmt: skip
+        try:
+            fly(mission, sim=sim, recorder=log)
+        except LinkError as exc:  # its port was taken meanwhile (not a link lost in flight: that aborts)
+            if isinstance(exc, LinkTimeout) or attempt == FLIGHT_TRIES - 1:
+                raise
+            start = instance + 1
+            continue
+        return log
+    raise AssertionError("unreachable")
+
+
+def flown(mission: Mission, *, status: Callable[[str], None] | None = None) -> FlightSeries:
+    """The flight of ``mission`` for figures 9 and 10, read back from its logs: flown once per process
+    (:func:`fly_for_figures`, in a temporary folder removed after reading), then from the cache."""
+    from gcs.recorder.series import load_flight
+
+    if mission not in _FLOWN:
+        with tempfile.TemporaryDirectory(prefix="gcs-figures-") as folder:
+            _FLOWN[mission] = load_flight(fly_for_figures(mission, Path(folder), status=status))
+    return _FLOWN[mission]
+
+
+def _phase(flight: FlightSeries) -> tuple[Trajectory, int, int]:
+    """The plan, and the trajectory phase's span on the flight's clock (ns)."""
+    traj, start = flight.trajectory, flight.plan_start_ns
+    if traj is None or start is None or flight.truth is None:
+        raise PlanningError(f"{flight.path}: the flight has no trajectory phase with ground truth to show")
+    return traj, start, start + round(traj.duration * 1e9)
+
+
+def tracked(flight: FlightSeries, which: str = "truth") -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The trajectory phase of ``flight`` as ``which`` (``truth`` or ``estimate``) saw it: the plan's time
+    of each sample (s), its position (n, 3) and its error against the plan, |plan(t) − position| (m)."""
+    traj, start, end = _phase(flight)
+    samples: Samples | None = flight.truth if which == "truth" else flight.estimate
+    if samples is None:
+        raise PlanningError(f"{flight.path}: no {which} in the flight's logs")
+    s = samples.between(start, end)
+    t = flight.trajectory_time(s.t_ns)
+    assert t is not None
+    t = np.clip(t, traj.start_time, traj.end_time)
+    return t, s.pos, np.linalg.norm(traj.position(t) - s.pos, axis=1)
+
+
+def _flight_caption(flight: FlightSeries) -> str:
+    return (f"the bundled vehicle ({flight.vehicle or '?'}), {flight.mode} setpoints, lockstep, seed "
+            f"{FLIGHT_SEED} — {flight.result}")  # fmt: skip
+
+
+def fig9(mission: Mission, flight: FlightSeries | None = None) -> Figure:
+    """The path through the waypoints — planned, flown (ground truth) and as the vehicle estimated it —
+    in 3-D and from above, and the tracking error against the plan over the trajectory."""
+    from gcs.recorder.plot import STYLE
+
+    flight = flight if flight is not None else flown(mission)
+    traj, _, _ = _phase(flight)
+    fig = Figure(figsize=(13, 8), layout="constrained")
+    grid = fig.add_gridspec(2, 2, width_ratios=[1.25, 1])
+    ax3 = fig.add_subplot(grid[:, 0], projection="3d")
+    top = fig.add_subplot(grid[0, 1])
+    err_ax = fig.add_subplot(grid[1, 1])
+    t = dense_times(traj, 200)
+    p = traj.position(t)
+    w = traj.position(traj.waypoint_times)
+    ax3.plot(p[:, 0], p[:, 1], p[:, 2], label=f"reference ({traj.method})", **STYLE["reference"])
+    top.plot(p[:, 0], p[:, 1], label=f"reference ({traj.method})", **STYLE["reference"])
+    errors = {}
+    for which in ("estimate", "truth"):
+        tt, pos, err = tracked(flight, which)
+        errors[which] = err
+        name = "flown (ground truth)" if which == "truth" else "estimate (the vehicle's)"
+        ax3.plot(pos[:, 0], pos[:, 1], pos[:, 2], label=name, **STYLE[which])
+        top.plot(pos[:, 0], pos[:, 1], label=name, **STYLE[which])
+        rms, peak = float(np.sqrt(np.mean(err**2))) * 100, float(err.max()) * 100
+        err_ax.plot(tt, err, label=f"|reference − {which}|: RMS {rms:.1f} cm, max {peak:.1f} cm",
+                    **STYLE[which])  # fmt: skip
+    ax3.scatter(w[:, 0], w[:, 1], w[:, 2], color="k", s=24, depthshade=False, label="waypoints")
+    top.plot(w[:, 0], w[:, 1], "ko", ms=5)
+    ax3.set_xlabel("x [m]")
+    ax3.set_ylabel("y [m]")
+    ax3.set_zlabel("z [m]")
+    ax3.legend(fontsize=8, loc="upper left")
+    ax3.set_title("Figure 9 — minimum-snap trajectory through waypoints, tracked by a quadrotor")
+    top.set_aspect("equal", adjustable="datalim")
+    top.set_xlabel("x [m]")
+    top.set_ylabel("y [m]")
+    top.grid(alpha=0.3)
+    top.set_title("from above", fontsize=9)
+    for tw in traj.waypoint_times:
+        err_ax.axvline(tw, color="0.85", lw=0.8, zorder=0)
+    err_ax.set_xlim(traj.start_time, traj.end_time)
+    err_ax.set_ylim(0, 1.2 * max(float(e.max()) for e in errors.values()))
+    err_ax.set_xlabel("t [s] (trajectory time)")
+    err_ax.set_ylabel("tracking error [m]")
+    err_ax.grid(alpha=0.3)
+    err_ax.legend(fontsize=8, loc="upper left")
+    err_ax.set_title(_flight_caption(flight), fontsize=9)
+    return fig
+
+
+def fig10(mission: Mission, flight: FlightSeries | None = None) -> Figure:
+    """Position and velocity of the flight of figure 9 against time: planned, flown (ground truth) and as
+    the vehicle estimated it."""
+    from gcs.recorder.plot import STYLE
+
+    flight = flight if flight is not None else flown(mission)
+    traj, start, end = _phase(flight)
+    fig = Figure(figsize=(13, 8), layout="constrained")
+    axes = [[fig.add_subplot(3, 2, 2 * row + col + 1) for col in range(2)] for row in range(3)]
+    t = dense_times(traj, 200)
+    ref = (traj.position(t), traj.position(t, 1))
+    flown_as = {}
+    for which in ("estimate", "truth"):
+        samples = flight.truth if which == "truth" else flight.estimate
+        assert samples is not None
+        s = samples.between(start, end)
+        tt = flight.trajectory_time(s.t_ns)
+        assert tt is not None
+        flown_as[which] = (tt, s.pos, s.vel)
+    names = ("x", "y", "z") if traj.frame != "enu" else ("x (east)", "y (north)", "z (up)")
+    for row in range(3):
+        for col, (unit, kind) in enumerate((("m", "position"), ("m/s", "velocity"))):
+            ax = axes[row][col]
+            ax.plot(t, ref[col][:, row], label="reference", **STYLE["reference"])
+            for which, (tt, pos, vel) in flown_as.items():
+                label = "flown (ground truth)" if which == "truth" else "estimate (the vehicle's)"
+                ax.plot(tt, (pos, vel)[col][:, row], label=label, **STYLE[which])
+            for tw in traj.waypoint_times:
+                ax.axvline(tw, color="0.85", lw=0.8, zorder=0)
+            ax.set_xlim(traj.start_time, traj.end_time)
+            ax.set_ylabel(f"{kind} {names[row] if col == 0 else 'v' + 'xyz'[row]} [{unit}]")
+            ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8, loc="best")
+    axes[0][0].set_title("position", fontsize=9)
+    axes[0][1].set_title("velocity", fontsize=9)
+    fig.suptitle("Figure 10 — position and velocity profiles of the tracked trajectory of figure 9\n"
+                 f"{_flight_caption(flight)}", fontsize=11)  # fmt: skip
+    for col in range(2):
+        axes[2][col].set_xlabel("t [s] (trajectory time)")
+    return fig
+
+
 RENDERERS: dict[str, Callable[[Mission], Figure]] = {
     "fig2": fig2,
     "fig3": fig3,
@@ -301,19 +482,35 @@ RENDERERS: dict[str, Callable[[Mission], Figure]] = {
     "fig7": fig7,
     "fig8": fig8,
 }
+# Figures of a flight: rendered from the flight of their mission (flown once per process, :func:`flown`)
+FLOWN_RENDERERS: dict[str, Callable[[Mission, FlightSeries], Figure]] = {"fig9": fig9, "fig10": fig10}
+SHARED_MISSIONS = {"fig10": "fig9"}  # figure 10 is the flight of figure 9
+
+
+def _number(figure_id: str) -> int:
+    return int(figure_id[3:]) if figure_id[3:].isdigit() else 0
 
 
 def find_missions(directory: Path) -> dict[str, Path]:
-    """Map figure id → mission file for every ``figN_*.yaml`` in ``directory`` that has a renderer."""
+    """Map figure id → mission file for every ``figN_*.yaml`` in ``directory`` that has a renderer (and
+    figure 10 → figure 9's), in figure order."""
     found: dict[str, Path] = {}
     for path in sorted(directory.glob("fig*.yaml")):
         key = path.stem.split("_", 1)[0]
-        if key in RENDERERS:
+        if key in RENDERERS or key in FLOWN_RENDERERS:
             found[key] = path
-    return found
+    for key, source in SHARED_MISSIONS.items():
+        if key not in found and source in found:
+            found[key] = found[source]
+    return dict(sorted(found.items(), key=lambda kv: _number(kv[0])))
 
 
-def render(figure_id: str, mission_path: Path) -> Figure:
+def render(figure_id: str, mission_path: Path, *, status: Callable[[str], None] | None = None) -> Figure:
+    """Figure ``figure_id`` of its mission; figures 9 and 10 fly it first, once (``status``: told so)."""
+    if figure_id in FLOWN_RENDERERS:
+        mission = load_mission(mission_path)
+        return FLOWN_RENDERERS[figure_id](mission, flown(mission, status=status))
     if figure_id not in RENDERERS:
-        raise PlanningError(f"no renderer for {figure_id}; known: {', '.join(RENDERERS)}")
+        known = ", ".join([*RENDERERS, *FLOWN_RENDERERS])
+        raise PlanningError(f"no renderer for {figure_id}; known: {known}")
     return RENDERERS[figure_id](load_mission(mission_path))
