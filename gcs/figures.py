@@ -39,6 +39,7 @@ from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
 from gcs.planning.runge import global_through_virtual, swing_from_line, virtual_times
 
 if TYPE_CHECKING:
+    from gcs.offboard.flight import FlightSummary
     from gcs.recorder.series import FlightSeries, Samples
 
 _STYLE = {
@@ -314,11 +315,13 @@ FLIGHT_TRIES = 3  # a free instance taken by another process before the vehicle 
 _FLOWN: dict[Mission, FlightSeries] = {}
 
 
-def fly_for_figures(mission: Mission, folder: Path, *, status: Callable[[str], None] | None = None) -> Path:
+def fly_for_figures(
+    mission: Mission, folder: Path, *, status: Callable[[str], None] | None = None
+) -> FlightSummary:
     """Fly ``mission`` on the bundled vehicle as figures 9 and 10 need it: lockstep, as fast as the machine
     goes, seed :data:`FLIGHT_SEED`, on a free instance of :data:`FLIGHT_INSTANCES`, with ``gcs fly``'s
-    default options. Returns the flight log (``folder/flight.mcap``, the vehicle's ``flight-vehicle.mcap``
-    beside it); raises ``gcs.FlightAborted`` when the flight did not complete."""
+    default options. Returns the flight's summary; its log is ``folder/flight.mcap`` (``summary.log``), the
+    vehicle's ``flight-vehicle.mcap`` beside it. Raises ``gcs.FlightAborted`` when it did not complete."""
     from gcs.bundled import free_instance
     from gcs.fly_api import SimOptions, fly
     from gcs.link.errors import LinkError, LinkTimeout
@@ -332,13 +335,11 @@ def fly_for_figures(mission: Mission, folder: Path, *, status: Callable[[str], N
             status(f"flying {mission.name} on the bundled vehicle (instance {instance}, lockstep, seed "
                    f"{FLIGHT_SEED}) for figures 9 and 10")  # fmt: skip
         try:
-            fly(mission, sim=sim, recorder=log)
+            return fly(mission, sim=sim, recorder=log)
         except LinkError as exc:  # its port was taken meanwhile (not a link lost in flight: that aborts)
             if isinstance(exc, LinkTimeout) or attempt == FLIGHT_TRIES - 1:
                 raise
             start = instance + 1
-            continue
-        return log
     raise AssertionError("unreachable")
 
 
@@ -349,7 +350,9 @@ def flown(mission: Mission, *, status: Callable[[str], None] | None = None) -> F
 
     if mission not in _FLOWN:
         with tempfile.TemporaryDirectory(prefix="gcs-figures-") as folder:
-            _FLOWN[mission] = load_flight(fly_for_figures(mission, Path(folder), status=status))
+            summary = fly_for_figures(mission, Path(folder), status=status)
+            assert summary.log is not None
+            _FLOWN[mission] = load_flight(summary.log)
     return _FLOWN[mission]
 
 
