@@ -220,12 +220,27 @@ def test_corridor_mission_reports_the_verified_violation() -> None:
 
 
 def test_figures_render_every_paper_figure(tmp_path: Path) -> None:
+    """Figures 2–8 are plans; 9 and 10 one flight of the bundled vehicle, flown once for both."""
     res = gcs("figures", "--out", tmp_path / "figs")
     assert res.returncode == 0, res.stderr
     pngs = sorted(p.name for p in (tmp_path / "figs").iterdir())
-    assert pngs == [f"fig{k}.png" for k in range(2, 9)]
+    assert pngs == sorted(f"fig{k}.png" for k in range(2, 11))
     for p in (tmp_path / "figs").iterdir():
         assert p.read_bytes()[:4] == b"\x89PNG"
+    flights = [line for line in res.stderr.splitlines() if "flying" in line]
+    assert len(flights) == 1, res.stderr
+    assert "lockstep, seed 0" in flights[0]
+    assert res.stdout.splitlines()[-2:] == [
+        f"fig9: missions/paper/fig9_tracking.yaml -> {tmp_path / 'figs' / 'fig9.png'}",
+        f"fig10: missions/paper/fig9_tracking.yaml -> {tmp_path / 'figs' / 'fig10.png'}",
+    ]
+
+
+def test_figures_of_plans_only_fly_nothing(tmp_path: Path) -> None:
+    res = gcs("figures", "--only", "fig2", "fig8", "--out", tmp_path / "figs")
+    assert res.returncode == 0, res.stderr
+    assert sorted(p.name for p in (tmp_path / "figs").iterdir()) == ["fig2.png", "fig8.png"]
+    assert res.stderr == ""
 
 
 @pytest.mark.parametrize("mission", sorted((REPO / "missions").rglob("*.yaml")), ids=lambda p: p.stem)
