@@ -4,7 +4,8 @@ A flight with the bundled vehicle writes two logs (docs/recorder.md): gcs's (the
 telemetry gcs received and its own tracking error, the events) and the vehicle's, ``<log>-vehicle.mcap``
 (its ground truth ``/sim/truth``, its MAVLink). Each process stamps its log with its own clock, started at
 its own wall time, so the vehicle's log is put on the flight's clock by the vehicle's time,
-``time_boot_ms``, which both logs carry in the vehicle's MAVLink messages:
+``time_boot_ms``, which both logs carry in the vehicle's MAVLink messages (those of its state now,
+:data:`STAMPED_NOW`):
 
 - the flight log stamps a message when gcs read it: at ``E_f + time_boot_ms`` or later (in lockstep exactly
   then, the vehicle's acknowledgements), so ``E_f`` is the least ``log time − time_boot_ms`` of
@@ -27,6 +28,13 @@ frame before take-off and moves with an estimator reset); the origin is read bac
 ``LOCAL_POSITION_NED`` minus the telemetry gcs wrote for it, and taken from the truth the same way. gcs's
 telemetry is placed at the vehicle time of its report (not when gcs read it: up to a lockstep quantum
 later).
+
+The plan on the flight's clock: gcs samples the plan ahead of its estimate of the vehicle's time by about a
+round trip, so a setpoint applies later than it was sent (:attr:`FlightSeries.lead_ns`; 10 ms in lockstep).
+Where the plan's start applies (:attr:`FlightSeries.plan_start_ns`) is read back from gcs's own
+``/tracking_error`` of the trajectory phase, which compared each report with the plan at that report's
+vehicle time: the reference is the position less the error, and its plan time is solved for; without
+those, it is when the plan's start was sent.
 """
 
 from __future__ import annotations
@@ -48,6 +56,9 @@ IntArray = npt.NDArray[np.int64]
 
 TRUTH_SCHEMA = "gcs.GroundTruth"
 _MS = 1_000_000
+# The vehicle's messages whose time_boot_ms is when they were sent (its state now): the clocks' evidence
+STAMPED_NOW = frozenset({"SYSTEM_TIME", "ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED",
+                         "GLOBAL_POSITION_INT"})  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -189,10 +200,11 @@ class _Raw:
     tracking: list[tuple[int, float, str]] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
     truth: list[tuple[int, list[float], list[float], str]] = field(default_factory=list)
-    heard: list[tuple[int, int, int]] = field(default_factory=list)  # /mavlink/in: (sysid, log ns, boot ms)
+    # STAMPED_NOW messages heard by gcs (/mavlink/in: sysid, log ns, boot ms) and said by the vehicle
+    heard: list[tuple[int, int, int]] = field(default_factory=list)
     thrust: list[tuple[int, int, float]] = field(default_factory=list)  # (sysid, boot ms, thrust)
     judged: list[tuple[int, list[float], str]] = field(default_factory=list)  # (boot ms, ref NED, phase)
-    said: list[tuple[int, int]] = field(default_factory=list)  # /sim/mavlink/out: (log ns, boot ms)
+    said: list[tuple[int, int]] = field(default_factory=list)  # (/sim/mavlink/out: log ns, boot ms)
 
 
 def _read(path: Path) -> _Raw:
@@ -208,10 +220,13 @@ def _read(path: Path) -> _Raw:
             tb = msg["fields"].get("time_boot_ms")
             if not isinstance(tb, int):
                 continue
+            now = msg["name"] in STAMPED_NOW
             if topic == "/sim/mavlink/out":
-                raw.said.append((rec.log_time_ns, tb))
+                if now:
+                    raw.said.append((rec.log_time_ns, tb))
                 continue
-            raw.heard.append((int(msg["sysid"]), rec.log_time_ns, tb))
+            if now:
+                raw.heard.append((int(msg["sysid"]), rec.log_time_ns, tb))
             f = msg["fields"]
             if msg["name"] == "LOCAL_POSITION_NED":
                 last_lpn = (int(msg["sysid"]), tb, [float(f["x"]), float(f["y"]), float(f["z"])])
