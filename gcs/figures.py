@@ -323,7 +323,7 @@ def fly_for_figures(
     default options. Returns the flight's summary; its log is ``folder/flight.mcap`` (``summary.log``), the
     vehicle's ``flight-vehicle.mcap`` beside it. Raises ``gcs.FlightAborted`` when it did not complete."""
     from gcs.bundled import free_instance
-    from gcs.fly_api import SimOptions, fly
+    from gcs.fly_api import FlightAborted, SimOptions, fly
     from gcs.link.errors import LinkError, LinkTimeout
 
     log = folder / "flight.mcap"
@@ -336,10 +336,14 @@ def fly_for_figures(
                    f"{FLIGHT_SEED}) for figures 9 and 10")  # fmt: skip
         try:
             return fly(mission, sim=sim, recorder=log)
-        except LinkError as exc:  # its port was taken meanwhile (not a link lost in flight: that aborts)
+        except LinkError as exc:  # gcs's port was taken meanwhile (not a link lost in flight: that aborts)
             if isinstance(exc, LinkTimeout) or attempt == FLIGHT_TRIES - 1:
                 raise
-            start = instance + 1
+        except FlightAborted as exc:  # the vehicle's were: it never spoke (it exits when it cannot bind)
+            never_heard = isinstance(exc.__cause__, LinkTimeout) and not (exc.summary and exc.summary.modes)
+            if not never_heard or attempt == FLIGHT_TRIES - 1:
+                raise
+        start = instance + 1
     raise AssertionError("unreachable")
 
 
