@@ -310,8 +310,9 @@ def load_flight(path: str | Path, vehicle: str | Path | None = None) -> FlightSe
         raise LogError(f"{vp}: no such file")
     raw = _read(p)
     out = FlightSeries(path=p)
-    try:
-        out.metadata = dict(inspect(p).metadata.get("gcs", {}))
+    try:  # the recorder's ("gcs"; a merged log has the vehicle's too: the one naming the mission first)
+        found = [md for name, md in inspect(p).metadata if name == "gcs"]
+        out.metadata = next((md for md in found if "mission" in md), found[0] if found else {})
     except LogError:
         out.metadata = {}
     if raw.trajectory is not None:

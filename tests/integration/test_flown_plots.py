@@ -21,15 +21,15 @@ from typing import Any
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
-from mcap.writer import Writer
 
 import gcs.figures as figures
 from gcs.flightlog import vehicle_log_path
 from gcs.mission import Mission, load_mission
 from gcs.offboard.flight import FlightSummary
 from gcs.planning.trajectory import Trajectory
+from gcs.recorder.merge import merge_logs
 from gcs.recorder.plot import plot_log
-from gcs.recorder.reader import iter_records, stream_records
+from gcs.recorder.reader import iter_records
 from gcs.recorder.series import FlightSeries, load_flight
 
 REPO = Path(__file__).resolve().parents[2]
@@ -266,34 +266,25 @@ def test_log_plot_of_the_flight(flown: Flown, truth: Truth) -> None:
     assert title[1].startswith("flight.mcap + flight-vehicle.mcap · tracking RMS ")
 
 
-def _merge(paths: list[Path], out: Path) -> None:
-    """One file with every record of each, times untouched (a naive merge: the vehicle's clock stays its
-    own)."""
-    with out.open("wb") as f:
-        w = Writer(f)
-        w.start(profile="gcs", library="test merge")
-        for p in paths:
-            schemas, channels, messages, stopped = stream_records(p)
-            assert stopped is None
-            sid = {s.id: w.register_schema(s.name, s.encoding, s.data) for s in schemas}
-            cid = {c.id: w.register_channel(c.topic, c.message_encoding, sid[c.schema_id]) for c in channels}
-            for msg, ch in messages:
-                w.add_message(cid[ch.id], msg.log_time, msg.data, msg.publish_time, msg.sequence)
-        w.finish()
-
-
 def test_the_truth_comes_from_vehicle_or_a_merged_log(flown: Flown, tmp_path: Path) -> None:
     beside = _xy(_lines(plot_log(flown.log), "z (up) [m]")["truth"])
     alone = tmp_path / "alone.mcap"  # no vehicle log beside it
     shutil.copy(flown.log, alone)
     assert set(_lines(plot_log(alone), "z (up) [m]")) == {"reference", "estimate"}
     given = _xy(_lines(plot_log(alone, flown.vehicle_log), "z (up) [m]")["truth"])
-    merged = tmp_path / "merged.mcap"
-    _merge([flown.log, flown.vehicle_log], merged)
-    from_merged = _xy(_lines(plot_log(merged), "z (up) [m]")["truth"])
-    for x, y in (given, from_merged):
-        np.testing.assert_array_equal(x, beside[0])
-        np.testing.assert_array_equal(y, beside[1])
+    merged = []  # gcs log merge's, with the vehicle's times moved onto the flight's, and as recorded
+    for align in (True, False):
+        out = tmp_path / f"merged-{align}.mcap"
+        merge_logs(flown.log, flown.vehicle_log, out, align=align)
+        series = load_flight(out)
+        assert series.vehicle_path == out
+        assert series.truth_offset_ns is not None
+        if not align:
+            assert series.truth_offset_ns == flown.series.truth_offset_ns
+        merged.append(_xy(_lines(plot_log(out), "z (up) [m]")["truth"]))
+    for x, y in (given, *merged):
+        np.testing.assert_allclose(x, beside[0], atol=1e-9)
+        np.testing.assert_allclose(y, beside[1], atol=1e-12)
 
 
 def test_figures_9_and_10_share_one_flight(flown: Flown, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 
 from gcs.recorder import check, inspect
+from tests.mcap_independent import assert_counts_match
+from tests.scene_checks import assert_flight_scene
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -42,6 +44,7 @@ def test_fly_the_square_with_the_bundled_vehicle(
         info = inspect(path)
         assert info.finished
         assert check(path).ok
+        assert sum(assert_counts_match(path).values()) == info.messages  # the mcap package reads the same
     topics = {c.topic for c in inspect(log).channels}
     assert {
         "/setpoint",
@@ -51,6 +54,8 @@ def test_fly_the_square_with_the_bundled_vehicle(
         "/mavlink/out",
         "/plan/trajectory",
     } <= topics
+    # both logs together are one Foxglove scene: frame tree, model, paths, GPS track, every phase's events
+    assert_flight_scene(log, log.with_name("flight-vehicle.mcap"), summary, mode)
 
 
 def test_infeasible_mission_is_refused_before_connecting(tmp_path: Path) -> None:

@@ -37,8 +37,11 @@ from rig.watch import GroundLink
 
 REPO = Path(__file__).resolve().parents[2]
 # Vehicle time runs this many times real time (gcs's --sim-speed alike). ArduCopter flies the same at 4x as at
-# 1x; PX4's position loop on SIH lags more at 4x (warehouse peak 0.31 m against 0.27 m at 1x): 2x there.
-SPEEDS = {"arducopter": 4.0, "px4": 2.0}
+# 1x on an idle machine, but not on a busy one: with two other processes spinning on this 2-core box, a stall
+# of gcs of 0.25 s wall is a second of vehicle time at 4x, beyond GUID_TIMEOUT (measured: square position RMS
+# 12.7 cm, peak 44 cm); PX4's position loop on SIH lags more at 4x (warehouse peak 0.31 m against 0.27 m at
+# 1x). Both at 2x.
+SPEEDS = {"arducopter": 2.0, "px4": 2.0}
 OBSERVER_SYSID = 251
 
 # (mission, mode) in flight order: each mission twice in a row on the same autopilot. The square starts and
@@ -110,6 +113,17 @@ def _run(cmd: list[str], timeout_wall_s: float = 300.0) -> dict[str, Any]:
     return summary
 
 
+def _diagnosis(kind: str, mission: str, mode: str, s: dict[str, Any], obs: GroundLink) -> str:
+    """What a failed assertion shows: enough of the flight to tell what happened without its log (CI keeps
+    none): the result, the modes, the estimator resets gcs followed, the origin, the errors by phase, the
+    vehicle's own words (gcs's and the observer's, as far as it has read) and gcs's stderr."""
+    keys = ("rms_error_m", "max_error_m", "landing_error_m", "modes", "estimator_resets", "origin_ned_m",
+            "phases", "vehicle_messages", "streams_hz", "link", "log")  # fmt: skip
+    lines = [f"{kind} {mission} {mode}: {s['result']}", *(f"  {k}: {s.get(k)}" for k in keys)]
+    lines += [f"  observer heard: {obs.texts[-15:]}", f"  stderr: {s['_stderr'][-600:]}"]
+    return "\n".join(lines)
+
+
 def _final_ned(mission: str) -> np.ndarray:
     """The mission's last waypoint, NED, from the file itself (x east, y north, z up)."""
     import yaml
@@ -140,13 +154,13 @@ def _flights_then_faults(kind: str, sitl: Sitl, tmp_path: Path) -> None:
             s = _run(_fly(sitl, speed, mission, mode, tmp_path / f"{i}-{mission}-{mode}.mcap",
                           *EXTRA.get((name, mission, mode), ())))  # fmt: skip
             rows.append((mission, mode, s))
-            what = f"{kind} {mission} {mode}: {s['result']} {s['_stderr'][-400:]}"
+            what = _diagnosis(kind, mission, mode, s, obs)
             assert s["_returncode"] == 0, what
             assert s["result"] == "completed", what
             assert s["landing_error_m"] <= 0.5, what
             rms, peak = BOUNDS[(name, mission, mode)]
-            assert s["rms_error_m"] <= rms, (what, s["phases"])
-            assert s["max_error_m"] <= peak, (what, s["phases"])
+            assert s["rms_error_m"] <= rms, what
+            assert s["max_error_m"] <= peak, what
             assert {"trajectory", "hold"} <= set(s["phases"]), s["phases"]
             if i == 3:  # the second warehouse starts where the first ended, at (6, 6): a transfer first
                 assert s["phases"]["transfer"]["samples"] > 0, s["phases"]
