@@ -488,7 +488,10 @@ class Flight:
         self.s.send(msg)
         self.summary.setpoints += 1
         self.record("/setpoint", "gcs.Setpoint", sp.record(stamp(self.clock.now_ns()), self.o.mode))
-        self.scene.setpoint(sp.pos_ned_m, sp.q_wxyz, sp.thrust_n)
+        if self.o.mode == "position":
+            self.scene.setpoint_position(sp.pos_ned_m, sp.yaw_rad, sp.acc_ned_mps2)
+        else:
+            self.scene.setpoint(sp.pos_ned_m, sp.q_wxyz, sp.thrust_n)
 
     def _stream(
         self,

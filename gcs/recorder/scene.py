@@ -59,6 +59,7 @@ FIX_STALE_S = 2.0  # no GLOBAL_POSITION_INT for this long: the track is derived 
 MAX_PATH_POINTS = 4000
 HOME_TOLERANCE_M = 1.0
 HOVER_ARROW_M = 0.5  # the thrust arrow's length at hover thrust
+G_MPS2 = 9.80665
 
 Vector = Sequence[float] | np.ndarray
 Record = Callable[[str, str, dict[str, Any]], None]
@@ -146,7 +147,7 @@ class FlightScene:
         self.record = record
         self.clock = clock
         self.arm_length_m = arm_length_m
-        self.weight_n = mass_kg * 9.80665
+        self.weight_n = mass_kg * G_MPS2
         self.home = home
         self.event = event or (lambda level, text: None)
         self.thrust_ratio: float | None = None
@@ -234,6 +235,13 @@ class FlightScene:
             t_ns = self.clock.now_ns()
             self.record(TOPIC_SETPOINT_POSE, "foxglove.PoseInFrame",
                         m.pose_in_frame(t_ns, m.NED_FRAME, pos_ned_m, q_wxyz))  # fmt: skip
+
+    def setpoint_position(self, pos_ned_m: np.ndarray, yaw_ned_rad: float, acc_ned_mps2: np.ndarray) -> None:
+        """A position-mode setpoint (no attitude or thrust of gcs's): its heading, and the thrust the
+        reference acceleration takes, ``m·|a − g|``, for the arrow."""
+        q = np.array([math.cos(yaw_ned_rad / 2), 0.0, 0.0, math.sin(yaw_ned_rad / 2)])  # about NED down
+        specific = np.asarray(acc_ned_mps2, dtype=float) - np.array([0.0, 0.0, G_MPS2])
+        self.setpoint(pos_ned_m, q, float(np.linalg.norm(specific)) * self.weight_n / G_MPS2)
 
     def global_position(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
         """The vehicle's own global position (GLOBAL_POSITION_INT)."""

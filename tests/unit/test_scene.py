@@ -169,3 +169,17 @@ def test_a_long_flight_path_is_thinned_but_spans_it_all() -> None:
     assert xs[-1] >= n - 1 - 4, "to (nearly) the end"
     paths = sink.on(scene.TOPIC_PATH)
     assert len(paths) >= n * scene.PATH_POINT_PERIOD_S / scene.PATH_PERIOD_S - 1
+
+
+def test_a_position_setpoint_shows_its_heading_and_the_thrust_its_acceleration_takes() -> None:
+    s, sink, _ = new_scene()
+    yaw = math.radians(30.0)
+    s.setpoint_position(np.zeros(3), yaw, np.array([3.0, 0.0, -4.0]))  # NED: forward and up
+    s.telemetry(np.zeros(3), np.array([1.0, 0, 0, 0]))
+    (pose,) = sink.on(scene.TOPIC_SETPOINT_POSE)
+    # body x (forward) at heading 30° from north, in NED
+    fwd = rotate(pose["pose"]["orientation"], np.array([1.0, 0, 0]))
+    np.testing.assert_allclose(fwd, [math.cos(yaw), math.sin(yaw), 0.0], atol=1e-12)
+    arrow = sink.on(scene.TOPIC_MODEL)[0]["entities"][0]["arrows"][0]
+    ratio = math.hypot(3.0, 4.0 + 9.80665) / 9.80665  # |a - g| / g with g = (0, 0, 9.81) in NED
+    assert arrow["shaft_length"] + arrow["head_length"] == pytest.approx(scene.HOVER_ARROW_M * ratio)
