@@ -35,6 +35,7 @@ if TYPE_CHECKING:
     from gcs.link.transport import Transport
     from gcs.mission import Mission
     from gcs.recorder import Recorder
+    from gcs.recorder.writer import LiveSink
     from gcs.vehicle import Vehicle
 
 __all__ = [
@@ -200,6 +201,7 @@ class _Setup:
     log_path: Path | None
     vehicle_log: Path | None
     recorder: Recorder | None  # one given, left open
+    live: LiveSink | None  # the live view the flight's recorder tees to (left running)
     key: bytes | None
     key_file: Path | None
 
@@ -218,6 +220,7 @@ def fly(
     realtime: bool = False,
     status: Callable[[str], None] | None = None,
     on_abort: Callable[[FlightAborted], None] | None = None,
+    live: LiveSink | None = None,
 ) -> FlightSummary:
     """Plan ``mission`` (a file, a Mission, or a :class:`Plan` from :func:`gcs.plan`) and fly it.
 
@@ -233,7 +236,9 @@ def fly(
     (default: the bundled vehicle's, else the first heard); ``signing_key``: MAVLink 2 signing (a key file
     or the 32 bytes); ``realtime``: ask SCHED_FIFO for this thread (real-time flights only); ``status``: a
     live status line; ``on_abort``: called with the reason when the flight aborts, before the vehicle is
-    held and landed.
+    held and landed; ``live``: a started :class:`gcs.recorder.live.LiveServer` (``gcs fly --live``) that
+    serves everything the flight's log records as it is written (needs a ``recorder`` path or folder; left
+    running).
 
     Returns the :class:`FlightSummary` of a completed flight; raises :class:`FlightAborted` (carrying the
     summary and the ``ExitCode``) otherwise — see the module's documentation.
@@ -246,7 +251,7 @@ def fly(
         raise ValueError("the bundled vehicle brings its clock (SimOptions.speed): pass clock=None")
     link_clock = None if bundled else _flight_clock(clock, getattr(link, "clock", None))
     setup = _prepare(mission, bundled=bundled, recorder=recorder, options=options, vehicle=vehicle,
-                     sim=sim, signing_key=signing_key)  # fmt: skip
+                     sim=sim, signing_key=signing_key, live=live)  # fmt: skip
     spec = None
     if isinstance(link, str):
         from gcs.link import parse_connection
@@ -265,6 +270,7 @@ def _prepare(
     vehicle: str | Path | None,
     sim: SimOptions | None,
     signing_key: bytes | str | Path | None,
+    live: LiveSink | None = None,
 ) -> _Setup:
     """Check and plan, in the order ``gcs fly`` always did: the options, the mission, the scenario, the
     plan, the log paths."""
@@ -274,6 +280,9 @@ def _prepare(
     if sim_o is not None and not (sim_o.speed > 0 and (sim_o.lockstep or math.isfinite(sim_o.speed))):
         raise FlyUsageError(f"the bundled vehicle's speed must be positive (max: in lockstep only), got "
                             f"{sim_o.speed}")  # fmt: skip
+    if live is not None and (recorder is None or isinstance(recorder, Recorder)):
+        raise FlyUsageError("live serves what the flight's log records: give a recorder path or "
+                            "LogFolder (an open Recorder takes its own: Recorder(live=...))")  # fmt: skip
     key, key_file = _signing_key(signing_key)
     if sim_o is not None and sim_o.require_signing and key is None:
         raise FlyUsageError("require_signing needs a signing key")
@@ -307,7 +316,7 @@ def _prepare(
     check_logs(None if rec is not None else log_path, make_folder=isinstance(recorder, LogFolder),
                vehicle_log=vehicle_log, need_bytes=need)  # fmt: skip
     return _Setup(p, options, model, sim_o, p.vehicle_file if flies_file else None, log_path, vehicle_log,
-                  rec, key, key_file)  # fmt: skip
+                  rec, live, key, key_file)  # fmt: skip
 
 
 def _start(setup: _Setup) -> BundledVehicle:
@@ -374,7 +383,7 @@ def _fly(
         assert flight_clock is not None
         if setup.recorder is None and setup.log_path is not None:
             meta = {"mission": p.mission.name, "source": p.mission.source}
-            log = FlightLog(Recorder(setup.log_path, clock=flight_clock, metadata=meta))
+            log = FlightLog(Recorder(setup.log_path, clock=flight_clock, metadata=meta, live=setup.live))
             own_log = True
         if log.rec is not None:
             record_plan(log.rec, p.trajectory, p.mission)

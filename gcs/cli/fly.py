@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from gcs.cli import live
 from gcs.exitcode import ExitCode
 
 
@@ -78,6 +79,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="bundled vehicle: one more argument for `gcs sim` (repeat it: --sim-arg=--wind "
                    "--sim-arg=0,3,0)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    live.add_live_argument(p, "what the flight log records")
+    p.add_argument("--bind", default=live.LOOPBACK, metavar="ADDR",
+                   help="the address --live listens on (default 127.0.0.1, this machine only); bound as "
+                   "given")  # fmt: skip
     p.set_defaults(run=run)
 
 
@@ -119,6 +124,8 @@ def run(args: argparse.Namespace) -> int:
     if math.isinf(args.sim_speed) and not lockstep:
         raise FlyUsageError("--sim-speed max is for the bundled vehicle in lockstep: a vehicle on its own "
                             "clock runs at a speed it was started with (give that number)")  # fmt: skip
+    if args.bind != live.LOOPBACK and args.live is None:
+        raise FlyUsageError("--bind is the address of the live view: give --live too")
     mission = load_mission(args.mission)
     sim = None
     if bundled:
@@ -137,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
             sys.stderr.write(("\n" if tty else "") + f"gcs fly: {reason}\n")  # past the live line
 
     code: int = ExitCode.OK
+    server = live.start("fly", args.live, args.bind)  # before anything flies: a port in use is refused here
     try:
         options = default_options(mission, link=args.connect, sim=sim, vehicle=args.vehicle,
                                   **_option_changes(args))  # fmt: skip
@@ -147,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
             # Faster than real time the loop runs flat out (it may never sleep), and in lockstep its timing
             # is the vehicle's: no real-time class then.
             realtime=args.realtime == "auto" and args.sim_speed == 1.0 and not lockstep, status=status,
-            on_abort=on_abort,
+            on_abort=on_abort, live=server,
         )  # fmt: skip
         info = dataclasses.asdict(summary)
     except ScenarioFileError as exc:
@@ -156,6 +164,11 @@ def run(args: argparse.Namespace) -> int:
         if exc.summary is None:  # before the flight (its log failed at once): no summary to print
             raise
         info, code = dataclasses.asdict(exc.summary), exc.exit_code
+    finally:
+        if server is not None:  # also on Ctrl-C and SIGTERM (an exit), through this block
+            server.stop()
+    if server is not None and server.failed is not None:
+        sys.stderr.write(f"gcs fly: the live view stopped in flight: {server.failed}\n")
     if tty:
         sys.stderr.write("\n")
     if info.get("log_error") is not None:

@@ -11,6 +11,7 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from gcs.cli import live
 from gcs.exitcode import ExitCode
 from gcs.link.keys import read_signing_key
 
@@ -25,7 +26,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--speed", type=float, default=1.0, help="simulated time runs SPEED times real time")
     p.add_argument("--duration", type=float, help="stop after this many simulated seconds")
-    p.add_argument("--bind", default="127.0.0.1", help="address to bind (default loopback only)")
+    p.add_argument("--bind", default="127.0.0.1",
+                   help="address to bind, MAVLink and --live (default loopback only)")  # fmt: skip
     p.add_argument(
         "--signing-key", type=Path, help="file with the 32-byte MAVLink 2 key as 64 hex characters"
     )
@@ -44,6 +46,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "it (SYSTEM_TIME time_boot_ms; what gcs fly does), so a flight is the same at any speed; after 5 s "
         "without a grant the vehicle runs on its clock (--speed)",
     )  # fmt: skip
+    live.add_live_argument(p, "what --record records (ground truth, estimate, wind, MAVLink)")
     add_scenario_arguments(p)
     p.set_defaults(run=run)
 
@@ -79,8 +82,9 @@ def run(args: argparse.Namespace) -> int:
     # SIGTERM ends the loop between steps (within 50 ms), never inside one: what was sent is recorded.
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
+    server = live.start("sim", args.live, args.bind)  # before the vehicle: a port in use is refused here
     try:
-        if args.record is None:
+        if args.record is None and server is None:
             run_sim(config, clock_or_speed=args.speed, stop_event=stop, status=status)
             return ExitCode.OK
         from gcs.clock import ScaledClock
@@ -88,7 +92,15 @@ def run(args: argparse.Namespace) -> int:
 
         clock = ScaledClock(args.speed)
         meta = {"source": "gcs sim", "speed": str(args.speed)}
-        with Recorder(args.record, clock=clock, metadata=meta) as rec:
+        rec: Any
+        if args.record is not None:
+            rec = Recorder(args.record, clock=clock, metadata=meta, live=server)
+        else:  # served live, nothing recorded
+            from gcs.recorder.live import LiveFeed
+
+            assert server is not None
+            rec = LiveFeed(server, clock=clock)
+        with rec:
             hooks = _RecordingHooks(rec, clock.now_ns())
             run_sim(config, clock_or_speed=args.speed, on_mavlink=hooks.mavlink, on_truth=hooks.truth,
                     on_ready=hooks.ready, status=status, stop_event=stop)  # fmt: skip
@@ -98,6 +110,9 @@ def run(args: argparse.Namespace) -> int:
         sys.stderr.write(f"gcs sim: cannot bind {args.bind} for instance {args.instance}: {exc.strerror} "
                          "(another vehicle on these ports? try --instance N)\n")  # fmt: skip
         return ExitCode.FAILED
+    finally:
+        if server is not None:
+            server.stop()
     return ExitCode.OK
 
 

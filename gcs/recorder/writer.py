@@ -6,6 +6,11 @@ writer thread encodes JSON, registers schemas and channels on first use and writ
 loses at most about that much; ``close`` (also on Ctrl-C and SIGTERM through the CLI) drains the queue and
 finishes the file with its summary and index. A failure in the writer thread (disk full, ...) is raised by
 the next ``write`` or ``close`` as :class:`RecorderError`.
+
+With a ``live`` sink (:class:`LiveSink`: :class:`gcs.recorder.live.LiveServer`, the live view), the writer
+thread also hands it every message it has written — topic, schema name and text, the encoded JSON, the log
+time — so the setpoint loop pays nothing more for it. A sink that fails is dropped (``live_error``); the
+recording goes on.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import time
 from importlib import resources
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any
+from typing import IO, Any, Protocol
 
 from mcap.writer import CompressionType, Writer
 
@@ -94,11 +99,19 @@ def known_schemas() -> list[str]:
     return sorted(p.name[: -len(".json")] for p in folder.iterdir() if p.name.endswith(".json"))
 
 
+class LiveSink(Protocol):
+    """Where the recorder's writer thread tees every message it has written (the live view)."""
+
+    def publish(self, topic: str, schema: str, schema_data: bytes, data: bytes, log_time_ns: int) -> None:
+        """``data``: the message's JSON as written to the file; ``schema_data``: its schema's JSON Schema."""
+
+
 class Recorder:
     """One MCAP file being written. Use as a context manager, or call :meth:`close`.
 
     path : the file (created or truncated). clock : gives ``log_time`` (Unix-epoch ns) when a write names
     none. flush_interval_s : the crash-loss window. chunk_size : bytes per chunk before it closes by size.
+    live : a :class:`LiveSink` that also gets every message written, from the writer thread (left running).
     """
 
     def __init__(
@@ -109,6 +122,7 @@ class Recorder:
         flush_interval_s: float = 1.0,
         chunk_size: int = 1 << 20,
         metadata: dict[str, str] | None = None,
+        live: LiveSink | None = None,
     ) -> None:
         self.path = Path(path)
         self.clock = clock
@@ -122,6 +136,7 @@ class Recorder:
         if metadata:
             self._writer.add_metadata("gcs", {str(k): str(v) for k, v in metadata.items()})
         self._schemas: dict[str, int] = {}
+        self._schema_data: dict[str, bytes] = {}
         self._channels: dict[str, int] = {}
         self._sequence: dict[int, int] = {}
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
@@ -130,6 +145,8 @@ class Recorder:
         self.written = 0  # messages handed to the mcap writer
         self.flushes = 0
         self.flushed_messages = 0  # messages in closed, flushed chunks: what survives a SIGKILL
+        self.live = live
+        self.live_error: BaseException | None = None  # why the live sink was dropped
         self._thread = threading.Thread(target=self._run, name="gcs-recorder", daemon=True)
         self._thread.start()
 
@@ -180,14 +197,22 @@ class Recorder:
         if cid is None:
             sid = self._schemas.get(schema)
             if sid is None:
-                sid = self._writer.register_schema(
-                    name=schema, encoding="jsonschema", data=schema_text(schema)
-                )
+                data = schema_text(schema)
+                sid = self._writer.register_schema(name=schema, encoding="jsonschema", data=data)
                 self._schemas[schema] = sid
+                self._schema_data[schema] = data
             cid = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=sid)
             self._channels[key] = cid
             self._sequence[cid] = 0
         return cid
+
+    def _tee(self, topic: str, schema: str, data: bytes, log_time: int) -> None:
+        """The message just written, to the live sink; a sink that fails is dropped, the file goes on."""
+        assert self.live is not None
+        try:
+            self.live.publish(topic, schema, self._schema_data[schema], data, log_time)
+        except Exception as exc:
+            self.live_error, self.live = exc, None
 
     def _run(self) -> None:
         next_flush = time.monotonic() + self.flush_interval_s
@@ -216,6 +241,8 @@ class Recorder:
                     )
                     self.written += 1
                     dirty = True
+                    if self.live is not None:
+                        self._tee(topic, schema, data, log_time)
                 if dirty and time.monotonic() >= next_flush:
                     self._writer.flush()
                     self._file.flush()
