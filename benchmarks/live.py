@@ -9,7 +9,7 @@ achieved rate, period error p50/p99 (|interval between consecutive setpoints −
 flight's summary), CPU seconds of the `gcs fly` process per second of the run, messages the client received;
 then the median p99 of each side and their ratio.
 
-    python benchmarks/live.py [--rate 250] [--repeat 3] [--lockstep off|on]
+    python benchmarks/live.py [--rate 250] [--repeat 3] [--lockstep off|on] [--realtime auto|off]
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import re
 import statistics
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -72,11 +73,11 @@ def _lines(stream: IO[str], into: queue.SimpleQueue[str]) -> None:
         into.put(line)
 
 
-def fly(rate: float, lockstep: str, log: Path, live: bool) -> dict[str, Any]:
+def fly(rate: float, lockstep: str, realtime: str, log: Path, live: bool) -> dict[str, Any]:
     instance = free_instance(60)
     cmd = [sys.executable, "-m", "gcs.cli.main", "fly", str(REPO / "missions" / "square.yaml"), "--rate",
            str(rate), "--instance", str(instance), "--log", str(log), "--json",
-           "--lockstep", lockstep]  # fmt: skip
+           "--lockstep", lockstep, "--realtime", realtime]  # fmt: skip
     if live:
         cmd += ["--live", "0"]
     start = time.monotonic()
@@ -127,10 +128,12 @@ def main() -> None:
     parser.add_argument("--rate", type=float, default=250.0)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--lockstep", choices=("off", "on"), default="off")
+    parser.add_argument("--realtime", choices=("auto", "off"), default="auto",
+                        help="gcs fly --realtime (auto: SCHED_FIFO where allowed)")  # fmt: skip
     args = parser.parse_args()
-    import tempfile
 
-    print(f"rate {args.rate:g} Hz, lockstep {args.lockstep}, {args.repeat} pairs; load average before: "
+    print(f"rate {args.rate:g} Hz, lockstep {args.lockstep}, realtime {args.realtime}, {args.repeat} pairs; "
+          f"load average before: "
           f"{os.getloadavg()[0]:.2f}")  # fmt: skip
     print("| run | --live | achieved Hz | period error p50 ms | p99 ms | CPU s per s (gcs fly) "
           "| messages served to the client |")  # fmt: skip
@@ -139,7 +142,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.repeat):
             for live in (False, True):
-                r = fly(args.rate, args.lockstep, Path(tmp) / f"r{k}-{live}.mcap", live)
+                r = fly(args.rate, args.lockstep, args.realtime, Path(tmp) / f"r{k}-{live}.mcap", live)
                 runs.append(r)
                 print(f"| {k + 1} | {'yes' if live else 'no'} | {r['rate_hz']:.1f} | {r['p50_ms']:.2f} "
                       f"| {r['p99_ms']:.2f} | {r['cpu_per_s']:.2f} | {r['received']} |",
