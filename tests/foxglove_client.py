@@ -62,7 +62,7 @@ class FoxgloveClient:
     def __init__(self, url: str, *, timeout_s: float = 10.0) -> None:
         self._stack = contextlib.ExitStack()  # websockets 17.1+: connect() is to be entered
         self.ws: ClientConnection = self._stack.enter_context(
-            connect(url, subprotocols=[SUBPROTOCOL], open_timeout=timeout_s, max_size=None)  # type: ignore[list-item]
+            connect(url, subprotocols=[SUBPROTOCOL], open_timeout=timeout_s, close_timeout=2, max_size=None)
         )
         self.subprotocol = self.ws.subprotocol
         self.server_info: dict[str, Any] = {}

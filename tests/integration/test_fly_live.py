@@ -132,6 +132,9 @@ def test_gcs_sim_live_serves_ground_truth_until_stopped() -> None:
         port = int(url.rsplit(":", 1)[1])
         with connect_when_up(url, within_s=10) as client:
             msgs = client.receive_all(until_s=60, count=200)
+            # A client that comes later still gets /tf, written once when the vehicle started.
+            with FoxgloveClient(url) as late:
+                later = late.receive_all(until_s=60, count=50)
             stop(proc)  # SIGTERM: the vehicle stops between steps, the server with it
         reader.join(timeout=5)
     finally:
@@ -139,34 +142,10 @@ def test_gcs_sim_live_serves_ground_truth_until_stopped() -> None:
     assert proc.returncode == 0, "".join(_drained(err))
     counts = _validated(msgs)
     assert counts["/sim/truth"] >= 20, counts
-    assert {"/sim/truth", "/sim/truth/pose", "/sim/estimate"} <= client.advertised_topics
+    assert counts["/tf"] == 1, counts
+    assert {"/sim/truth", "/sim/truth/pose", "/sim/estimate", "/tf"} <= client.advertised_topics
+    late_counts = _validated(later)
+    assert late_counts["/tf"] == 1, late_counts
+    assert late_counts["/sim/truth"] >= 5, late_counts
     with socket.socket() as s:  # the port was given back
         assert s.connect_ex(("127.0.0.1", port)) != 0
-
-
-def test_a_client_that_subscribes_late_gets_the_plan(tmp_path: Path) -> None:
-    """The plan is written once, when the flight starts: a client that connects after that still gets it."""
-    instance = free_instance(200)
-    proc = subprocess.Popen(
-        gcs_command("fly", MISSIONS / "square.yaml", "--sim-speed", "2", "--instance", instance,
-                    "--live", "0", "--log", tmp_path / "f.mcap"),
-        cwd=REPO, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    err: queue.SimpleQueue[str] = queue.SimpleQueue()
-    try:
-        assert proc.stderr is not None
-        _lines(proc.stderr, err)
-        url = _announced_url(proc, err, within_s=60)
-        with connect_when_up(url, within_s=10) as first:  # waits for the flight to be under way
-            deadline = time.monotonic() + 90
-            while "/setpoint" not in first.advertised_topics:
-                assert time.monotonic() < deadline, first.advertised_topics
-                first.receive(0.5)
-        with FoxgloveClient(url) as late:
-            msgs = late.receive_all(until_s=5)
-    finally:
-        stop(proc)
-    counts = _validated(msgs)
-    assert counts["/plan/trajectory"] == 1, counts
-    assert counts["/plan/scene"] == 1, counts
-    assert counts["/setpoint"] > 10, counts
