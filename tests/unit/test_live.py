@@ -5,8 +5,10 @@ default bind is loopback."""
 from __future__ import annotations
 
 import json
+import signal
 import socket
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -128,6 +130,14 @@ def test_a_live_feed_serves_without_a_file() -> None:
         assert got[0].log_time_ns == T0
 
 
+@pytest.fixture
+def sigterm_kept() -> Iterator[None]:
+    """``main`` installs its SIGTERM handler (gcs sim's sets an event): give pytest its own back."""
+    before = signal.getsignal(signal.SIGTERM)
+    yield
+    signal.signal(signal.SIGTERM, before)
+
+
 def _held_port() -> socket.socket:
     s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     s.bind(("127.0.0.1", 0))
@@ -142,6 +152,7 @@ def test_a_port_in_use_is_a_live_error() -> None:
             LiveServer(port)
 
 
+@pytest.mark.usefixtures("sigterm_kept")
 def test_gcs_fly_on_a_port_in_use_exits_before_anything_flies(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -164,6 +175,7 @@ def test_gcs_fly_on_a_port_in_use_exits_before_anything_flies(
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.usefixtures("sigterm_kept")
 def test_gcs_sim_on_a_port_in_use_exits_before_the_vehicle_starts(
     capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -225,6 +237,7 @@ def test_live_arguments() -> None:
         parser.parse_args(["fly", "m.yaml", "--live", "65536"])
 
 
+@pytest.mark.usefixtures("sigterm_kept")
 def test_bind_without_live_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
     code = main(["fly", str(REPO / "missions" / "square.yaml"), "--bind", "0.0.0.0"])
     assert code == 2
