@@ -64,7 +64,6 @@ class _Resend(ServerListener):
 
     def on_subscribe(self, client: Client, channel: ChannelView) -> None:
         self.server._resend(channel.id)
-        del client
 
 
 def _reason(exc: BaseException) -> str:
@@ -150,8 +149,12 @@ class LiveServer:
         with self._lock:
             served = self._by_id.get(channel_id)
             only = served.only if served is not None else None
-        if served is not None and only is not None and not self._stopped:
+        if served is None or only is None or self._stopped or self.failed is not None:
+            return
+        try:
             served.channel.log(only[0], log_time=only[1])
+        except Exception as exc:  # as in publish: the live view stops, nothing is raised into the SDK
+            self.failed = exc
 
     # -- lifecycle -------------------------------------------------------------------------------
     def stop(self) -> None:
