@@ -217,6 +217,7 @@ class Flight:
         self.scene = FlightScene(self.record, clock, arm_length_m=vehicle.arm_length_m,
                                  mass_kg=vehicle.mass_kg, home=home, event=self.event)  # fmt: skip
         self._armed_seen: bool | None = None  # the armed state the last heartbeat showed (for its events)
+        self._beyond: FlightAborted | None = None  # a reported position beyond the bound (_judge)
 
     # -- the estimate ------------------------------------------------------------------------------
     @property
@@ -360,6 +361,9 @@ class Flight:
                 "pose": {"position": {"x": float(pos[0]), "y": float(pos[1]), "z": float(pos[2])},
                          "orientation": dict(zip("wxyz", (float(x) for x in q), strict=True))},
             })  # fmt: skip
+            if self._beyond is not None:
+                beyond, self._beyond = self._beyond, None
+                raise beyond
         elif kind == "GLOBAL_POSITION_INT" and v is not None and msg.get_srcSystem() == v.sysid:
             self.scene.global_position(*telemetry.global_position(msg))
         elif kind == "HOME_POSITION" and v is not None and msg.get_srcSystem() == v.sysid:
@@ -407,8 +411,9 @@ class Flight:
         err = float(np.linalg.norm(d_pos))
         self.judge.add(err)
         if self.judge.active == "trajectory" and err > self.o.max_error_m:
-            # the reported position itself, whatever the setpoint loop managed to send meanwhile
-            raise FlightAborted(
+            # the reported position itself, whatever the setpoint loop managed to send meanwhile; raised
+            # once the report is recorded (_on_message)
+            self._beyond = FlightAborted(
                 f"tracking error {err:.2f} m (reported position against the plan at vehicle "
                 f"time {t_v:.2f} s) is beyond {self.o.max_error_m:g} m",
                 ExitCode.TRACKING,
