@@ -132,7 +132,8 @@ def test_gcs_sim_live_serves_ground_truth_until_stopped() -> None:
         port = int(url.rsplit(":", 1)[1])
         with connect_when_up(url, within_s=10) as client:
             msgs = client.receive_all(until_s=60, count=200)
-            # A client that comes later still gets /tf, written once when the vehicle started.
+            # A client that comes later gets the frame tree too (map → map_ned → base_link_truth at the
+            # truth's rate).
             with FoxgloveClient(url) as late:
                 later = late.receive_all(until_s=60, count=50)
             stop(proc)  # SIGTERM: the vehicle stops between steps, the server with it
@@ -142,10 +143,10 @@ def test_gcs_sim_live_serves_ground_truth_until_stopped() -> None:
     assert proc.returncode == 0, "".join(_drained(err))
     counts = _validated(msgs)
     assert counts["/sim/truth"] >= 20, counts
-    assert counts["/tf"] == 1, counts
+    assert counts["/tf"] >= 20, counts
     assert {"/sim/truth", "/sim/truth/pose", "/sim/estimate", "/tf"} <= client.advertised_topics
     late_counts = _validated(later)
-    assert late_counts["/tf"] == 1, late_counts
+    assert late_counts["/tf"] >= 1, late_counts
     assert late_counts["/sim/truth"] >= 5, late_counts
     with socket.socket() as s:  # the port was given back
         assert s.connect_ex(("127.0.0.1", port)) != 0
