@@ -244,7 +244,10 @@ class FlightScene:
         self.setpoint(pos_ned_m, q, float(np.linalg.norm(specific)) * self.weight_n / G_MPS2)
 
     def global_position(self, lat_deg: float, lon_deg: float, alt_m: float) -> None:
-        """The vehicle's own global position (GLOBAL_POSITION_INT)."""
+        """The vehicle's own global position (GLOBAL_POSITION_INT). Exactly (0, 0) is no position (ArduPilot
+        sends it before its GPS has a fix): not recorded, and not a fix."""
+        if lat_deg == 0.0 and lon_deg == 0.0:
+            return
         now_s = self.clock.monotonic()
         self._last_fix_s = now_s
         self._deriving = False
@@ -259,6 +262,8 @@ class FlightScene:
         """The vehicle's HOME_POSITION: recorded when it changes; a warning once when it lies more than
         ``HOME_TOLERANCE_M`` from the mission's home (the flight flies relative to where the vehicle
         armed, so the plan over the ground is that far from where the mission file puts it)."""
+        if lat_deg == 0.0 and lon_deg == 0.0:  # no home yet
+            return
         key = (round(lat_deg, 7), round(lon_deg, 7), round(alt_m, 2))
         if key == self._vehicle_home:
             return

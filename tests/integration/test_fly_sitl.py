@@ -34,6 +34,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from rig.sitl import ArduCopterSitl, Px4Sitl, Sitl, sitl_missing_reason
 from rig.watch import GroundLink
+from tests.scene_checks import assert_tree, records
 
 REPO = Path(__file__).resolve().parents[2]
 # Vehicle time runs this many times real time (gcs's --sim-speed alike). ArduCopter flies the same at 4x as at
@@ -124,6 +125,20 @@ def _diagnosis(kind: str, mission: str, mode: str, s: dict[str, Any], obs: Groun
     return "\n".join(lines)
 
 
+def _check_the_logs_scene(log: Path, *, home_differs: bool) -> None:
+    """The flight log of a real autopilot forms a scene (one frame tree, every frame reached from ``map``)
+    with a GPS track from the vehicle's own fixes, and its home compared with the mission's: ArduCopter
+    starts at the mission's (rig/sitl.py), PX4 SITL at its own (Montreal: a warning)."""
+    f = records(log)
+    assert_tree([f])
+    fixes = [d for _, d in f["/vehicle/fix"]]
+    assert len(fixes) > 20
+    assert all((d["latitude"], d["longitude"]) != (0.0, 0.0) for d in fixes), "no fix is no point"
+    assert f["/vehicle/home"], "the vehicle's HOME_POSITION is recorded"
+    warned = [d["message"] for _, d in f["/events"] if "from the mission's home" in d["message"]]
+    assert bool(warned) == home_differs, warned
+
+
 def _final_ned(mission: str) -> np.ndarray:
     """The mission's last waypoint, NED, from the file itself (x east, y north, z up)."""
     import yaml
@@ -173,6 +188,7 @@ def _flights_then_faults(kind: str, sitl: Sitl, tmp_path: Path) -> None:
         assert sitl.read_params(PARAMS[name]) == before
         assert obs.wait(lambda: obs.mode == mode_before, 10), (obs.history, mode_before)
         _print_rows(kind, rows)
+        _check_the_logs_scene(tmp_path / "0-square-position.mcap", home_differs=not ap)
 
         # --no-land: hovering at the final waypoint 10 s (vehicle time) after gcs has exited.
         s = _run(_fly(sitl, speed, "warehouse", "attitude", tmp_path / "no-land.mcap", "--no-land"))

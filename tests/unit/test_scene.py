@@ -183,3 +183,18 @@ def test_a_position_setpoint_shows_its_heading_and_the_thrust_its_acceleration_t
     arrow = sink.on(scene.TOPIC_MODEL)[0]["entities"][0]["arrows"][0]
     ratio = math.hypot(3.0, 4.0 + 9.80665) / 9.80665  # |a - g| / g with g = (0, 0, 9.81) in NED
     assert arrow["shaft_length"] + arrow["head_length"] == pytest.approx(scene.HOVER_ARROW_M * ratio)
+
+
+def test_a_position_of_zero_zero_is_no_fix() -> None:
+    # ArduPilot's GLOBAL_POSITION_INT before its GPS has a fix: not a point off Africa on the map
+    s, sink, clock = new_scene()
+    for _ in range(150):  # 3 s of 0, 0 at 50 Hz: the track is derived instead
+        s.global_position(0.0, 0.0, 0.0)
+        s.telemetry(np.zeros(3), np.array([1.0, 0, 0, 0]))
+        clock.advance(0.02)
+    fixes = sink.on(scene.TOPIC_FIX)
+    assert fixes
+    assert all(abs(f["latitude"] - HOME.lat_deg) < 1e-6 for f in fixes)
+    s.vehicle_home(0.0, 0.0, 0.0)
+    assert not sink.on(scene.TOPIC_VEHICLE_HOME)
+    assert not [t for lvl, t in sink.events if lvl == "warning"]
