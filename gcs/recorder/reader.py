@@ -15,7 +15,6 @@ import io
 import json
 import os
 import struct
-import tempfile
 import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -38,6 +37,7 @@ from mcap.records import (
 from mcap.stream_reader import CRCValidationError, get_chunk_data_stream
 from mcap.writer import CompressionType, Writer
 
+from gcs.atomic import write_atomic
 from gcs.errors import GcsError
 from gcs.exitcode import ExitCode
 from gcs.recorder.writer import known_schemas, schema_text
@@ -507,27 +507,14 @@ def indexed_messages(path: str | Path) -> int:
 
 
 def write_file_atomic(path: str | Path, write: Callable[[IO[bytes]], object]) -> None:
-    """``write(f)`` into a temporary file beside ``path`` (opened ``w+b``), fsynced, then renamed into
+    """``write(f)`` into a temporary file beside ``path`` (opened ``w+b``), synced, then renamed into
     place: the file appears whole or not at all; on any error nothing is left behind (OSError: LogError)."""
-    target = Path(path)
-    parent = target.parent if str(target.parent) else Path(".")
-    if not parent.is_dir():
-        raise LogError(f"{target}: cannot write: folder {parent} does not exist")
-    try:
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=parent)
-    except OSError as exc:
-        raise LogError(f"{target}: cannot write: {exc.strerror or exc}") from None
-    tmp = Path(tmp_name)
-    try:
-        with os.fdopen(fd, "w+b") as f:
+
+    def into(tmp: Path) -> None:
+        with tmp.open("w+b") as f:
             write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, target)
-    except OSError as exc:
-        raise LogError(f"{target}: cannot write: {exc.strerror or exc}") from None
-    finally:
-        tmp.unlink(missing_ok=True)
+
+    write_atomic(path, into, LogError)
 
 
 def _same_file(a: str | Path, b: str | Path) -> bool:
