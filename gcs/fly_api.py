@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +30,7 @@ from gcs.flightlog import FlightLog, LogFolder, check_logs, log_bytes_needed, ve
 from gcs.offboard.flight import FlightAborted, FlightOptions
 from gcs.offboard.flight import FlightSummary as _FlightSummary
 from gcs.plan_api import Plan, as_mission, plan
+from gcs.progress import phase_line
 
 if TYPE_CHECKING:
     from gcs.link import MavlinkSession
@@ -221,6 +223,7 @@ def fly(
     status: Callable[[str], None] | None = None,
     on_abort: Callable[[FlightAborted], None] | None = None,
     live: LiveSink | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> FlightSummary:
     """Plan ``mission`` (a file, a Mission, or a :class:`Plan` from :func:`gcs.plan`) and fly it.
 
@@ -238,7 +241,8 @@ def fly(
     live status line; ``on_abort``: called with the reason when the flight aborts, before the vehicle is
     held and landed; ``live``: a started :class:`gcs.recorder.live.LiveServer` (``gcs fly --live``) that
     serves everything the flight's log records as it is written (needs a ``recorder`` path or folder; left
-    running).
+    running); ``progress``: a line per phase as it ends — plan, start vehicle, connect, ..., touchdown — with
+    its duration and result (``gcs fly`` prints them).
 
     Returns the :class:`FlightSummary` of a completed flight; raises :class:`FlightAborted` (carrying the
     summary and the ``ExitCode``) otherwise — see the module's documentation.
@@ -250,15 +254,21 @@ def fly(
     if bundled and clock is not None:
         raise ValueError("the bundled vehicle brings its clock (SimOptions.speed): pass clock=None")
     link_clock = None if bundled else _flight_clock(clock, getattr(link, "clock", None))
+    t0 = time.perf_counter()
     setup = _prepare(mission, bundled=bundled, recorder=recorder, options=options, vehicle=vehicle,
                      sim=sim, signing_key=signing_key, live=live)  # fmt: skip
+    if progress is not None:
+        p = setup.plan
+        tr = p.trajectory
+        what = f"{tr.method}, {tr.segment_count} segments, {tr.duration:.2f} s"
+        progress(phase_line("plan", time.perf_counter() - t0, what))
     spec = None
     if isinstance(link, str):
         from gcs.link import parse_connection
 
         spec = parse_connection(link)  # a malformed string is refused before anything starts (exit 4)
     return _fly(setup, link=link, spec=spec, clock=link_clock, sysid=sysid, realtime=realtime,
-                status=status, on_abort=on_abort)  # fmt: skip
+                status=status, on_abort=on_abort, progress=progress)  # fmt: skip
 
 
 def _prepare(
@@ -368,6 +378,7 @@ def _fly(
     realtime: bool,
     status: Callable[[str], None] | None,
     on_abort: Callable[[FlightAborted], None] | None,
+    progress: Callable[[str], None] | None = None,
 ) -> FlightSummary:
     """The flight itself, everything checked: start or open, fly, abort, restore, stop, close."""
     from gcs.offboard.flight import Flight
@@ -385,7 +396,11 @@ def _fly(
     aborted: FlightAborted | None = None
     try:
         if setup.sim is not None:
+            t0 = time.perf_counter()
             bv = _start(setup)
+            if progress is not None:
+                progress(phase_line("start vehicle", time.perf_counter() - t0,
+                                    f"gcs sim, instance {setup.sim.instance}"))  # fmt: skip
         flight_clock = bv.clock if bv is not None else clock
         assert flight_clock is not None
         if setup.recorder is None and setup.log_path is not None:
@@ -402,7 +417,7 @@ def _fly(
         if setup.key is not None:
             session.setup_signing(setup.key)
         flight = Flight(session, p.trajectory, p.vehicle, setup.options, flight_clock, record=log.write,
-                        status=status, home=p.mission.home)  # fmt: skip
+                        status=status, home=p.mission.home, progress=progress)  # fmt: skip
         flight.summary.vehicle_model = setup.model
         flight.event("info", f"vehicle model: {setup.model}")
         if realtime:

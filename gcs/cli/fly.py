@@ -11,8 +11,9 @@ import dataclasses
 import json
 import math
 import sys
+import time
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from gcs.cli import live
 from gcs.exitcode import ExitCode
@@ -79,6 +80,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="bundled vehicle: one more argument for `gcs sim` (repeat it: --sim-arg=--wind "
                    "--sim-arg=0,3,0)")  # fmt: skip
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress on stderr (phase lines, the live line): errors and the summary "
+                   "only")  # fmt: skip
     live.add_live_argument(p, "what the flight log records")
     p.add_argument("--bind", default=live.LOOPBACK, metavar="ADDR",
                    help="the address --live listens on (default 127.0.0.1, this machine only); bound as "
@@ -133,15 +137,13 @@ def run(args: argparse.Namespace) -> int:
                          args=tuple(args.sim_arg), require_signing=args.require_signing,
                          lockstep=lockstep)  # fmt: skip
     tty = sys.stderr.isatty()
-
-    def status(line: str) -> None:
-        if tty:
-            sys.stderr.write("\r" + line)
-            sys.stderr.flush()
+    talk = Progress(sys.stderr, tty=tty, quiet=args.quiet)
+    status, progress = talk.status, talk.phase
 
     def on_abort(reason: FlightAborted) -> None:
         if reason.exit_code != ExitCode.INTERRUPTED:
-            sys.stderr.write(("\n" if tty else "") + f"gcs fly: {reason}\n")  # past the live line
+            talk.clear()  # past the live line
+            sys.stderr.write(f"gcs fly: {reason}\n")
 
     code: int = ExitCode.OK
     server = live.start("fly", args.live, args.bind)  # before anything flies: a port in use is refused here
@@ -155,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
             # Faster than real time the loop runs flat out (it may never sleep), and in lockstep its timing
             # is the vehicle's: no real-time class then.
             realtime=args.realtime == "auto" and args.sim_speed == 1.0 and not lockstep, status=status,
-            on_abort=on_abort, live=server,
+            on_abort=on_abort, live=server, progress=progress,
         )  # fmt: skip
         info = dataclasses.asdict(summary)
     except ScenarioFileError as exc:
@@ -169,8 +171,7 @@ def run(args: argparse.Namespace) -> int:
             server.stop()
     if server is not None and server.failed is not None:
         sys.stderr.write(f"gcs fly: the live view stopped in flight: {server.failed}\n")
-    if tty:
-        sys.stderr.write("\n")
+    talk.clear()
     if info.get("log_error") is not None:
         sys.stderr.write(f"gcs fly: {info['log_error']} (what was written: gcs log repair {info['log']})\n")
     if args.json:
@@ -178,6 +179,47 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_summary(info)
     return code
+
+
+class Progress:
+    """What ``gcs fly`` says on stderr as the flight goes. On a terminal: a line per phase as it ends, and
+    below it one live line, rewritten in place (the trajectory's progress, or while gcs waits the height,
+    mode and arming state). Through a pipe or into a file: the phase lines, and the live line as a plain line
+    at most once a second of wall time (``min_period_s``). ``quiet``: nothing."""
+
+    def __init__(self, out: TextIO, *, tty: bool, quiet: bool = False, min_period_s: float = 1.0) -> None:
+        self.out, self.tty, self.quiet, self.min_period_s = out, tty, quiet, min_period_s
+        self._live = False  # a live line is on the terminal
+        self._next_s = -math.inf
+
+    def phase(self, line: str) -> None:
+        if self.quiet:
+            return
+        self.clear()
+        self.out.write(line + "\n")
+        self.out.flush()
+        self._next_s = time.monotonic() + self.min_period_s  # no plain live line right behind it
+
+    def status(self, line: str) -> None:
+        if self.quiet:
+            return
+        if self.tty:
+            self.out.write("\r\033[K" + line)
+            self._live = True
+        else:
+            now = time.monotonic()
+            if now < self._next_s:
+                return
+            self._next_s = now + self.min_period_s
+            self.out.write(line + "\n")
+        self.out.flush()
+
+    def clear(self) -> None:
+        """The live line off the terminal, so that what follows starts on a clean line."""
+        if self._live:
+            self.out.write("\r\033[K")
+            self.out.flush()
+            self._live = False
 
 
 def _option_changes(args: argparse.Namespace) -> dict[str, Any]:

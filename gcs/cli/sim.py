@@ -41,6 +41,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--home", type=_home, metavar="LAT,LON,ALT", help="the vehicle's home: WGS-84 degrees and metres "
         "above mean sea level (default PX4 SITL's, 47.397742,8.545594,488); gcs fly gives the mission's",
     )  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="no start-up banner (ports, connection strings)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and of a scenario's wind")
     p.add_argument(
         "--record", type=Path, help="write ground truth, estimate, wind and all MAVLink to this MCAP file"
@@ -57,6 +58,26 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     live.add_live_argument(p, "what --record records (ground truth, estimate, wind, MAVLink)")
     add_scenario_arguments(p)
     p.set_defaults(run=run)
+
+
+def banner(instance: int, bind: str, *, lockstep: bool, speed: float) -> str:
+    """What ``gcs sim`` says at start: its system id, its ports and how each tool connects to it."""
+    from wire.ports import api_ports, gcs_ports, sysid
+
+    api_vehicle, api_ground = api_ports(instance)
+    gcs_vehicle, gcs_ground = gcs_ports(instance)
+    clock = "lockstep (time as a ground station grants it)" if lockstep else f"{speed:g}x real time"
+    qgc = ("connects by itself (it listens on UDP 14550)" if gcs_ground == 14550
+           else f"add a UDP comm link on port {gcs_ground}")  # fmt: skip
+    return (
+        f"gcs sim: instance {instance}, system id {sysid(instance)}, listening on {bind}, {clock}\n"
+        f"  API link: the vehicle sends to UDP {api_ground}, listens on {api_vehicle}\n"
+        f"    gcs fly MISSION --connect udpin:127.0.0.1:{api_ground}\n"
+        f'    MAVSDK: System().connect(system_address="udpin://0.0.0.0:{api_ground}")\n'
+        f"  GCS link: the vehicle sends to UDP {gcs_ground}, listens on {gcs_vehicle}\n"
+        f"    QGroundControl: {qgc}\n"
+        f"    MAVProxy: mavproxy.py --master=udpin:127.0.0.1:{gcs_ground}\n"
+    )
 
 
 def _home(text: str) -> tuple[float, float, float]:
@@ -106,6 +127,9 @@ def run(args: argparse.Namespace) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
     server = live.start("sim", args.live, args.bind)  # before the vehicle: a port in use is refused here
+    if not args.quiet:
+        sys.stderr.write(banner(args.instance, args.bind, lockstep=args.lockstep, speed=args.speed))
+        sys.stderr.flush()
     try:
         if args.record is None and server is None:
             run_sim(config, clock_or_speed=args.speed, stop_event=stop, status=status)

@@ -54,6 +54,7 @@ from gcs.offboard.vclock import VehicleClock
 from gcs.planning import Waypoints, plan_waypoints
 from gcs.planning.fence import FenceViolation, check_fence
 from gcs.planning.trajectory import Trajectory
+from gcs.progress import phase_line
 from gcs.recorder import messages as m
 from gcs.recorder.scene import FlightScene
 from gcs.vehicle import Vehicle
@@ -160,6 +161,13 @@ class FlightSummary:
 Status = Callable[[str], None]
 
 
+@dataclass
+class PhaseResult:
+    """What a phase of the flight did, for its progress line (``Flight.phase`` yields it)."""
+
+    detail: str = ""
+
+
 class Flight:
     """One flight of ``traj`` (mission frame) with ``session``'s vehicle."""
 
@@ -174,6 +182,7 @@ class Flight:
         record: Callable[[str, str, dict[str, Any]], None] | None = None,
         status: Status | None = None,
         home: Home | None = None,
+        progress: Status | None = None,
     ) -> None:
         self.s = session
         self.traj = traj
@@ -182,6 +191,9 @@ class Flight:
         self.clock = clock
         self.record = record or (lambda topic, schema, msg: None)
         self.status = status or (lambda line: None)
+        self.progress = progress or (lambda line: None)  # a line per phase as it ends (gcs.progress)
+        self._phase_name = ""  # the phase now running, for the status line outside the stream loop
+        self._next_status_s = -math.inf
         # PX4: its tilt lags an attitude setpoint by about 1/MC_ROLL_P with no roll/pitch rate feed-forward
         # (gcs.link.px4); the observer's model takes the commands that late (without, it fed that lag back
         # as a disturbance: d̂ oscillated and grew to 6 m/s² on the square, an abort)
@@ -480,6 +492,7 @@ class Flight:
                 raise FlightAborted(f"{what}: not reached within {timeout_s:g} s", ExitCode.PREFLIGHT)
             self._drain(0.05)
             self._check_link()
+            self._idle_status()
 
     # -- streaming ---------------------------------------------------------------------------------
     def _send(self, sp: Setpoint) -> None:
@@ -601,6 +614,8 @@ class Flight:
                     recent = self.ticks[-50:]
                     rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 2 else 0.0
                     self.status(f"t={t:6.2f}s [{bar}] err {norm:5.3f} m  {rate:5.1f} Hz  mode {self.mode}")
+            elif not track:
+                self._idle_status()
             # Telemetry after the send: the setpoint leaves at a steady instant after the wake-up, whatever
             # arrived; the estimate is predicted to each send anyway.
             self._timesync()
@@ -658,19 +673,38 @@ class Flight:
         self.record("/events", "foxglove.Log", m.log(self.clock.now_ns(), level, text, name))
 
     @contextmanager
-    def phase(self, name: str, detail: str = "") -> Iterator[None]:
+    def phase(self, name: str, detail: str = "") -> Iterator[PhaseResult]:
         """A phase of the flight as two events: its start, and its end with its duration and result (done,
         or the reason it failed, at error level)."""
         t0 = self.clock.monotonic()
         self.event("info", f"{name}: started{f' ({detail})' if detail else ''}", f"gcs.flight.{name}")
+        outer, self._phase_name = self._phase_name, name
+        self.status(f"{name}…{f' ({detail})' if detail else ''}")
+        result = PhaseResult(detail)
         try:
-            yield
+            yield result
         except (GcsError, KeyboardInterrupt) as exc:
             why = "interrupted (Ctrl-C)" if isinstance(exc, KeyboardInterrupt) else str(exc)
-            self.event("error", f"{name}: failed after {self.clock.monotonic() - t0:.2f} s: {why}",
-                       f"gcs.flight.{name}")  # fmt: skip
+            took = self.clock.monotonic() - t0
+            self.event("error", f"{name}: failed after {took:.2f} s: {why}", f"gcs.flight.{name}")
+            self.progress(phase_line(name, took, why, failed=True))
             raise
-        self.event("info", f"{name}: done in {self.clock.monotonic() - t0:.2f} s", f"gcs.flight.{name}")
+        finally:
+            self._phase_name = outer
+        took = self.clock.monotonic() - t0
+        self.event("info", f"{name}: done in {took:.2f} s", f"gcs.flight.{name}")
+        self.progress(phase_line(name, took, result.detail))
+
+    def _idle_status(self) -> None:
+        """The status line while gcs waits for the vehicle (readiness, take-off, landing), 5 times a second:
+        the phase, the height above the mission origin, the mode and the arming state."""
+        now = self.clock.monotonic()
+        if now < self._next_status_s:
+            return
+        self._next_status_s = now + 0.2
+        alt = -float(self.last_pos_ned[2]) if math.isfinite(self.last_pos_ned[2]) else math.nan
+        state = "armed" if self.armed else "disarmed"
+        self.status(f"{self._phase_name or 'waiting'}: alt {alt:5.2f} m  mode {self.mode}  {state}")
 
     def run(self) -> FlightSummary:
         """The whole flight; a command that is refused or never answered ends it as a FlightAborted."""
@@ -681,14 +715,14 @@ class Flight:
 
     def _run(self) -> FlightSummary:
         self.scene.static()
-        with self.phase("connect"):
+        with self.phase("connect") as done:
             self.s.wait_heartbeat(timeout_s=self.o.discovery_timeout_s)
             ap = self._check_autopilot()
             v = self.s.vehicle
             assert v is not None
             state = "armed" if v.armed else "disarmed"
-            self.event("info", f"connected to {ap.name} (system {v.sysid}, component {v.compid}), mode "
-                       f"{self.mode}, {state}", "gcs.flight.connect")  # fmt: skip
+            done.detail = f"{ap.name}, system {v.sysid}, component {v.compid}, mode {self.mode}, {state}"
+            self.event("info", f"connected to {done.detail}", "gcs.flight.connect")
         self.mode_before = None if v.armed else v.custom_mode
         self.streams = StreamMonitor(ap.flight_streams(attitude_target=self.o.mode == "attitude"),
                                      self.clock.monotonic)  # fmt: skip
@@ -756,6 +790,7 @@ class Flight:
         while not step.poll():
             wait_s = step.due_s - self.clock.monotonic()
             self._drain(min(wait_s, STEP_POLL_S) if wait_s > 0 else STEP_POLL_S)
+            self._idle_status()
 
     def _ask_again(self) -> None:
         """While streaming: a needed telemetry stream that fell short is asked for again (without waiting);
@@ -1070,8 +1105,12 @@ class Flight:
             else:
                 self._release()  # the autopilot's from the command on
                 self._command_streaming(final, step, COMMAND_TIMEOUT_S)
-        with self.phase("touchdown", "until the vehicle disarms"):
+        with self.phase("touchdown", "until the vehicle disarms") as done:
             self._wait(lambda: not self.armed, self.o.land_timeout_s, "landing and disarm")
+            done.detail = "disarmed"
+            if gen is not None:
+                err = float(np.linalg.norm((self.last_pos_ned - self.final_ned())[:2]))
+                done.detail += f", {err * 100:.1f} cm from the final waypoint"
         self.scene.flush_path()
         if gen is not None:
             self.summary.landing_error_m = float(np.linalg.norm((self.last_pos_ned - self.final_ned())[:2]))

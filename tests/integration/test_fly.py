@@ -56,6 +56,13 @@ def test_fly_the_square_with_the_bundled_vehicle(
     } <= topics
     # both logs together are one Foxglove scene: frame tree, model, paths, GPS track, every phase's events
     assert_flight_scene(log, log.with_name("flight-vehicle.mcap"), summary, mode)
+    # through a pipe gcs fly said each phase as a line with its duration, in order, from the first one
+    said = [line.split()[0] for line in res.stderr.splitlines() if " s" in line and not line.startswith("t=")]
+    want = ["plan", "start", "connect", "telemetry", "ready", "params", "fence", "origin", "arm", "take-off"]
+    want += ["hover-calibration"] if mode == "attitude" else []
+    want += ["offboard", "transfer", "trajectory", "hold", "land", "touchdown", "restore"]
+    assert [w for w in said if w in want] == want, res.stderr
+    assert "\r" not in res.stderr, "no terminal: no rewritten live line"
 
 
 def test_infeasible_mission_is_refused_before_connecting(tmp_path: Path) -> None:
