@@ -19,7 +19,8 @@ class GcsError(Exception):
 
 @dataclass(frozen=True)
 class Location:
-    """Where in a mission file a problem sits; ``line`` and ``column`` are 1-based."""
+    """Where in a mission file a problem sits; ``line`` and ``column`` are 1-based (0: the file as a whole,
+    e.g. one that does not exist: no position is shown)."""
 
     file: str
     line: int
@@ -27,7 +28,7 @@ class Location:
     field: str
 
     def __str__(self) -> str:
-        where = f"{self.file}:{self.line}:{self.column}"
+        where = f"{self.file}:{self.line}:{self.column}" if self.line > 0 else self.file
         return f"{where}: {self.field}" if self.field else where
 
 

@@ -9,6 +9,7 @@ with arguments and printing.
 from __future__ import annotations
 
 import argparse
+import re
 import signal
 import sys
 from collections.abc import Sequence
@@ -17,6 +18,34 @@ from gcs import __version__
 from gcs.cli import figures, fly, log, plan, relay, sim
 from gcs.errors import GcsError, MissionError
 from gcs.exitcode import ExitCode
+
+_LITERAL = re.compile(r"``([^`]+)``|:(?:func|class|mod|meth|attr):`~?([^`]+)`")
+
+
+class PlainHelp(argparse.HelpFormatter):
+    """Help text for a terminal: the reST markup of the docstrings it is made of (````x````, ``:func:`x```)
+    shown as plain ``x``."""
+
+    def _format_text(self, text: str) -> str:
+        return super()._format_text(plain(text))
+
+    def _expand_help(self, action: argparse.Action) -> str:
+        return plain(super()._expand_help(action))
+
+
+def plain(text: str) -> str:
+    """``text`` without reST literal and role markup."""
+    return _LITERAL.sub(lambda m: m.group(1) or m.group(2), text)
+
+
+def _parsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
+    """``parser`` and every subcommand parser under it."""
+    out = [parser]
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for child in action.choices.values():
+                out += _parsers(child)
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,6 +61,8 @@ def build_parser() -> argparse.ArgumentParser:
     log.add_parser(sub)
     sim.add_parser(sub)
     relay.add_parser(sub)
+    for p in _parsers(parser):
+        p.formatter_class = PlainHelp
     return parser
 
 

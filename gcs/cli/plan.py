@@ -22,7 +22,8 @@ if TYPE_CHECKING:
 
 # Flatness columns of --csv: attitude quaternion (w, x, y, z; body → mission frame), collective thrust (N),
 # body rates p, q, r (rad/s, body FLU for ENU missions, FRD for NED).
-FLATNESS_COLUMNS = ("qw", "qx", "qy", "qz", "thrust_n", "p", "q", "r")
+# attitude (body → mission frame, w x y z), collective thrust, body rates (roll, pitch, yaw)
+FLATNESS_COLUMNS = ("qw", "qx", "qy", "qz", "thrust_n", "p_radps", "q_radps", "r_radps")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -12,25 +12,15 @@ from gcs.planning.polynomial import FloatArray, falling_factorials
 from gcs.planning.trajectory import Trajectory
 
 SAMPLES_PER_PIECE = 64
+# The CSV's columns, named with their units (SI, the mission frame): time, pose, then velocity,
+# acceleration, jerk and snap per axis.
 CSV_COLUMNS = (
-    "t",
-    "x",
-    "y",
-    "z",
-    "yaw",
-    "vx",
-    "vy",
-    "vz",
-    "ax",
-    "ay",
-    "az",
-    "jx",
-    "jy",
-    "jz",
-    "sx",
-    "sy",
-    "sz",
-)
+    "t_s", "x_m", "y_m", "z_m", "yaw_rad",
+    "vx_mps", "vy_mps", "vz_mps",
+    "ax_mps2", "ay_mps2", "az_mps2",
+    "jx_mps3", "jy_mps3", "jz_mps3",
+    "sx_mps4", "sy_mps4", "sz_mps4",
+)  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -74,7 +74,8 @@ def test_plan_writes_trajectory_csv_and_plot(tmp_path: Path) -> None:
     np.testing.assert_allclose(traj.position(traj.waypoint_times)[:, 0], [0, 4, 4, 0, 0], atol=1e-12)
     with samples.open() as f:
         rows = list(csv.reader(f))
-    assert rows[0][:17] == "t,x,y,z,yaw,vx,vy,vz,ax,ay,az,jx,jy,jz,sx,sy,sz".split(",")
+    assert rows[0][:17] == ("t_s,x_m,y_m,z_m,yaw_rad,vx_mps,vy_mps,vz_mps,ax_mps2,ay_mps2,az_mps2,jx_mps3,"
+                            "jy_mps3,jz_mps3,sx_mps4,sy_mps4,sz_mps4").split(",")  # fmt: skip
     table = np.array(rows[1:], dtype=float)
     t = table[:, 0]
     assert np.all(np.diff(t) > 0)
@@ -200,7 +201,7 @@ def test_csv_carries_attitude_thrust_and_body_rates(tmp_path: Path) -> None:
     out = tmp_path / "s.csv"
     assert gcs("plan", SQUARE, "--csv", out).returncode == 0
     header = out.read_text().splitlines()[0].split(",")
-    assert header[-8:] == ["qw", "qx", "qy", "qz", "thrust_n", "p", "q", "r"]
+    assert header[-8:] == ["qw", "qx", "qy", "qz", "thrust_n", "p_radps", "q_radps", "r_radps"]
     table = np.loadtxt(out, delimiter=",", skiprows=1)
     q = table[:, 17:21]
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
