@@ -231,9 +231,10 @@ def test_figures_render_every_paper_figure(tmp_path: Path) -> None:
     flights = [line for line in res.stderr.splitlines() if "flying" in line]
     assert len(flights) == 1, res.stderr
     assert "lockstep, seed 0" in flights[0]
+    shipped = REPO / "gcs" / "data" / "paper" / "fig9_tracking.yaml"  # what missions/paper links to
     assert res.stdout.splitlines()[-2:] == [
-        f"fig9: missions/paper/fig9_tracking.yaml -> {tmp_path / 'figs' / 'fig9.png'}",
-        f"fig10: missions/paper/fig9_tracking.yaml -> {tmp_path / 'figs' / 'fig10.png'}",
+        f"fig9: {shipped} -> {tmp_path / 'figs' / 'fig9.png'}",
+        f"fig10: {shipped} -> {tmp_path / 'figs' / 'fig10.png'}",
     ]
 
 
