@@ -11,6 +11,7 @@ import difflib
 import math
 import re
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -55,7 +56,7 @@ MIN_TIME_STEP_S = 1.0e-3  # given waypoint times must be at least this far apart
 MIN_GAP_M = 1.0e-6  # untimed consecutive waypoints closer than this, and
 MIN_TURN_RAD = 1.0e-6  # ... turning less than this, are the same frame
 
-_TOP_KEYS = ("name", "frame", "home", "vehicle", "planner", "fence", "waypoints")
+_TOP_KEYS = ("name", "frame", "home", "alt_frame", "vehicle", "planner", "fence", "waypoints")
 _HOME_KEYS = ("lat", "lon", "alt")
 _PLANNER_KEYS = (
     "method",
@@ -85,7 +86,24 @@ _LIMIT_KEYS = (
     "yaw_rate_dps",
     "rotor_speed",
 )
-_WAYPOINT_KEYS = ("x", "y", "z", "yaw_deg", "t", "stop", "corridor", "guide")
+_WAYPOINT_KEYS = (
+    "x",
+    "y",
+    "z",
+    "lat",
+    "lon",
+    "alt",
+    "alt_frame",
+    "yaw_deg",
+    "t",
+    "stop",
+    "corridor",
+    "guide",
+)
+_LOCAL_KEYS = ("x", "y", "z")
+_GEODETIC_KEYS = ("lat", "lon", "alt")
+ALT_FRAMES = ("relative", "amsl")  # relative: metres above the home's altitude (QGC's default)
+MAX_GEODETIC_ALT_M = 1.0e5  # altitudes in a mission (amsl or relative), metres
 
 
 def load_mission(path: str | Path) -> Mission:
@@ -374,16 +392,20 @@ class _Reader:
             return None
         frame = self.optional(top, "frame", "", lambda n, p: self.choice(n, p, ("enu", "ned")), "enu")
         home = self.home(top["home"]) if "home" in top else None
+        alt_frame = self.optional(
+            top, "alt_frame", "", lambda n, p: self.choice(n, p, ALT_FRAMES), "relative"
+        )
         planner = self.planner(top["planner"]) if "planner" in top else PlannerConfig()
         fence = self.fence(top["fence"]) if "fence" in top else None
-        waypoints = self.waypoints(top["waypoints"]) if "waypoints" in top else None
-        if self.issues or waypoints is None or planner is None or frame is None:
+        frame_value: Frame = "ned" if frame == "ned" else "enu"
+        geo = _Geodetic(home, frame_value, alt_frame or "relative", top.get("home"))
+        waypoints = self.waypoints(top["waypoints"], geo) if "waypoints" in top else None
+        if self.issues or waypoints is None or planner is None or frame is None or alt_frame is None:
             return None
         if ("home" in top and home is None) or ("fence" in top and fence is None):
             return None
         if name is None:
             name = Path(self.source).stem if self.source and not self.source.startswith("<") else "mission"
-        frame_value: Frame = "ned" if frame == "ned" else "enu"
         mission = Mission(
             name=name,
             waypoints=waypoints,
@@ -731,7 +753,7 @@ class _Reader:
             return None
         return Guide(weight=weight, samples=samples)
 
-    def waypoints(self, node: yaml.Node) -> tuple[Waypoint, ...] | None:
+    def waypoints(self, node: yaml.Node, geo: _Geodetic | None = None) -> tuple[Waypoint, ...] | None:
         if not isinstance(node, yaml.SequenceNode):
             self.fail(node, "waypoints", f"expected a list of waypoints, got {_kind(node)}")
             return None
@@ -748,17 +770,15 @@ class _Reader:
         yaw_deg_prev = 0.0
         for i, item in enumerate(items):
             path = f"waypoints[{i}]"
-            fields = self.mapping(item, path, _WAYPOINT_KEYS, required=("x", "y", "z"))
+            fields = self.mapping(item, path, _WAYPOINT_KEYS)
             if fields is None:
                 ok = False
                 continue
-
-            def coord(n: yaml.Node, p: str) -> float | None:
-                return self.number(n, p, lo=-MAX_COORD_M, hi=MAX_COORD_M, what="a coordinate in metres")
-
-            x = self.optional(fields, "x", path, coord, None)
-            y = self.optional(fields, "y", path, coord, None)
-            z = self.optional(fields, "z", path, coord, None)
+            position = self.position(item, fields, path, geo)
+            if position is None:
+                ok = False
+                continue
+            x, y, z = position
             yaw_deg = self.optional(
                 fields,
                 "yaw_deg",
@@ -776,7 +796,7 @@ class _Reader:
             stop = self.optional(fields, "stop", path, self.boolean, False)
             corridor = self.corridor(fields["corridor"], f"{path}.corridor") if "corridor" in fields else None
             guide = self.guide(fields["guide"], f"{path}.guide") if "guide" in fields else None
-            if x is None or y is None or z is None or yaw_deg is None or stop is None:
+            if yaw_deg is None or stop is None:
                 ok = False
                 continue
             if ("corridor" in fields and corridor is None) or ("guide" in fields and guide is None):
@@ -815,6 +835,59 @@ class _Reader:
         if not self.timing(out, nodes):
             return None
         return tuple(out)
+
+    def position(
+        self, item: yaml.Node, fields: dict[str, yaml.Node], path: str, geo: _Geodetic | None
+    ) -> tuple[float, float, float] | None:
+        """The waypoint's position in the mission frame: ``x, y, z`` (m) or ``lat, lon, alt`` via the home."""
+        local = [k for k in _LOCAL_KEYS if k in fields]
+        geodetic = [k for k in (*_GEODETIC_KEYS, "alt_frame") if k in fields]
+        if local and geodetic:
+            self.fail(fields[geodetic[0]], _join(path, geodetic[0]),
+                      f"a waypoint is either local (x, y, z) or geodetic (lat, lon, alt), not both; "
+                      f"got {', '.join(local + geodetic)}")  # fmt: skip
+            return None
+        if not geodetic:
+            for key in _LOCAL_KEYS:
+                if key not in fields:
+                    self.fail(item, _join(path, key), f"missing required key '{key}' "
+                                                      "(or give lat, lon, alt)")  # fmt: skip
+            if len(local) < 3:
+                return None
+
+            def coord(n: yaml.Node, p: str) -> float | None:
+                return self.number(n, p, lo=-MAX_COORD_M, hi=MAX_COORD_M, what="a coordinate in metres")
+
+            x, y, z = (coord(fields[k], _join(path, k)) for k in _LOCAL_KEYS)
+            if x is None or y is None or z is None:
+                return None
+            return (x, y, z)
+        missing = [k for k in _GEODETIC_KEYS if k not in fields]
+        for key in missing:
+            self.fail(item, _join(path, key), f"missing required key '{key}' of a geodetic waypoint")
+        if missing:
+            return None
+        lat = self.number(fields["lat"], _join(path, "lat"), lo=-90, hi=90, what="a latitude in degrees")
+        lon = self.number(fields["lon"], _join(path, "lon"), lo=-180, hi=180, what="a longitude in degrees")
+        alt = self.number(fields["alt"], _join(path, "alt"), lo=-MAX_GEODETIC_ALT_M, hi=MAX_GEODETIC_ALT_M,
+                          what="an altitude in m")  # fmt: skip
+        alt_frame = self.optional(
+            fields, "alt_frame", path, lambda n, p: self.choice(n, p, ALT_FRAMES),
+            geo.alt_frame if geo is not None else "relative",
+        )  # fmt: skip
+        if lat is None or lon is None or alt is None or alt_frame is None:
+            return None
+        if geo is None or geo.home is None:
+            where = "" if geo is None or geo.home_node is None else " (it is invalid)"
+            self.fail(fields["lat"], path, f"a geodetic waypoint (lat, lon, alt) needs the mission's home "
+                                           f"{{lat, lon, alt}}{where}: the local frame's origin")  # fmt: skip
+            return None
+        pos = geodetic_to_local(lat, lon, alt, alt_frame, geo.home, geo.frame)
+        if not all(abs(v) <= MAX_COORD_M for v in pos):
+            self.fail(fields["lat"], path, f"lies {max(abs(v) for v in pos) / 1e3:.0f} km from home; "
+                                           f"expected within {MAX_COORD_M / 1e3:g} km")  # fmt: skip
+            return None
+        return pos
 
     def boxes_hold_their_waypoints(self, mission: Mission, node: yaml.Node) -> bool:
         """Each box corridor must contain both waypoints of its segment (else no trajectory can exist)."""
@@ -895,6 +968,43 @@ class _Reader:
                 )
                 return False
         return True
+
+
+@dataclass(frozen=True)
+class _Geodetic:
+    """What a geodetic waypoint is converted through: the home, the mission frame, the default alt frame."""
+
+    home: Home | None
+    frame: Frame
+    alt_frame: str
+    home_node: yaml.Node | None  # the home given (None: no home in the file)
+
+
+def geodetic_to_local(
+    lat_deg: float, lon_deg: float, alt_m: float, alt_frame: str, home: Home, frame: Frame
+) -> tuple[float, float, float]:
+    """WGS-84 ``lat, lon`` (degrees) and ``alt`` (m; ``amsl``, or ``relative`` to the home's altitude) →
+    the mission frame (m) about ``home``: ENU or NED, by pymap3d (ellipsoidal: the earth's curvature counts).
+
+    Heights are taken in the home's datum (both AMSL): the geoid's slope across a mission is negligible.
+    """
+    import pymap3d
+
+    h = alt_m if alt_frame == "amsl" else home.alt_m + alt_m
+    convert = pymap3d.geodetic2ned if frame == "ned" else pymap3d.geodetic2enu
+    a, b, c = convert(lat_deg, lon_deg, h, home.lat_deg, home.lon_deg, home.alt_m)
+    return (float(a), float(b), float(c))
+
+
+def local_to_geodetic(
+    pos_m: tuple[float, float, float], home: Home, frame: Frame
+) -> tuple[float, float, float]:
+    """The inverse of :func:`geodetic_to_local` with ``amsl`` altitude: (lat deg, lon deg, alt m AMSL)."""
+    import pymap3d
+
+    convert = pymap3d.ned2geodetic if frame == "ned" else pymap3d.enu2geodetic
+    lat, lon, h = convert(pos_m[0], pos_m[1], pos_m[2], home.lat_deg, home.lon_deg, home.alt_m)
+    return (float(lat), float(lon), float(h))
 
 
 def _field_node(mapping: yaml.Node, key: str) -> yaml.Node:
