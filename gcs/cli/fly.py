@@ -22,7 +22,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "fly", help="fly a mission over MAVLink (the bundled vehicle by default)", description=__doc__
     )
-    p.add_argument("mission", type=Path)
+    p.add_argument("mission", type=Path, help="mission file: YAML, QGroundControl .plan or .waypoints")
     p.add_argument(
         "--connect", help="connection string (udpin:0.0.0.0:14540, udpout:..., tcp:..., /dev/...:baud)"
     )

@@ -27,7 +27,7 @@ FLATNESS_COLUMNS = ("qw", "qx", "qy", "qz", "thrust_n", "p", "q", "r")
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plan", help="plan a mission into a trajectory", description=__doc__)
-    p.add_argument("mission", type=Path, help="mission YAML file")
+    p.add_argument("mission", type=Path, help="mission file: YAML, QGroundControl .plan or .waypoints")
     p.add_argument("--method", choices=METHODS, help="override the mission's planner.method")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--out", type=Path, metavar="PLAN.json", help="write the trajectory as JSON")
