@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 
 from gcs import __version__
-from gcs.cli import figures, fly, log, plan, relay, sim
+from gcs.cli import export, figures, fly, log, plan, relay, sim
 from gcs.errors import GcsError, MissionError
 from gcs.exitcode import ExitCode
 
@@ -28,6 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     plan.add_parser(sub)
     fly.add_parser(sub)
+    export.add_parser(sub)
     figures.add_parser(sub)
     log.add_parser(sub)
     sim.add_parser(sub)

@@ -1,6 +1,7 @@
-"""Mission files: parse and validate YAML into frozen, SI-unit dataclasses."""
+"""Mission files (YAML, QGroundControl .plan, .waypoints): validated into frozen, SI-unit dataclasses."""
 
-from gcs.mission.loader import load_mission, parse_mission
+from gcs.mission.files import load_mission
+from gcs.mission.loader import parse_mission
 from gcs.mission.model import (
     METHODS,
     Corridor,

@@ -106,22 +106,11 @@ ALT_FRAMES = ("relative", "amsl")  # relative: metres above the home's altitude 
 MAX_GEODETIC_ALT_M = 1.0e5  # altitudes in a mission (amsl or relative), metres
 
 
-def load_mission(path: str | Path) -> Mission:
-    """Read and validate the mission file at ``path``.
+def load_yaml_mission(path: str | Path) -> Mission:
+    """Read and validate the mission YAML file at ``path`` (any file type: :func:`gcs.mission.load_mission`).
 
-    By its suffix: ``.plan`` a QGroundControl plan (:mod:`gcs.mission.qgc_plan`), ``.waypoints`` a
-    ``QGC WPL 110`` file (:mod:`gcs.mission.wpl`), anything else mission YAML (docs/missions.md).
     Raises :class:`~gcs.errors.MissionError` listing every problem found, each located.
     """
-    suffix = Path(path).suffix.lower()
-    if suffix == ".plan":
-        from gcs.mission.qgc_plan import load_plan
-
-        return load_plan(path)
-    if suffix == ".waypoints":
-        from gcs.mission.wpl import load_wpl
-
-        return load_wpl(path)
     return parse_mission(read_source(path), source=str(path))
 
 

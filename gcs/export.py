@@ -1,0 +1,196 @@
+"""The planned trajectory for other tools: a polyline within a tolerance, as QGC plan, WPL, KML or GeoJSON.
+
+:func:`polyline` samples the trajectory densely and simplifies the samples (Douglas–Peucker) so that every
+point of the trajectory lies within the tolerance of the polyline; :func:`export` renders it, geodetic
+through the mission's home (WGS-84, pymap3d). Altitudes are in the home's datum (AMSL).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal
+from xml.sax.saxutils import escape
+
+import numpy as np
+
+from gcs.errors import Location, MissionError, MissionIssue
+
+if TYPE_CHECKING:
+    from gcs.mission import Mission
+    from gcs.planning import Trajectory
+
+Format = Literal["plan", "waypoints", "kml", "geojson"]
+FORMATS: tuple[str, ...] = ("plan", "waypoints", "kml", "geojson")
+SUFFIX = {"plan": ".plan", "waypoints": ".waypoints", "kml": ".kml", "geojson": ".geojson"}
+DEFAULT_TOLERANCE_M = 0.1
+MIN_TOLERANCE_M = 1e-3
+MAX_SAMPLES = 2_000_000
+
+
+@dataclass(frozen=True)
+class Polyline:
+    """Points (n, 3) m in the mission frame at times ``t_s`` (n,), with yaw (rad) there."""
+
+    t_s: np.ndarray
+    pos_m: np.ndarray
+    yaw_rad: np.ndarray
+    tolerance_m: float
+    max_error_m: float  # the largest distance of a dense sample from the polyline
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ab = b - a
+    denom = float(ab @ ab)
+    s = np.zeros(len(p)) if denom == 0.0 else np.clip((p - a) @ ab / denom, 0.0, 1.0)
+    return np.asarray(np.linalg.norm(p - (a + s[:, None] * ab), axis=1))
+
+
+def simplify(points: np.ndarray, tolerance: float) -> np.ndarray:
+    """Indices of ``points`` (n, 3) kept by Douglas–Peucker: each point within ``tolerance`` of the result."""
+    keep = np.zeros(len(points), dtype=bool)
+    keep[0] = keep[-1] = True
+    stack = [(0, len(points) - 1)]
+    while stack:
+        i, j = stack.pop()
+        if j <= i + 1:
+            continue
+        d = _point_segment_distance(points[i + 1 : j], points[i], points[j])
+        k = int(np.argmax(d))
+        if d[k] > tolerance:
+            m = i + 1 + k
+            keep[m] = True
+            stack += [(i, m), (m, j)]
+    return np.flatnonzero(keep)
+
+
+def distance_to_polyline(points: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """Each of ``points`` (n, 3): its distance to the polyline through ``vertices`` (m, 3)."""
+    best = np.full(len(points), math.inf)
+    for a, b in itertools.pairwise(vertices):
+        best = np.minimum(best, _point_segment_distance(points, a, b))
+    return best
+
+
+def polyline(traj: Trajectory, tolerance_m: float = DEFAULT_TOLERANCE_M) -> Polyline:
+    """The trajectory as a polyline within ``tolerance_m`` of it (waypoints of the plan always kept).
+
+    Dense samples every ``dt`` are simplified with the tolerance less the chord's sag between two samples
+    (at most a·dt²/8 for the trajectory's peak acceleration a), so the whole curve, not only the samples,
+    stays within the tolerance.
+    """
+    duration = traj.duration
+    n = int(min(MAX_SAMPLES, max(2, math.ceil(duration / 0.01) + 1)))
+    t = np.linspace(traj.start_time, traj.end_time, n)
+    t = np.union1d(t, traj.waypoint_times)
+    pos = traj.position(t)
+    acc = float(np.max(np.linalg.norm(traj.position(t, derivative=2), axis=1)))
+    dt = float(np.max(np.diff(t))) if len(t) > 1 else 0.0
+    sag = 1.5 * acc * dt * dt / 8.0  # 1.5: the peak between samples can exceed the sampled peak
+    inner = max(tolerance_m - sag, tolerance_m / 2.0)
+    keep = simplify(pos, inner)
+    keep = np.union1d(keep, np.searchsorted(t, traj.waypoint_times))
+    error = float(np.max(distance_to_polyline(pos, pos[keep]))) if len(keep) > 1 else 0.0
+    return Polyline(t[keep], pos[keep], traj.yaw_at(t[keep]), tolerance_m, error)
+
+
+def _geodetic(mission: Mission, pos_m: np.ndarray) -> np.ndarray:
+    """(n, 3) lat deg, lon deg, alt m AMSL."""
+    import pymap3d
+
+    assert mission.home is not None
+    h = mission.home
+    convert = pymap3d.ned2geodetic if mission.frame == "ned" else pymap3d.enu2geodetic
+    lat, lon, alt = convert(pos_m[:, 0], pos_m[:, 1], pos_m[:, 2], h.lat_deg, h.lon_deg, h.alt_m)
+    return np.column_stack([np.atleast_1d(lat), np.atleast_1d(lon), np.atleast_1d(alt)])
+
+
+def _headings_deg(mission: Mission, yaw_rad: np.ndarray) -> list[float]:
+    """Compass headings (deg, (0, 360]: 0 is "unset" in WPL files) of the mission-frame yaws."""
+    deg = np.degrees(yaw_rad) if mission.frame == "ned" else 90.0 - np.degrees(yaw_rad)
+    out = np.mod(deg, 360.0)
+    return [360.0 if round(v, 6) in (0.0, 360.0) else round(float(v), 6) for v in out]
+
+
+def render(mission: Mission, line: Polyline, fmt: Format) -> str:
+    """The text of the exported file."""
+    geo = _geodetic(mission, line.pos_m)
+    assert mission.home is not None
+    home = mission.home
+    heading = _headings_deg(mission, line.yaw_rad)
+    if fmt == "geojson":
+        feature = {
+            "type": "Feature",
+            "geometry": {"type": "LineString",
+                         "coordinates": [[round(lon, 10), round(lat, 10), round(alt, 4)]
+                                         for lat, lon, alt in geo]},
+            "properties": {"name": mission.name, "source": mission.source,
+                           "altitude": "m AMSL (home's datum)",
+                           "tolerance_m": line.tolerance_m, "duration_s": float(line.t_s[-1] - line.t_s[0]),
+                           "time_s": [round(float(t), 4) for t in line.t_s]},
+        }  # fmt: skip
+        home_point = {"type": "Feature", "geometry": {"type": "Point", "coordinates": [
+            home.lon_deg, home.lat_deg, home.alt_m]}, "properties": {"name": "home"}}  # fmt: skip
+        return json.dumps({"type": "FeatureCollection", "features": [feature, home_point]}, indent=1) + "\n"
+    if fmt == "kml":
+        coords = " ".join(f"{lon:.10f},{lat:.10f},{alt:.4f}" for lat, lon, alt in geo)
+        name = escape(mission.name)
+        return (
+            '<?xml version="1.0" encoding="UTF-8"?>\n<kml xmlns="http://www.opengis.net/kml/2.2">\n<Document>\n'
+            f"<name>{name}</name>\n"
+            f"<Placemark><name>{name} (planned, within {line.tolerance_m:g} m)</name>\n"
+            f"<LineString><altitudeMode>absolute</altitudeMode><coordinates>{coords}</coordinates></LineString>\n"
+            "</Placemark>\n"
+            f"<Placemark><name>home</name><Point><altitudeMode>absolute</altitudeMode><coordinates>"
+            f"{home.lon_deg:.10f},{home.lat_deg:.10f},{home.alt_m:.4f}</coordinates></Point></Placemark>\n"
+            "</Document>\n</kml>\n"
+        )
+    rel = [(lat, lon, alt - home.alt_m) for lat, lon, alt in geo]
+    if fmt == "waypoints":
+        rows = [
+            "QGC WPL 110",
+            f"0\t1\t0\t16\t0\t0\t0\t0\t{home.lat_deg:.10f}\t{home.lon_deg:.10f}\t{home.alt_m:.4f}\t1",
+        ]
+        numbered = enumerate(zip(rel, heading, strict=True), start=1)
+        rows += [f"{i}\t0\t3\t16\t0\t0\t0\t{hd:.6f}\t{lat:.10f}\t{lon:.10f}\t{alt:.4f}\t1"
+                 for i, ((lat, lon, alt), hd) in numbered]  # fmt: skip
+        return "\r\n".join(rows) + "\r\n"
+    items = [
+        {"autoContinue": True, "command": 16, "doJumpId": i, "frame": 3, "type": "SimpleItem",
+         "params": [0, 0, 0, hd, round(lat, 10), round(lon, 10), round(alt, 4)],
+         "AMSLAltAboveTerrain": None, "Altitude": round(alt, 4), "AltitudeMode": 1}
+        for i, ((lat, lon, alt), hd) in enumerate(zip(rel, heading, strict=True), start=1)
+    ]  # fmt: skip
+    doc = {
+        "fileType": "Plan",
+        "groundStation": "gcs",
+        "version": 1,
+        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "rallyPoints": {"points": [], "version": 2},
+        "mission": {"version": 2, "firmwareType": 0, "vehicleType": 2, "globalPlanAltitudeMode": 1,
+                    "cruiseSpeed": mission.planner.speed_mps, "hoverSpeed": mission.planner.speed_mps,
+                    "plannedHomePosition": [home.lat_deg, home.lon_deg, home.alt_m], "items": items},
+    }  # fmt: skip
+    return json.dumps(doc, indent=4) + "\n"
+
+
+def export(
+    mission: str | Path | Mission, fmt: Format, *, tolerance_m: float = DEFAULT_TOLERANCE_M
+) -> tuple[str, Polyline, Mission]:
+    """Plan ``mission`` as ``gcs plan`` does: its trajectory as ``fmt`` (text), the polyline, the mission.
+
+    A mission without a home is a ``MissionError`` (the export is geodetic); one that cannot be planned a
+    ``PlanningError``.
+    """
+    from gcs.plan_api import as_mission, plan
+
+    m = as_mission(mission)
+    if m.home is None:
+        what = "exporting needs the mission's home {lat, lon, alt}: the geodetic origin of its local frame"
+        issue = MissionIssue(Location(m.source, 1, 1, "home"), what)
+        raise MissionError([issue])
+    line = polyline(plan(m).trajectory, tolerance_m)
+    return render(m, line, fmt), line, m
