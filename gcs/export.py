@@ -93,8 +93,18 @@ def polyline(traj: Trajectory, tolerance_m: float = DEFAULT_TOLERANCE_M) -> Poly
     inner = max(tolerance_m - sag, tolerance_m / 2.0)
     keep = simplify(pos, inner)
     keep = np.union1d(keep, np.searchsorted(t, traj.waypoint_times))
+    yaw = traj.yaw_at(t)
+    # A hover (timed waypoints at one place and heading) is one point: a mission file has no such segment.
+    kept = [int(keep[0])]
+    for k in keep[1:]:
+        if np.linalg.norm(pos[k] - pos[kept[-1]]) < 1e-6 and abs(yaw[k] - yaw[kept[-1]]) < 1e-6:
+            if k == keep[-1]:
+                kept[-1] = int(k)  # the end of the trajectory stays the end
+            continue
+        kept.append(int(k))
+    keep = np.array(kept)
     error = float(np.max(distance_to_polyline(pos, pos[keep]))) if len(keep) > 1 else 0.0
-    return Polyline(t[keep], pos[keep], traj.yaw_at(t[keep]), tolerance_m, error)
+    return Polyline(t[keep], pos[keep], yaw[keep], tolerance_m, error)
 
 
 def _geodetic(mission: Mission, pos_m: np.ndarray) -> np.ndarray:

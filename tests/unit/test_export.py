@@ -127,6 +127,20 @@ def test_home_zermatt_independent_point() -> None:
     assert Home(46.017, 7.750, 1673.0) == mission.home
 
 
+def test_a_hover_is_one_point_and_the_export_reads_back(tmp_path: Path) -> None:
+    mission = parse_mission("home: {lat: 47.3977, lon: 8.5456, alt: 488}\nwaypoints:\n"
+                            "  - {x: 0, y: 0, z: 1, t: 0}\n  - {x: 0, y: 0, z: 1, t: 2}\n"
+                            "  - {x: 2, y: 0, z: 1, t: 5}\n  - {x: 2, y: 0, z: 1, t: 7}\n")  # fmt: skip
+    text, line, _ = export(mission, "waypoints", tolerance_m=0.1)
+    assert line.t_s[0] == 0.0
+    assert line.t_s[-1] == 7.0
+    out = tmp_path / "hover.waypoints"
+    out.write_text(text)
+    back = load_mission(out)  # no zero-length segment
+    assert back.waypoints[0].pos_m == pytest.approx((0, 0, 1), abs=1e-4)
+    assert back.waypoints[-1].pos_m == pytest.approx((2, 0, 1), abs=1e-4)
+
+
 def test_export_needs_a_home() -> None:
     mission = parse_mission("waypoints:\n  - {x: 0, y: 0, z: 1}\n  - {x: 1, y: 0, z: 1}\n", source="m.yaml")
     with pytest.raises(MissionError, match=r"m\.yaml:1:1: home: exporting needs the mission's home"):
