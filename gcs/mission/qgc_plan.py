@@ -155,7 +155,10 @@ def parse_plan(text: str, *, source: str = "<plan>") -> Mission:
         ) from None
     except RecursionError:
         raise MissionError([MissionIssue(Location(source, 1, 1, ""), "JSON nested too deeply")]) from None
-    p = _Plan(text, source)
+    try:
+        p = _Plan(text, source)
+    except RecursionError:
+        raise MissionError([MissionIssue(Location(source, 1, 1, ""), "JSON nested too deeply")]) from None
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         got = _json_kind(doc.get("fileType")) if isinstance(doc, dict) else _json_kind(doc)
         p.fail(("fileType",), f'expected a QGroundControl plan (fileType "Plan"), got {got}')
@@ -255,6 +258,10 @@ def _fences(p: _Plan, geo: Any) -> list[GeoFence]:
         p.fail(gp, f"expected the geofence object, got {_json_kind(geo)}")
         return []
     out: list[GeoFence] = []
+    for key in ("circles", "polygons"):
+        if not isinstance(geo.get(key, []), list):
+            p.fail((*gp, key), f"expected a list, got {_json_kind(geo[key])}")
+            return []
     for j, circle in enumerate(geo.get("circles") or []):
         cp: Path_ = (*gp, "circles", j)
         if not isinstance(circle, dict) or not isinstance(circle.get("circle"), dict):

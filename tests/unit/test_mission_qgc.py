@@ -7,6 +7,7 @@ written in local x, y, z, within a millimetre. Every unsupported item is a locat
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
 import math
@@ -214,3 +215,34 @@ def test_cli_plan_reports_a_bad_file_and_exits_2(tmp_path: Path, suffix: str) ->
     assert out.returncode == 2, out.stderr
     assert "MAV_CMD_DO_SET_SERVO (183) is not supported" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_mutated_files_are_mission_errors_never_crashes() -> None:
+    import random
+    import re
+
+    rng = random.Random(15)
+    tokens = ["null", '"x"', "[]", "{}", "1e400", "-1", "0", "NaN", "Infinity", "true", "[1,2]", '{"a":1}',
+              "99999999999999999999999", "0.5", '"SimpleItem"', '"ComplexItem"']  # fmt: skip
+    value = re.compile(r'-?\d+(\.\d+)?|null|true|false|"[^"]*"')
+    text = PLAN.read_text()
+    for _ in range(300):
+        s = text
+        for _ in range(rng.randint(1, 3)):
+            a, b = rng.choice([m.span() for m in value.finditer(s)])
+            s = s[:a] + rng.choice(tokens) + s[b:]
+        with contextlib.suppress(MissionError):
+            parse_plan(s, source="f.plan")
+    for _ in range(300):
+        rows = SQUARE_WPL.splitlines()
+        for _ in range(rng.randint(1, 3)):
+            r = rng.randrange(len(rows))
+            fields = rows[r].split("\t")
+            fields[rng.randrange(len(fields))] = rng.choice(
+                ["nan", "inf", "-1", "0", "1e400", "x", "183", "2", "1.5", ""]
+            )
+            rows[r] = "\t".join(fields)
+        with contextlib.suppress(MissionError):
+            parse_wpl("\r\n".join(rows), source="f.waypoints")
+    with pytest.raises(MissionError, match="nested too deeply"):
+        parse_plan("[" * 100_000)
