@@ -126,6 +126,10 @@ def test_speed_home_and_json_errors() -> None:
     del doc["mission"]["items"][0]  # no DO_CHANGE_SPEED: the hover speed of a multirotor plan
     doc["mission"]["hoverSpeed"] = 1.25
     assert parse_plan(json.dumps(doc)).planner.speed_mps == 1.25
+    doc["mission"]["hoverSpeed"] = 150
+    speed_error = "m.plan:25:23: mission.hoverSpeed: (as planner.speed) expected a value <= 100, got 150"
+    assert speed_error in _error(doc)
+    doc["mission"]["hoverSpeed"] = 1.25
     doc["mission"]["plannedHomePosition"] = [97.0, 8.5, 488]
     assert "expected a home latitude in [-90, 90]" in _error(doc)
     del doc["mission"]["plannedHomePosition"]
