@@ -245,7 +245,11 @@ def test_figures_of_plans_only_fly_nothing(tmp_path: Path) -> None:
     assert res.stderr == ""
 
 
-@pytest.mark.parametrize("mission", sorted((REPO / "missions").rglob("*.yaml")), ids=lambda p: p.stem)
+# every example, the figure missions too (missions/paper links to gcs/data/paper; rglob follows no link)
+EXAMPLES = sorted({*(REPO / "missions").rglob("*.yaml"), *(REPO / "missions" / "paper").glob("*.yaml")})
+
+
+@pytest.mark.parametrize("mission", EXAMPLES, ids=lambda p: p.stem)
 def test_every_example_mission_plans_feasibly(mission: Path) -> None:
     res = gcs("plan", mission, "--json")
     assert res.returncode == 0, res.stderr

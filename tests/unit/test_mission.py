@@ -211,7 +211,8 @@ def test_message_format_names_file_line_column_and_field(tmp_path: Path) -> None
 
 
 def test_example_missions_all_load(repo: Path) -> None:
-    paths = sorted((repo / "missions").rglob("*.yaml"))
-    assert len(paths) >= 6
+    # missions/paper links to the shipped figure missions (gcs/data/paper): rglob does not follow links
+    paths = sorted({*(repo / "missions").rglob("*.yaml"), *(repo / "missions" / "paper").glob("*.yaml")})
+    assert len(paths) >= 10
     for path in paths:
         load_mission(path)
