@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import json
 import queue
+import socket
 import threading
+import time
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any
@@ -36,6 +38,7 @@ from gcs.recorder.writer import schema_text
 
 DEFAULT_PORT = 8765  # Foxglove's own default for a WebSocket connection
 LOOPBACK = "127.0.0.1"
+STOP_WAIT_S = 2.0  # at most this long for the port to be free again after stop()
 
 __all__ = ["DEFAULT_PORT", "LOOPBACK", "LiveError", "LiveFeed", "LiveServer"]
 
@@ -167,6 +170,22 @@ class LiveServer:
         for s in served:
             s.channel.close()
         self._server.stop()
+        self._wait_port_free()
+
+    def _wait_port_free(self, within_s: float = STOP_WAIT_S) -> None:
+        """The SDK's server closes its listening socket on its own thread after ``stop``: wait (bounded)
+        until the port can be bound again, so that whoever comes next (the next flight's live view) finds
+        it free. Measured: refused still right after ``stop`` on a busy machine."""
+        deadline = time.monotonic() + within_s
+        while time.monotonic() < deadline:
+            with socket.socket(socket.AF_INET6 if ":" in self.host else socket.AF_INET) as probe:
+                probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server binds
+                try:
+                    probe.bind((self.host, self.port))
+                    return
+                except OSError:
+                    pass
+            time.sleep(0.01)
 
     def __enter__(self) -> LiveServer:
         return self
