@@ -55,9 +55,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--realtime", choices=("auto", "off"), default="auto",
                    help="auto (default): SCHED_FIFO for the setpoint loop in real-time flights")  # fmt: skip
     p.add_argument("--vehicle-fence", choices=("upload", "off"), default="upload",
-                   help="upload (default): a mission's cylinder fence is set on the vehicle for the flight "
-                   "(PX4 GF_MAX_HOR_DIST/GF_MAX_VER_DIST, ArduPilot FENCE_*; read back, restored after "
-                   "landing)")  # fmt: skip
+                   help="upload (default): the mission's fence is put on the vehicle for the flight: a "
+                   "cylinder and ceiling as parameters (PX4 GF_MAX_HOR_DIST/GF_MAX_VER_DIST, ArduPilot "
+                   "FENCE_*), a box or polygon as an inclusion polygon by the MAVLink fence protocol; read "
+                   "back, restored after landing")  # fmt: skip
+    p.add_argument("--upload-mission", nargs="?", const="waypoints", choices=("waypoints", "path"),
+                   help="put the plan on the vehicle as its mission for the flight, so QGroundControl and "
+                   "MAVProxy show what gcs flies (MAVLink mission protocol: read back, the vehicle's own "
+                   "mission restored after landing): its waypoints (the default), or 'path': the trajectory "
+                   "as a polyline within 10 cm")  # fmt: skip
     p.add_argument("--failsafe", choices=("land", "keep"), default="land",
                    help="land (default): for the flight, the vehicle lands by itself when gcs's heartbeats "
                    "or setpoints stop (ArduPilot FS_GCS_ENABLE, GUID_TIMEOUT; PX4 "
@@ -233,6 +239,8 @@ def _option_changes(args: argparse.Namespace) -> dict[str, Any]:
         changes["max_error_m"] = args.max_error
     if args.vehicle_fence == "off":  # else the mission's fence is put on the vehicle
         changes["vehicle_fence"] = None
+    if args.upload_mission:
+        changes["upload_mission"] = args.upload_mission
     return changes
 
 
@@ -256,6 +264,21 @@ def _print_summary(info: dict[str, Any]) -> None:
         sys.stdout.write(f"fence     on the vehicle: {told}{state}\n")
         for note in fence["notes"]:
             sys.stdout.write(f"          {note}\n")
+        if fence.get("polygon"):
+            sys.stdout.write(f"          {_list_line(fence['polygon'], 'fence items')}\n")
+    mission = info.get("vehicle_mission")
+    if mission is not None:
+        sys.stdout.write(f"mission   on the vehicle: {_list_line(mission, 'items')}\n")
+        for note in mission["notes"]:
+            sys.stdout.write(f"          {note}\n")
+
+
+def _list_line(up: dict[str, Any], what: str) -> str:
+    """One vehicle list's line: what went up, whether read back and put back."""
+    state = ", ".join(
+        word for word, ok in (("read back", up["verified"]), ("restored", up["restored"])) if ok
+    )
+    return f"{up['items']} {what} uploaded ({state or 'not verified'}; it held {up['before_items']} before)"
 
 
 def _phases_line(phases: dict[str, dict[str, Any]]) -> str:

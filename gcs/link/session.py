@@ -274,6 +274,16 @@ class MavlinkSession:
                 confirm()
         return out
 
+    def discard_inbox(self) -> None:
+        """Forget what arrived so far: a :meth:`wait_for` after it sees only what comes next (an answer to
+        an earlier request is not this one's)."""
+        self._inbox.clear()
+
+    def wait_for(self, match: Callable[[Any], bool], timeout_s: float) -> Any | None:
+        """The first message from the vehicle since the last :meth:`discard_inbox` (or wait) that ``match``
+        accepts, waiting at most ``timeout_s``; None when none came. Messages before it are dropped."""
+        return self._wait_for(match, timeout_s)
+
     def _wait_for(self, match: Callable[[Any], bool], timeout_s: float) -> Any | None:
         deadline = self.clock.monotonic() + timeout_s
         while True:

@@ -8,9 +8,10 @@ max-altitude bits of ``FENCE_TYPE`` (added to the bits already set: the vehicle'
 ``FENCE_ENABLE``; ``FENCE_ACTION`` 0 only reports. A mission's ``fence.cylinder`` is centred on the local
 origin, where gcs maps the mission, so a vehicle that takes off at its origin holds the same cylinder; the
 radius and ceiling are the fence's own (the mission's ``margin`` is an allowance for the planned path, not
-for the vehicle). What cannot be held is named instead of dropped: a floor above home, a ceiling at or
-below home, and any box (polygon fences travel by the mission protocol in latitude and longitude, which
-gcs does not upload).
+for the vehicle). A box's x-y bounds or a mission polygon become an inclusion polygon that travels by the
+MAVLink fence protocol in latitude and longitude (gcs.link.vehicle_mission); ArduPilot's polygon bit of
+``FENCE_TYPE`` is added as the circle's is, and the box's heights are the ceiling. What cannot be held is
+named instead of dropped: a floor above home and a ceiling at or below home.
 """
 
 from __future__ import annotations
@@ -32,12 +33,9 @@ HOME_OFFSET_WARN_M = 0.5  # the vehicle's fence is about home: say so when home 
 AP_TYPE, AP_ENABLE, AP_RADIUS, AP_ALT_MAX, AP_ACTION = (
     "FENCE_TYPE", "FENCE_ENABLE", "FENCE_RADIUS", "FENCE_ALT_MAX", "FENCE_ACTION"
 )  # fmt: skip
-AP_TYPE_ALT_MAX, AP_TYPE_CIRCLE = 1, 2
+AP_TYPE_ALT_MAX, AP_TYPE_CIRCLE, AP_TYPE_POLYGON = 1, 2, 4
 
-_BOX = (
-    "a box fence: {who} has no parameter for one (its polygon fences are uploaded by the mission protocol in "
-    "latitude/longitude, which gcs does not do); the vehicle's fence is left as it is"
-)
+_UNBOUNDED_BOX = "a box bounding neither x nor y is no horizontal fence: only its heights go on the vehicle"
 
 
 @dataclass(frozen=True)
@@ -46,7 +44,9 @@ class VehicleFence:
 
     ``params`` are set in order (restored in reverse); ``or_bits`` are integer bitmask parameters whose bits
     are added to what the vehicle has (its other fences stay on); ``int_params`` travel as integers;
-    ``action`` is the parameter whose 0 means "no action on a breach"."""
+    ``action`` is the parameter whose 0 means "no action on a breach". ``polygon_xy_m``: the horizontal
+    inclusion polygon (mission frame x, y; a box's corners or the mission's polygon) that goes up with the
+    fence protocol (gcs.link.vehicle_mission) before the parameters are set."""
 
     params: dict[str, float]
     left_out: tuple[str, ...] = ()
@@ -56,6 +56,7 @@ class VehicleFence:
     radius: str = RADIUS
     ceiling: str = CEILING
     ardupilot: bool = False
+    polygon_xy_m: tuple[tuple[float, float], ...] | None = None
 
     def in_force(self, name: str, before: dict[str, float]) -> bool:
         """Whether the vehicle's own bound ``name`` (radius or ceiling) was on before the flight: PX4's when
@@ -68,18 +69,26 @@ class VehicleFence:
 
 def _heights(fence: Fence, frame: str) -> tuple[float, float] | None:
     """The fence's (ceiling, floor) in metres above home, or None when it has no z bounds."""
-    if fence.z_m is None:
+    lo_hi = fence.z_m if fence.box is None else fence.box[2]
+    if lo_hi is None:
         return None
-    lo, hi = fence.z_m
+    lo, hi = lo_hi
     return (hi, lo) if frame == "enu" else (-lo, -hi)
 
 
+def _polygon(fence: Fence) -> tuple[tuple[tuple[float, float], ...] | None, list[str]]:
+    polygon = fence.horizontal_polygon()
+    notes = [_UNBOUNDED_BOX] if fence.box is not None and polygon is None else []
+    return polygon, notes
+
+
 def px4_fence(fence: Fence, frame: str) -> VehicleFence:
-    """The PX4 geofence parameters for ``fence`` given in the mission ``frame`` ("enu": z up, "ned")."""
-    if fence.box is not None or fence.radius_m is None:
-        return VehicleFence({}, (_BOX.format(who="PX4"),))
-    params = {RADIUS: float(fence.radius_m)}
-    left_out: list[str] = []
+    """The PX4 geofence for ``fence`` given in the mission ``frame`` ("enu": z up, "ned"): a cylinder's
+    radius (GF_MAX_HOR_DIST) or a polygon (the fence protocol), and the ceiling (GF_MAX_VER_DIST)."""
+    polygon, left_out = _polygon(fence)
+    params: dict[str, float] = {}
+    if fence.radius_m is not None:
+        params[RADIUS] = float(fence.radius_m)
     heights = _heights(fence, frame)
     if heights is not None:
         ceiling_m, floor_m = heights
@@ -89,17 +98,20 @@ def px4_fence(fence: Fence, frame: str) -> VehicleFence:
             left_out.append(f"the ceiling ({ceiling_m:g} m above home): GF_MAX_VER_DIST must be > 0")
         if floor_m > 0:
             left_out.append(f"the floor ({floor_m:g} m above home): PX4 has no floor parameter")
-    return VehicleFence(params, tuple(left_out))
+    return VehicleFence(params, tuple(left_out), polygon_xy_m=polygon)
 
 
 def ardupilot_fence(fence: Fence, frame: str) -> VehicleFence:
-    """ArduPilot's circle (and ceiling) fence for ``fence``: FENCE_RADIUS, FENCE_ALT_MAX, their FENCE_TYPE
-    bits added to the vehicle's, then FENCE_ENABLE = 1 (the circle and ceiling are about home, as PX4's)."""
-    if fence.box is not None or fence.radius_m is None:
-        return VehicleFence({}, (_BOX.format(who="ArduPilot"),), action=AP_ACTION, ardupilot=True)
-    params = {AP_RADIUS: float(fence.radius_m)}
-    bits = AP_TYPE_CIRCLE
-    left_out: list[str] = []
+    """ArduPilot's circle (FENCE_RADIUS) or polygon (the fence protocol) and ceiling (FENCE_ALT_MAX), their
+    FENCE_TYPE bits added to the vehicle's, then FENCE_ENABLE = 1 (about home, as PX4's)."""
+    polygon, left_out = _polygon(fence)
+    params: dict[str, float] = {}
+    bits = 0
+    if fence.radius_m is not None:
+        params[AP_RADIUS] = float(fence.radius_m)
+        bits |= AP_TYPE_CIRCLE
+    if polygon is not None:
+        bits |= AP_TYPE_POLYGON
     heights = _heights(fence, frame)
     if heights is not None:
         ceiling_m, floor_m = heights
@@ -110,11 +122,13 @@ def ardupilot_fence(fence: Fence, frame: str) -> VehicleFence:
             left_out.append(f"the ceiling ({ceiling_m:g} m above home): FENCE_ALT_MAX must be > 0")
         if floor_m > 0:
             left_out.append(f"the floor ({floor_m:g} m above home): not put on the vehicle (gcs sets "
-                            "ArduPilot's circle and ceiling only)")  # fmt: skip
+                            "ArduPilot's circle or polygon and ceiling only)")  # fmt: skip
+    if not bits:
+        return VehicleFence({}, tuple(left_out), action=AP_ACTION, ardupilot=True)
     params[AP_ENABLE] = 1.0  # last: the fence turns on with every bound already in place
     return VehicleFence(params, tuple(left_out), or_bits={AP_TYPE: bits},
                         int_params=frozenset({AP_TYPE, AP_ENABLE}), action=AP_ACTION, radius=AP_RADIUS,
-                        ceiling=AP_ALT_MAX, ardupilot=True)  # fmt: skip
+                        ceiling=AP_ALT_MAX, ardupilot=True, polygon_xy_m=polygon)  # fmt: skip
 
 
 def vehicle_fence(fence: Fence, frame: str, *, ardupilot: bool) -> VehicleFence:

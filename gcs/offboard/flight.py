@@ -33,11 +33,13 @@ from gcs.link import MavlinkSession, messages, procedures, telemetry
 from gcs.link.autopilot import Autopilot, autopilot_for
 from gcs.link.errors import ArmRefused, CommandRejected, LinkTimeout, ParamNotSet, UnsupportedAutopilot
 from gcs.link.flight_params import FlightParams
+from gcs.link.missions import MissionClient
 from gcs.link.procedures import Step
 from gcs.link.streams import StreamMonitor, flight_streams
 from gcs.link.vehicle_fence import FenceUpload
+from gcs.link.vehicle_mission import GeoOrigin, ListUpload
 from gcs.mission.model import Fence, Home
-from gcs.offboard import preflight
+from gcs.offboard import onboard, preflight
 from gcs.offboard.disturbance import Correction, DisturbanceConfig, DisturbanceFilter
 from gcs.offboard.estimator import TelemetryFilter
 from gcs.offboard.judge import FlightJudge
@@ -105,6 +107,7 @@ class FlightOptions:
     transfer_speed_mps: float = 1.0
     gains: OuterLoopGains = field(default_factory=OuterLoopGains)
     vehicle_fence: Fence | None = None  # the mission's fence, put on the vehicle for the flight
+    upload_mission: str | None = None  # "waypoints" | "path": the plan as the vehicle's mission (onboard)
     ready_timeout_s: float = 120.0  # readiness to arm (a SITL needs about 40 s after boot)
     failsafe: bool = True  # set the loss failsafes to land for the flight (gcs.link.flight_params)
     hold_confirm_s: float = 2.0  # --no-land: the hover is watched this long before success is reported
@@ -143,6 +146,7 @@ class FlightSummary:
     realtime: str = "not asked"
     ticks_skipped: int = 0
     vehicle_fence: dict[str, Any] | None = None
+    vehicle_mission: dict[str, Any] | None = None  # --upload-mission: items, read back, restored
     flight_params: dict[str, Any] | None = None  # failsafes and options set for the flight, restored after
     streams_hz: dict[str, float] = field(default_factory=dict)  # telemetry rates measured before arming
     hover_thrust: float | None = None  # attitude mode: the normalised hover thrust flown with
@@ -210,6 +214,10 @@ class Flight:
         self.thrust_model = ThrustModel.from_vehicle(vehicle)  # until the autopilot's parameters say better
         self.summary = FlightSummary()
         self.fence_upload: FenceUpload | None = None  # once the autopilot is known (_upload_fence)
+        self.fence_list: ListUpload | None = None  # a box or polygon fence as the vehicle's fence list
+        self.mission_list: ListUpload | None = None  # --upload-mission
+        self.geo_origin: GeoOrigin | None = None  # the vehicle's local origin, geodetic (onboard)
+        self.mission_client: MissionClient | None = None
         self.errors: list[float] = []
         self.ticks: list[float] = []
         self._boot0 = clock.monotonic()
@@ -737,6 +745,9 @@ class Flight:
             self._upload_fence()
         with self.phase("origin"):
             preflight.set_origin(self)
+        if self.o.upload_mission is not None:
+            with self.phase("mission", f"the plan's {self.o.upload_mission} as the vehicle's mission"):
+                onboard.upload_mission(self, "path" if self.o.upload_mission == "path" else "waypoints")
         self._take_off()
         if self.o.mode == "attitude":
             with self.phase("hover-calibration"):
@@ -885,6 +896,8 @@ class Flight:
                                 "safe at once; move it inside, or fly with --vehicle-fence off",
                                 ExitCode.PREFLIGHT)  # fmt: skip
         try:
+            if wanted.polygon_xy_m is not None:
+                onboard.upload_fence_polygon(self, wanted.polygon_xy_m)
             up.apply(lambda name: self.s.read_param(name, retries=5, timeout_s=0.5), self._write_param,
                      home_offset_m=math.hypot(float(pos[0]), float(pos[1])))  # fmt: skip
         except LinkTimeout as exc:
@@ -901,13 +914,13 @@ class Flight:
                 ExitCode.PREFLIGHT,
             ) from exc
         finally:
-            self.summary.vehicle_fence = up.as_dict()
+            self.summary.vehicle_fence = self._fence_dict()
         if up.set:
             told = ", ".join(f"{k} = {v:g}" for k, v in up.set.items())
             self.event("info", f"vehicle fence: {told} (were {up.before})")
         for note in up.notes:
             self.event("warning", f"vehicle fence: {note}")
-        self.summary.vehicle_fence = up.as_dict()
+        self.summary.vehicle_fence = self._fence_dict()
         if up.kept:
             self._check_held_fence(*up.in_force())
 
@@ -953,14 +966,24 @@ class Flight:
         if not changes.restored:
             self.event("warning", f"{what}: {changes.notes[-1]}")
 
+    def _fence_dict(self) -> dict[str, Any] | None:
+        if self.fence_upload is None:
+            return None
+        out = self.fence_upload.as_dict()
+        out["polygon"] = None if self.fence_list is None else self.fence_list.as_dict()
+        return out
+
     def restore_vehicle_fence(self) -> None:
-        """After the flight: the fence parameters as they were before it — once the vehicle has disarmed (a
-        vehicle still in the air keeps the mission's fence) and while the link is alive."""
+        """After the flight: the fence parameters as they were before it, then the fence list — once the
+        vehicle has disarmed (a vehicle still in the air keeps the mission's fence) and while the link is
+        alive."""
         up = self.fence_upload
-        if up is None or not up.set:
+        if up is None:
             return
-        self._put_back(up, "vehicle fence", in_air_ok=False)
-        self.summary.vehicle_fence = up.as_dict()
+        if up.set:
+            self._put_back(up, "vehicle fence", in_air_ok=False)
+        onboard.restore_lists(self, fence=True)
+        self.summary.vehicle_fence = self._fence_dict()
 
     def _take_off(self) -> None:
         """Arm and take off the autopilot's way: to the trajectory's start height where the autopilot climbs
@@ -1163,6 +1186,7 @@ class Flight:
                 self._put_back(fp, "flight parameters", in_air_ok=hovering)
                 self.summary.flight_params = fp.as_dict()
             self.restore_vehicle_fence()
+            onboard.restore_lists(self, fence=False)
             self._restore_mode()
 
     def _restore_mode(self) -> None:

@@ -1,4 +1,5 @@
-"""What of a mission's fence a PX4 vehicle can hold in its parameters, in either mission frame."""
+"""What of a mission's fence a PX4 or ArduPilot vehicle holds: parameters and the polygon that goes up by the
+fence protocol, in either mission frame."""
 
 from __future__ import annotations
 
@@ -28,11 +29,31 @@ def test_a_floor_below_home_needs_no_note_but_a_ceiling_at_home_cannot_be_set() 
     assert "GF_MAX_VER_DIST must be > 0" in vf.left_out[0]
 
 
-def test_a_box_sets_nothing_and_says_why() -> None:
+def test_a_box_is_an_inclusion_polygon_of_its_corners_and_its_ceiling() -> None:
+    vf = px4_fence(Fence(box=((-5.0, 5.0), (-2.0, 4.0), (0.0, 3.0))), "enu")
+    assert vf.params == {CEILING: 3.0}
+    assert vf.polygon_xy_m is not None
+    assert sorted(vf.polygon_xy_m) == [(-5.0, -2.0), (-5.0, 4.0), (5.0, -2.0), (5.0, 4.0)]
+    assert vf.left_out == ()
+    ap = ardupilot_fence(Fence(box=((-5.0, 5.0), (-2.0, 4.0), (0.0, 3.0))), "enu")
+    assert ap.or_bits == {"FENCE_TYPE": 4 | 1}  # polygon and ceiling
+    assert list(ap.params) == ["FENCE_ALT_MAX", "FENCE_ENABLE"]
+    assert ap.polygon_xy_m == vf.polygon_xy_m
+
+
+def test_a_box_without_both_horizontal_bounds_is_its_ceiling_and_says_so() -> None:
     vf = px4_fence(Fence(box=((-5.0, 5.0), None, (0.0, 3.0))), "enu")
-    assert vf.params == {}
-    assert "box" in vf.left_out[0]
-    assert "left as it is" in vf.left_out[0]
+    assert vf.params == {CEILING: 3.0}
+    assert vf.polygon_xy_m is None
+    assert "no horizontal fence" in vf.left_out[0]
+
+
+def test_a_polygon_goes_up_as_it_is_with_its_heights() -> None:
+    square = ((0.0, 0.0), (4.0, 0.0), (4.0, 4.0), (2.0, 6.0), (0.0, 4.0))
+    vf = px4_fence(Fence(polygon=square, z_m=(-4.0, -0.5)), "ned")
+    assert vf.polygon_xy_m == square
+    assert vf.params == {CEILING: 4.0}
+    assert "floor (0.5 m above home)" in vf.left_out[0]
 
 
 def test_ardupilot_gets_the_circle_and_ceiling_bits_and_the_enable_last() -> None:
@@ -53,4 +74,5 @@ def test_the_autopilot_picks_the_parameter_set() -> None:
     assert vehicle_fence(fence, "enu", ardupilot=False).params == {RADIUS: 5.0}
     assert vehicle_fence(fence, "enu", ardupilot=True).params == {"FENCE_RADIUS": 5.0, "FENCE_ENABLE": 1.0}
     box = Fence(box=((-5.0, 5.0), None, None))
-    assert "ArduPilot has no parameter" in vehicle_fence(box, "enu", ardupilot=True).left_out[0]
+    assert vehicle_fence(box, "enu", ardupilot=True).params == {}  # nothing to hold
+    assert "no horizontal fence" in vehicle_fence(box, "enu", ardupilot=True).left_out[0]
