@@ -19,7 +19,7 @@ list starts with its home position (seq 0: written by the vehicle, ignored on up
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -103,23 +103,27 @@ class MissionItem:
             int(msg.command), int(msg.frame), int(x), int(y), float(msg.z), *params, int(msg.autocontinue)
         )
 
-    def differences(
-        self, other: MissionItem, *, z_tol_m: float = 0.011, param_tol: float = 1e-4
-    ) -> list[str]:
-        """What of ``other`` (the vehicle's copy) is not this item: fields named with both values. ``z`` to
-        a centimetre (ArduPilot keeps altitudes in cm), params to float32 rounding (NaN equals NaN)."""
-        keys = ("command", "frame", "x", "y")
-        out = [
-            f"{k} {getattr(self, k)} ≠ {getattr(other, k)}"
-            for k in keys
-            if getattr(self, k) != getattr(other, k)
-        ]
+    def differences(self, other: MissionItem, *, z_tol_m: float = 0.011) -> list[str]:
+        """What of ``other`` (the vehicle's copy) is not where or what this item is: the command, the frame
+        (an _INT frame and its float twin are one: ArduPilot answers with the float one), the position
+        exactly and ``z`` to a centimetre (ArduPilot keeps altitudes in cm)."""
+        out = [f"command {self.command} ≠ {other.command}"] if self.command != other.command else []
+        if _FRAME_TWIN.get(self.frame, self.frame) != _FRAME_TWIN.get(other.frame, other.frame):
+            out.append(f"frame {self.frame} ≠ {other.frame}")
+        out += [f"{k} {getattr(self, k)} ≠ {getattr(other, k)}" for k in ("x", "y")
+                if getattr(self, k) != getattr(other, k)]  # fmt: skip
         if abs(self.z - other.z) > z_tol_m:
             out.append(f"z {self.z:g} ≠ {other.z:g}")
+        return out
+
+    def param_differences(self, other: MissionItem, *, tol: float = 1e-4) -> list[str]:
+        """The params ``other`` does not keep as this item has them (to float32 rounding; NaN equals NaN):
+        what an autopilot drops (ArduPilot keeps no heading for NAV_WAYPOINT) rather than a wrong list."""
+        out = []
         for name in ("param1", "param2", "param3", "param4"):
             a, b = float(getattr(self, name)), float(getattr(other, name))
-            if not (math.isnan(a) and math.isnan(b)) and not abs(a - b) <= param_tol * max(1.0, abs(a)):
-                out.append(f"{name} {a:g} ≠ {b:g}")
+            if not (math.isnan(a) and math.isnan(b)) and not abs(a - b) <= tol * max(1.0, abs(a)):
+                out.append(f"{name} {a:g} → {b:g}")
         return out
 
 
@@ -128,6 +132,11 @@ _GLOBAL_FRAMES = frozenset({
     mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT,
 })  # fmt: skip
+_FRAME_TWIN = {  # an _INT frame's float twin: the same frame
+    mavlink.MAV_FRAME_GLOBAL_INT: mavlink.MAV_FRAME_GLOBAL,
+    mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+}
 _UPLOAD_ANSWERS = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
 
 
@@ -270,15 +279,31 @@ class MissionClient:
 def same_lists(
     wanted: Sequence[MissionItem], held: Sequence[MissionItem], *, skip_first: bool = False
 ) -> list[str]:
-    """Where the vehicle's list ``held`` differs from ``wanted`` (empty: the same), item by item; with
-    ``skip_first`` item 0 is not compared (ArduPilot's home)."""
+    """Where the vehicle's list ``held`` differs from ``wanted`` in count, command, frame or position
+    (empty: the same), item by item; with ``skip_first`` item 0 is not compared (ArduPilot's home)."""
+    return _compare(wanted, held, skip_first, MissionItem.differences)
+
+
+def dropped_params(
+    wanted: Sequence[MissionItem], held: Sequence[MissionItem], *, skip_first: bool = False
+) -> list[str]:
+    """The params the vehicle did not keep, item by item (lists of one length)."""
+    if len(wanted) != len(held):
+        return []
+    return _compare(wanted, held, skip_first, MissionItem.param_differences)
+
+
+def _compare(
+    wanted: Sequence[MissionItem], held: Sequence[MissionItem], skip_first: bool,
+    differ: Callable[[MissionItem, MissionItem], list[str]],
+) -> list[str]:  # fmt: skip
     if len(wanted) != len(held):
         return [f"{len(held)} items on the vehicle, {len(wanted)} uploaded"]
     out = []
     for seq, (a, b) in enumerate(zip(wanted, held, strict=True)):
         if skip_first and seq == 0:
             continue
-        diff = a.differences(b)
+        diff = differ(a, b)
         if diff:
             out.append(f"item {seq}: {', '.join(diff)}")
     return out

@@ -31,6 +31,7 @@ from gcs.link.missions import (
     MissionClient,
     MissionItem,
     MissionTransferFailed,
+    dropped_params,
     same_lists,
     to_e7,
 )
@@ -169,12 +170,19 @@ class ListUpload:
         try:
             client.upload(self.wanted, self.mission_type)
             self.uploaded = True
-            differ = same_lists(self.wanted, client.download(self.mission_type), skip_first=self._home_first)
+            held = client.download(self.mission_type)
+            differ = same_lists(self.wanted, held, skip_first=self._home_first)
             if differ:
                 raise MissionTransferFailed(f"{self.name} read back", "the vehicle holds another list: "
                                             + "; ".join(differ[:3]), result=None, done=len(self.wanted),
                                             total=len(self.wanted))  # fmt: skip
             self.verified = True
+            dropped = dropped_params(self.wanted, held, skip_first=self._home_first)
+            if dropped:
+                more = f" (and {len(dropped) - 3} more)" if len(dropped) > 3 else ""
+                self.notes.append(
+                    f"{self.name}: the vehicle keeps its own params: {'; '.join(dropped[:3])}{more}"
+                )
         except LinkError as exc:
             self.notes.append(f"{self.name} upload failed: {exc}")
             self.restore(client)

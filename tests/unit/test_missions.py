@@ -299,3 +299,17 @@ def test_the_origin_is_gps_global_origin_or_home_less_its_local_position() -> No
     v.session.latest.clear()
     direct = geodetic_origin(v.session)
     assert (direct.source, direct.lat_deg, direct.alt_m) == ("GPS_GLOBAL_ORIGIN", pytest.approx(-33.8688), 20.0)
+
+
+def test_a_float_twin_frame_is_the_same_list_and_dropped_params_are_a_note(vehicle: MissionVehicle) -> None:
+    """ArduPilot answers GLOBAL_RELATIVE_ALT for GLOBAL_RELATIVE_ALT_INT and keeps no NAV_WAYPOINT heading
+    (measured on ArduCopter 4.7 SITL): verified, with the params it dropped named."""
+    vehicle.mangle = lambda i: MissionItem(i.command, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, i.x, i.y, i.z,
+                                           i.param1, i.param2, i.param3, 0.0)  # fmt: skip
+    up = ListUpload(_items(3))
+    up.apply(MissionClient(vehicle.session))
+    assert up.verified
+    assert up.notes == ["mission: the vehicle keeps its own params: item 1: param4 10 → 0; item 2: param4 20 → 0"]
+    vehicle.mangle = lambda i: MissionItem(i.command, mavlink.MAV_FRAME_GLOBAL, i.x, i.y, i.z)
+    with pytest.raises(MissionTransferFailed, match="frame 6 ≠ 0"):
+        ListUpload(_items(2)).apply(MissionClient(vehicle.session))
