@@ -87,6 +87,7 @@ class GroundLink:
         self._text_hor_m: list[tuple[str, float]] = []
         self._next_heartbeat = -math.inf
         self._asked = -math.inf
+        self._mission: list[Any] = []  # mission protocol answers addressed to us (download)
 
     # -- where to listen -------------------------------------------------------------------------------------
     @classmethod
@@ -196,6 +197,54 @@ class GroundLink:
         elif kind == "PARAM_VALUE":
             self.params[msg.param_id] = msg.param_value
             self.param_history.append((msg.param_id, msg.param_value, self.armed))
+        elif (
+            kind in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ACK")
+            and msg.target_system == self.mav.srcSystem
+        ):
+            self._mission.append(msg)
+
+    def download(self, mission_type: int, timeout_s: float = 20.0) -> list[Any]:
+        """The vehicle's mission (0), fence (1) or rally (2) list as its MISSION_ITEM_INT messages, read the
+        way a ground station reads it (the test's own reader, not gcs's): MISSION_REQUEST_LIST, then each
+        item, each asked again every second until it comes, then MISSION_ACK. Raises TimeoutError."""
+        deadline = time.monotonic() + timeout_s
+        self._mission.clear()
+
+        def answer(kind: str, seq: int | None = None) -> Any:
+            for msg in self._mission:
+                if msg.get_type() == kind and getattr(msg, "mission_type", 0) == mission_type and (
+                        seq is None or msg.seq == seq):  # fmt: skip
+                    return msg
+            return None
+
+        count = None
+        while count is None:
+            self.send(
+                mavlink.MAVLink_mission_request_list_message(self.sysid, AUTOPILOT_COMPID, mission_type)
+            )
+            count = self._await(lambda: answer("MISSION_COUNT"), deadline)
+        items = []
+        for seq in range(int(count.count)):
+            item = None
+            while item is None:
+                self.send(mavlink.MAVLink_mission_request_int_message(self.sysid, AUTOPILOT_COMPID, seq,
+                                                                      mission_type))  # fmt: skip
+                item = self._await(lambda seq=seq: answer("MISSION_ITEM_INT", seq), deadline)
+            items.append(item)
+        self.send(mavlink.MAVLink_mission_ack_message(self.sysid, AUTOPILOT_COMPID, 0, mission_type))
+        return items
+
+    def _await(self, found: Callable[[], Any], deadline: float) -> Any:
+        """Poll for up to a second (and never past ``deadline``) until ``found()`` gives a message."""
+        until = min(deadline, time.monotonic() + 1.0)
+        while time.monotonic() < until:
+            msg = found()
+            if msg is not None:
+                return msg
+            self.poll(0.05)
+        if time.monotonic() >= deadline:
+            raise TimeoutError("no answer to the mission download before its deadline")
+        return None
 
     def wait(self, cond: Callable[[], object], timeout_s: float) -> bool:
         """Poll until ``cond()`` is true (True) or ``timeout_s`` of wall time has passed (False)."""
