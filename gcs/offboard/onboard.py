@@ -10,7 +10,7 @@ the fence and where QGroundControl or MAVProxy draw them.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -112,7 +112,7 @@ def upload_mission(flight: Flight, what: UploadWhat) -> None:
         try:
             up.apply(_client(flight))
         finally:
-            flight.summary.vehicle_mission = up.as_dict()
+            flight.summary.vehicle_mission = mission_dict(flight)
     except LinkError as exc:
         raise _aborted(flight, "mission upload", exc, "fly without --upload-mission") from exc
     flight.event("info", f"mission: {len(items)} items ({len(points)} {what} points) uploaded and read back "
@@ -134,4 +134,14 @@ def restore_lists(flight: Flight, *, fence: bool) -> None:
     if not up.restored:
         flight.event("warning", f"{name}: {up.notes[-1]}")
     if not fence:
-        flight.summary.vehicle_mission = up.as_dict()
+        flight.summary.vehicle_mission = mission_dict(flight)
+
+
+def mission_dict(flight: Flight) -> dict[str, Any] | None:
+    """The summary's ``vehicle_mission``: the list's record and the geodetic origin it was placed about."""
+    up, o = flight.mission_list, flight.geo_origin
+    if up is None:
+        return None
+    origin = None if o is None else {"lat_deg": o.lat_deg, "lon_deg": o.lon_deg, "alt_m": o.alt_m,
+                                     "source": o.source}  # fmt: skip
+    return {**up.as_dict(), "origin": origin}

@@ -9,7 +9,13 @@ own, so it never counts as a GCS):
    (the second warehouse starts where the first ended: the transfer phase is flown): completed,
    landed within 0.5 m of the final waypoint, tracking of the vehicle's reported position within bounds,
    and afterwards every parameter gcs set back as it was and the vehicle in its mode of before;
-2. ``--no-land``: gcs exits and the vehicle still hovers at the final waypoint 10 s later;
+   The warehouse's polygon fence goes up by the MAVLink fence protocol on every warehouse flight, the first
+   warehouse flight puts the plan on the vehicle as its mission (``--upload-mission``); both are read back
+   and put back, and a reader of the test's own (rig GroundLink.download) finds the vehicle's lists as
+   they were afterwards;
+2. ``--no-land`` (with ``--upload-mission``): gcs exits and the vehicle still hovers at the final waypoint
+   10 s later, holding the plan's mission and fence, which the test's reader downloads and checks against
+   the mission file's waypoints and fence placed about the vehicle's origin with WGS-84's radii;
 3. gcs killed (SIGKILL) mid-flight: the vehicle lands by itself within its loss timeout plus a few seconds.
 
 The SITLs run faster than real time (ArduCopter ``--speedup``, PX4 ``PX4_SIM_SPEED_FACTOR``) and gcs with the
@@ -139,6 +145,53 @@ def _check_the_logs_scene(log: Path, *, home_differs: bool) -> None:
     assert bool(warned) == home_differs, warned
 
 
+WGS84_A, WGS84_E2 = 6378137.0, 6.69437999014e-3
+
+
+def _ned_offset_m(lat0: float, lon0: float, lat: float, lon: float) -> np.ndarray:
+    """North and east metres of (lat, lon) from (lat0, lon0), nearby, from the WGS-84 radii of curvature."""
+    phi = math.radians(lat0)
+    w = math.sqrt(1.0 - WGS84_E2 * math.sin(phi) ** 2)
+    return np.array([math.radians(lat - lat0) * WGS84_A * (1.0 - WGS84_E2) / w**3,
+                     math.radians(lon - lon0) * WGS84_A / w * math.cos(phi)])  # fmt: skip
+
+
+def _check_lists_hold_the_plan(obs: GroundLink, s: dict[str, Any], *, ap: bool) -> None:
+    """After a ``--no-land --upload-mission`` flight the vehicle still holds the plan: its mission is a
+    take-off and the warehouse's waypoints (no landing), its fence the warehouse polygon, each point where
+    the mission file puts it about the vehicle's origin (the summary's) plus the mission origin's place in
+    the vehicle's frame."""
+    import yaml
+
+    doc = yaml.safe_load((REPO / "missions" / "warehouse.yaml").read_text())
+    origin = s["vehicle_mission"]["origin"]
+    off = np.array(s["origin_ned_m"][:2])
+
+    def where(item: Any) -> np.ndarray:
+        return _ned_offset_m(origin["lat_deg"], origin["lon_deg"], item.x * 1e-7, item.y * 1e-7) - off
+
+    items = obs.download(mavlink.MAV_MISSION_TYPE_MISSION)[1 if ap else 0 :]  # ArduPilot's home first
+    wps = doc["waypoints"]
+    assert [i.command for i in items] == [mavlink.MAV_CMD_NAV_TAKEOFF] + [mavlink.MAV_CMD_NAV_WAYPOINT] * len(
+        wps
+    )
+    for item, wp in zip(items[1:], wps, strict=True):
+        np.testing.assert_allclose(where(item), [wp["y"], wp["x"]], atol=0.02)  # NED from ENU x, y
+        assert abs(item.z - wp["z"]) < 0.011
+    fence = obs.download(mavlink.MAV_MISSION_TYPE_FENCE)
+    vertices = doc["fence"]["polygon"]["vertices"]
+    assert [int(i.param1) for i in fence] == [len(vertices)] * len(vertices)
+    for item, (x, y) in zip(fence, vertices, strict=True):
+        np.testing.assert_allclose(where(item), [y, x], atol=0.02)
+
+
+def _lists(obs: GroundLink) -> tuple[list[tuple[int, int, int]], list[tuple[int, int, int]]]:
+    """The vehicle's mission (home left out) and fence as (command, lat, lon), by the test's own reader."""
+    mission = [(i.command, i.x, i.y) for i in obs.download(mavlink.MAV_MISSION_TYPE_MISSION)]
+    fence = [(i.command, i.x, i.y) for i in obs.download(mavlink.MAV_MISSION_TYPE_FENCE)]
+    return mission, fence
+
+
 def _final_ned(mission: str) -> np.ndarray:
     """The mission's last waypoint, NED, from the file itself (x east, y north, z up)."""
     import yaml
@@ -150,7 +203,7 @@ def _final_ned(mission: str) -> np.ndarray:
 PARAMS = {
     "arducopter": ["FS_GCS_ENABLE", "GUID_TIMEOUT", "GUID_OPTIONS", "FENCE_ENABLE", "FENCE_TYPE",
                    "FENCE_RADIUS", "FENCE_ALT_MAX"],
-    "px4": ["COM_OBL_RC_ACT", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST"],
+    "px4": ["COM_OBL_RC_ACT", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST"],  # FENCE_TYPE: the polygon bit
 }  # fmt: skip
 
 
@@ -164,10 +217,12 @@ def _flights_then_faults(kind: str, sitl: Sitl, tmp_path: Path) -> None:
     try:
         assert obs.wait(lambda: obs.mode != "", 10), "the observer hears no heartbeat"
         mode_before = obs.mode
+        mission_before, fence_before = _lists(obs)
         rows = []
         for i, (mission, mode) in enumerate(FLIGHTS):
+            upload = ("--upload-mission",) if i == 2 else ()
             s = _run(_fly(sitl, speed, mission, mode, tmp_path / f"{i}-{mission}-{mode}.mcap",
-                          *EXTRA.get((name, mission, mode), ())))  # fmt: skip
+                          *EXTRA.get((name, mission, mode), ()), *upload))  # fmt: skip
             rows.append((mission, mode, s))
             what = _diagnosis(kind, mission, mode, s, obs)
             assert s["_returncode"] == 0, what
@@ -182,18 +237,33 @@ def _flights_then_faults(kind: str, sitl: Sitl, tmp_path: Path) -> None:
             assert s["flight_params"]["restored"] or not s["flight_params"]["set"], s["flight_params"]
             if mission == "square":  # the square's fence goes on the vehicle for the flight
                 assert s["vehicle_fence"]["restored"], s["vehicle_fence"]
+            else:  # the warehouse's polygon by the fence protocol, read back and put back
+                polygon = s["vehicle_fence"]["polygon"]
+                assert polygon["verified"], s["vehicle_fence"]
+                assert polygon["restored"], s["vehicle_fence"]
+            if upload:
+                assert s["vehicle_mission"]["verified"], s["vehicle_mission"]
+                assert s["vehicle_mission"]["restored"], s["vehicle_mission"]
             if mode == "attitude":
                 assert 0.2 < (s["hover_thrust"] or 0.0) < 0.7, s["thrust_model"]
-        # Everything as it was: parameters and mode.
+        # Everything as it was: parameters, mode, mission and fence (ArduPilot's home, item 0, moves to
+        # where it armed).
         assert sitl.read_params(PARAMS[name]) == before
+        mission_after, fence_after = _lists(obs)
+        assert (mission_after[1:] if ap else mission_after) == (mission_before[1:] if ap else mission_before)
+        assert len(mission_after) == len(mission_before)
+        assert fence_after == fence_before
         assert obs.wait(lambda: obs.mode == mode_before, 10), (obs.history, mode_before)
         _print_rows(kind, rows)
         _check_the_logs_scene(tmp_path / "0-square-position.mcap", home_differs=not ap)
 
         # --no-land: hovering at the final waypoint 10 s (vehicle time) after gcs has exited.
-        s = _run(_fly(sitl, speed, "warehouse", "attitude", tmp_path / "no-land.mcap", "--no-land"))
+        s = _run(_fly(sitl, speed, "warehouse", "attitude", tmp_path / "no-land.mcap", "--no-land",
+                      "--upload-mission"))  # fmt: skip
         assert s["_returncode"] == 0, s["_stderr"][-400:]
         assert s["result"] == "completed", s
+        assert "still armed" in s["vehicle_mission"]["notes"][-1], s["vehicle_mission"]
+        _check_lists_hold_the_plan(obs, s, ap=ap)
         obs.wait(lambda: False, 10.0 / speed)  # watched, 10 s (vehicle) after gcs exited
         obs.wait(lambda: False, 0.5)  # a fresh position
         final = _final_ned("warehouse") + np.array([0.0, 0.0, s["origin_ned_m"][2]])
