@@ -18,6 +18,7 @@ from typing import Any
 import yaml
 
 from gcs.errors import Location, MissionError, MissionIssue
+from gcs.mission import polygon as poly
 from gcs.mission.model import (
     DEFAULT_CORRIDOR_SAMPLES,
     METHODS,
@@ -72,8 +73,10 @@ _PLANNER_KEYS = (
 _CORRIDOR_KEYS = ("width", "box", "samples")
 _BOX_KEYS = ("x", "y", "z")
 _GUIDE_KEYS = ("weight", "samples")
-_FENCE_KEYS = ("box", "cylinder", "margin")
+_FENCE_KEYS = ("box", "cylinder", "polygon", "margin")
 _CYLINDER_KEYS = ("radius", "z")
+_POLYGON_KEYS = ("vertices", "z")
+MAX_FENCE_VERTICES = 1000  # MAVLink fence lists are far smaller; this bounds the O(n²) simplicity check
 MAX_SAMPLES = 200
 MAX_GUIDE_WEIGHT = 1.0e9
 _LIMIT_KEYS = (
@@ -666,7 +669,8 @@ class _Reader:
         return (bounds[0], bounds[1], bounds[2])
 
     def fence(self, node: yaml.Node) -> Fence | None:
-        """``fence: {box: {x: [a, b], ..}}`` or ``{cylinder: {radius: R, z: [a, b]}}``, and ``margin``."""
+        """``fence: {box: {x: [a, b], ..}}``, ``{cylinder: {radius: R, z: [a, b]}}`` or
+        ``{polygon: {vertices: [[x, y], ..], z: [a, b]}}``, and ``margin``."""
         fields = self.mapping(node, "fence", _FENCE_KEYS)
         if fields is None:
             return None
@@ -674,16 +678,17 @@ class _Reader:
             fields, "margin", "fence",
             lambda n, p: self.number(n, p, lo=0, hi=MAX_COORD_M, what="a distance in m"), 0.0,
         )  # fmt: skip
-        if ("box" in fields) == ("cylinder" in fields):
-            self.fail(node, "fence", "expected exactly one of 'box' (axis bounds) or 'cylinder' (radius "
-                                     "about the origin, optional z bounds)")  # fmt: skip
+        if sum(shape in fields for shape in ("box", "cylinder", "polygon")) != 1:
+            self.fail(node, "fence", "expected exactly one of 'box' (axis bounds), 'cylinder' (radius "
+                                     "about the origin, optional z bounds) or 'polygon' (vertices, optional "
+                                     "z bounds)")  # fmt: skip
             return None
         if "box" in fields:
             box = self.box(fields["box"], "fence.box")
             if box is None or margin is None:
                 return None
             fence = Fence(box=box, margin_m=margin)
-        else:
+        elif "cylinder" in fields:
             cyl = self.mapping(fields["cylinder"], "fence.cylinder", _CYLINDER_KEYS, required=("radius",))
             if cyl is None or "radius" not in cyl:
                 return None
@@ -699,9 +704,16 @@ class _Reader:
             if radius is None or margin is None or ("z" in cyl and z is None):
                 return None
             fence = Fence(radius_m=radius, z_m=z, margin_m=margin)
+        else:
+            polygon_fence = self.polygon_fence(fields["polygon"], margin)
+            if polygon_fence is None or margin is None:
+                return None
+            fence = polygon_fence
         extents = [(f"{a} extent", b[1] - b[0]) for a, b in zip("xyz", fence.axis_bounds(), strict=True) if b]
         if fence.radius_m is not None:
             extents.append(("diameter", 2.0 * fence.radius_m))
+        if fence.polygon is not None:
+            extents += self.polygon_sizes(fence.polygon)
         what, narrowest = min(extents, key=lambda e: e[1])
         if not 2.0 * margin < narrowest:
             self.fail(fields["margin"], "fence.margin",
@@ -709,6 +721,66 @@ class _Reader:
                       f"got {margin:g}")  # fmt: skip
             return None
         return fence
+
+    def polygon_fence(self, node: yaml.Node, margin: float | None) -> Fence | None:
+        """``{vertices: [[x, y], ..], z: [a, b]}``: a simple polygon, stored counter-clockwise."""
+        fields = self.mapping(node, "fence.polygon", _POLYGON_KEYS, required=("vertices",))
+        if fields is None or "vertices" not in fields:
+            return None
+        z = self.interval(fields["z"], "fence.polygon.z") if "z" in fields else None
+        vertices = self.polygon_vertices(fields["vertices"], "fence.polygon.vertices")
+        if vertices is None or ("z" in fields and z is None):
+            return None
+        return Fence(polygon=poly.counter_clockwise(vertices), z_m=z, margin_m=margin or 0.0)
+
+    def polygon_vertices(self, node: yaml.Node, path: str) -> list[poly.Point] | None:
+        """At least 3 and at most MAX_FENCE_VERTICES ``[x, y]``, no vertex repeating the one before, a simple
+        polygon (no two edges meeting but at a shared vertex) of non-zero area."""
+        if not isinstance(node, yaml.SequenceNode) or not 3 <= len(node.value) <= MAX_FENCE_VERTICES:
+            got = f"{len(node.value)} vertices" if isinstance(node, yaml.SequenceNode) else _kind(node)
+            self.fail(node, path, f"expected a list of 3 to {MAX_FENCE_VERTICES} vertices [x, y], got {got}")
+            return None
+        items: list[yaml.Node] = node.value
+        vertices: list[poly.Point] = []
+        for k, item in enumerate(items):
+            if not isinstance(item, yaml.SequenceNode) or len(item.value) != 2:
+                self.fail(item, f"{path}[{k}]", f"expected a vertex [x, y], got {_kind(item)}")
+                continue
+            xy = [self.number(c, f"{path}[{k}][{a}]", lo=-MAX_COORD_M, hi=MAX_COORD_M)
+                  for a, c in enumerate(item.value)]  # fmt: skip
+            if xy[0] is not None and xy[1] is not None:
+                vertices.append((xy[0], xy[1]))
+        if len(vertices) != len(items):
+            return None
+        n = len(vertices)
+        for k in range(1, n):
+            if math.dist(vertices[k], vertices[k - 1]) < MIN_GAP_M:
+                self.fail(items[k], f"{path}[{k}]", f"expected a vertex other than [{k - 1}] before it")
+                return None
+        if math.dist(vertices[0], vertices[-1]) < MIN_GAP_M:
+            closing = "expected a vertex other than [0]: the closing edge back to the first is implied"
+            self.fail(items[-1], f"{path}[{n - 1}]", closing)
+            return None
+        crossing = poly.crossing_edges(vertices)
+        if crossing is not None:
+            i, j = crossing
+            self.fail(items[i], f"{path}[{i}]",
+                      f"edge {i} ([{i}]→[{(i + 1) % n}]) meets edge {j} ([{j}]→[{(j + 1) % n}]): expected a "
+                      "simple polygon, no edge crossing or touching another")  # fmt: skip
+            return None
+        area = abs(poly.signed_area_m2(vertices))
+        if not area > MIN_GAP_M:
+            self.fail(node, path, f"expected a polygon of non-zero area, got {area:g} m²")
+            return None
+        return vertices
+
+    @staticmethod
+    def polygon_sizes(vertices: poly.Polygon) -> list[tuple[str, float]]:
+        """Sizes no inscribed disc can exceed (its diameter): the polygon's narrowest width across an edge
+        normal, and the diameter of the disc of the polygon's area."""
+        area = abs(poly.signed_area_m2(vertices))
+        return [("polygon width", poly.narrowest_width_m(vertices)),
+                ("polygon area's disc diameter", 2.0 * math.sqrt(area / math.pi))]  # fmt: skip
 
     def waypoints_in_fence(self, mission: Mission, node: yaml.Node) -> bool:
         """Every waypoint inside the fence (less its margin): the trajectory passes through them all."""

@@ -10,6 +10,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
+from gcs.mission.polygon import edge_label, signed_distance_m
+
 Frame = Literal["enu", "ned"]
 Method = Literal[
     "linear",
@@ -93,26 +95,46 @@ BoxBounds = tuple[Bounds | None, Bounds | None, Bounds | None]
 class Fence:
     """Where the whole trajectory must stay, in the mission frame (m); an axis left ``None`` is unbounded.
 
-    Exactly one shape: ``box`` — axis-aligned bounds ``(x, y, z)``; or a vertical cylinder about the frame's
-    z axis through the origin (the vehicle's home) of radius ``radius_m``, between ``z_m`` when given.
-    ``margin_m``: the trajectory must stay at least this far inside every face (tracking error allowance).
+    Exactly one shape: ``box`` — axis-aligned bounds ``(x, y, z)``; a vertical cylinder about the frame's
+    z axis through the origin (the vehicle's home) of radius ``radius_m``; or an inclusion ``polygon`` —
+    vertices ``(x_m, y_m)`` in the mission frame (x east, y north for enu; x north, y east for ned), a simple
+    polygon (convex or not) stored counter-clockwise as seen in the x-y plane (a positive shoelace area;
+    the loader reorders clockwise input), its closing edge implied. The cylinder and the polygon lie between
+    ``z_m`` when given. ``margin_m``: the trajectory must stay at least this far inside every face (tracking
+    error allowance).
     """
 
     box: BoxBounds | None = None
     radius_m: float | None = None
     z_m: Bounds | None = None
     margin_m: float = 0.0
+    polygon: tuple[tuple[float, float], ...] | None = None
 
     @property
-    def shape(self) -> Literal["box", "cylinder"]:
-        return "box" if self.box is not None else "cylinder"
+    def shape(self) -> Literal["box", "cylinder", "polygon"]:
+        if self.box is not None:
+            return "box"
+        return "polygon" if self.polygon is not None else "cylinder"
 
     def axis_bounds(self) -> BoxBounds:
-        """Per-axis bounds (x, y, z): the box's, or only z for a cylinder."""
+        """Per-axis bounds (x, y, z): the box's, or only z for a cylinder or a polygon."""
         return self.box if self.box is not None else (None, None, self.z_m)
 
+    def horizontal_polygon(self) -> tuple[tuple[float, float], ...] | None:
+        """The fence's outline in the x-y plane, counter-clockwise (see the class): the polygon's vertices,
+        or a box's 4 corners when it bounds both x and y; ``None`` for a cylinder or a box without both."""
+        if self.polygon is not None:
+            return self.polygon
+        if self.box is None or self.box[0] is None or self.box[1] is None:
+            return None
+        (x0, x1), (y0, y1) = self.box[0], self.box[1]
+        return ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
+
     def excess_m(self, pos_m: Sequence[float]) -> tuple[float, str]:
-        """How far ``pos_m`` lies beyond the fence less its margin (m, <= 0 inside) and which face it is."""
+        """How far ``pos_m`` lies beyond the fence less its margin (m, <= 0 inside) and which face it is.
+
+        For a polygon: the margin less the signed distance to its nearest edge (+ inside, − outside).
+        """
         worst, face = -math.inf, ""
         m = self.margin_m
         for axis, bounds, value in zip("xyz", self.axis_bounds(), pos_m, strict=True):
@@ -126,6 +148,10 @@ class Fence:
             amount = math.hypot(pos_m[0], pos_m[1]) - (self.radius_m - m)
             if amount > worst:
                 worst, face = amount, f"radius {self.radius_m:g}"
+        if self.polygon is not None:
+            inside_m, edge = signed_distance_m(self.polygon, (pos_m[0], pos_m[1]))
+            if m - inside_m > worst:
+                worst, face = m - inside_m, edge_label(self.polygon, edge)
         return worst, face
 
     def describe(self) -> str:
@@ -134,6 +160,10 @@ class Fence:
                  if b is not None]  # fmt: skip
         if self.radius_m is not None:
             parts.insert(0, f"radius {self.radius_m:g} about the origin")
+        if self.polygon is not None:
+            corners = " ".join(f"({x:g},{y:g})" for x, y in self.polygon[:8])
+            more = f" … ({len(self.polygon)} vertices)" if len(self.polygon) > 8 else ""
+            parts.insert(0, f"{corners}{more}")
         margin = f", margin {self.margin_m:g} m" if self.margin_m else ""
         return f"{self.shape} {', '.join(parts)}{margin}"
 

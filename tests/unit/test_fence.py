@@ -74,7 +74,7 @@ def test_box_and_cylinder_fences_load_in_the_mission_frame() -> None:
         ("{cylinder: {radius: 9}, margin: 9}", "m.yaml:2:40: fence.margin: expected less than half"),
         ("{box: {z: [0, 4]}, margin: -1}", "m.yaml:2:35: fence.margin: expected a value >= 0"),
         ("{cylinder: {radius: 9}, shape: x}", "m.yaml:2:32: fence.shape: unknown key 'shape'"),
-        ("[0, 1]", "m.yaml:2:8: fence: expected a mapping with keys box, cylinder, margin"),
+        ("[0, 1]", "m.yaml:2:8: fence: expected a mapping with keys box, cylinder, polygon, margin"),
     ],
 )
 def test_a_bad_fence_is_a_located_error(fence: str, where: str) -> None:
