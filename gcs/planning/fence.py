@@ -1,9 +1,11 @@
 """The mission's geofence, checked on a planned trajectory in continuous time.
 
 Every face of the fence is a polynomial inequality on each piece of the trajectory: ``p_axis(s) <= max``,
-``p_axis(s) >= min`` for a box (and a cylinder's z), ``x(s)² + y(s)² <= R²`` for a cylinder. The largest
-value of each polynomial on its piece is found exactly (:func:`~gcs.planning.extrema.max_on_unit_interval`,
-a dense grid refined by Newton's method), so a trajectory that pokes out between samples is still caught.
+``p_axis(s) >= min`` for a box (and a cylinder's or a polygon's z), ``x(s)² + y(s)² <= R²`` for a cylinder.
+The largest value of each polynomial on its piece is found exactly
+(:func:`~gcs.planning.extrema.max_on_unit_interval`, a dense grid refined by Newton's method), so a
+trajectory that pokes out between samples is still caught. A polygon's edges are checked at the roots of
+polynomials of each (edge, piece) (:mod:`gcs.planning.polygon_fence`).
 """
 
 from __future__ import annotations
@@ -15,7 +17,9 @@ import numpy as np
 
 from gcs.errors import InfeasibleTrajectory
 from gcs.mission.model import Fence
+from gcs.mission.polygon import edge_label
 from gcs.planning.extrema import max_on_unit_interval, polyval_rows, product_rows
+from gcs.planning.polygon_fence import polygon_worst
 from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
 from gcs.planning.trajectory import Trajectory
 
@@ -30,7 +34,7 @@ class FenceCheck:
     excess_m: float
     t_s: float
     segment: int  # waypoint segment: from waypoints[segment] to waypoints[segment + 1]
-    face: str  # "x max 5", "radius 3", ...
+    face: str  # "x max 5", "radius 3", "polygon edge 2 ((4,0)→(4,3))", ...
     pos_m: tuple[float, float, float]
 
     @property
@@ -100,6 +104,11 @@ def fence_check(traj: Trajectory, fence: Fence) -> FenceCheck:
     if fence.radius_m is not None:
         square = product_rows(coeffs[0], coeffs[0]) + product_rows(coeffs[1], coeffs[1])
         consider(square, fence.radius_m - m, f"radius {fence.radius_m:g}", "sqrt")
+    if fence.polygon is not None:
+        inner = polygon_worst(coeffs[0], coeffs[1], fence.polygon)
+        if m - inner.inside_m > worst_excess:
+            worst_excess, worst_piece, worst_s = m - inner.inside_m, inner.piece, inner.s
+            worst_face = edge_label(fence.polygon, inner.edge)
     t = float(breaks[worst_piece] + worst_s * (breaks[worst_piece + 1] - breaks[worst_piece]))
     s_row = np.array([worst_s])
     pos = tuple(float(polyval_rows(c[worst_piece : worst_piece + 1], s_row)[0]) for c in coeffs)
