@@ -250,14 +250,15 @@ def _relocate(
 def _fence(
     b: _Builder, fences: Sequence[GeoFence], home: Home
 ) -> tuple[dict[str, object] | None, Where | None]:
-    """The mission's fence from the plan's geofence: a circle about home → cylinder; a rectangle → box."""
+    """The mission's fence from the plan's geofence: a circle about home → cylinder; an east-north aligned
+    rectangle → box; any other polygon → polygon (its vertices east, north of home)."""
     import pymap3d
 
     if not fences:
         return None, None
     if len(fences) > 1:
         b.fail(fences[1].where, f"{len(fences)} geofences; gcs keeps one fence per mission (a circle about "
-                                "home or an axis-aligned rectangle)")  # fmt: skip
+                                "home, or a polygon)")  # fmt: skip
         return None, None
     fence = fences[0]
 
@@ -274,23 +275,31 @@ def _fence(
             return None, None
         return {"cylinder": {"radius": fence.radius_m}}, fence.where
     corners = [local(lat, lon) for lat, lon in fence.polygon or ()]
-    if len(corners) == 5 and math.dist(corners[0], corners[-1]) < RECTANGLE_TOLERANCE_M:
-        corners = corners[:4]
+    if len(corners) > 3 and math.dist(corners[0], corners[-1]) < RECTANGLE_TOLERANCE_M:
+        corners = corners[:-1]  # a closing vertex repeating the first
+    box = _aligned_rectangle(corners)
+    if box is None:
+        return {"polygon": {"vertices": [list(c) for c in corners]}}, fence.where
+    return {"box": {"x": list(box[0]), "y": list(box[1])}}, fence.where
+
+
+def _aligned_rectangle(
+    corners: list[tuple[float, float]],
+) -> tuple[tuple[float, float], tuple[float, float]] | None:
+    """The (x, y) bounds of ``corners`` when they are an east-north aligned rectangle (within
+    RECTANGLE_TOLERANCE_M), else ``None``."""
+    if len(corners) != 4:
+        return None
     xs, ys = [c[0] for c in corners], [c[1] for c in corners]
     box = (min(xs), max(xs)), (min(ys), max(ys))
+    tol = RECTANGLE_TOLERANCE_M
     on_corner = all(
-        min(abs(x - box[0][0]), abs(x - box[0][1])) < RECTANGLE_TOLERANCE_M
-        and min(abs(y - box[1][0]), abs(y - box[1][1])) < RECTANGLE_TOLERANCE_M
+        min(abs(x - box[0][0]), abs(x - box[0][1])) < tol
+        and min(abs(y - box[1][0]), abs(y - box[1][1])) < tol
         for x, y in corners
     )
-    tol = RECTANGLE_TOLERANCE_M
     distinct = {(abs(x - box[0][0]) < tol, abs(y - box[1][0]) < tol) for x, y in corners}
-    if len(corners) != 4 or not on_corner or len(distinct) != 4:
-        b.fail(fence.where, f"a geofence polygon of {len(corners)} vertices that is not an east-north "
-                            "aligned rectangle; gcs's fences are a box or a cylinder about home "
-                            "(polygon fences arrive with the fence upload)")  # fmt: skip
-        return None, None
-    return {"box": {"x": list(box[0]), "y": list(box[1])}}, fence.where
+    return box if on_corner and len(distinct) == 4 else None
 
 
 def _num(value: float) -> str:

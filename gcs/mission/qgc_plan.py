@@ -4,8 +4,9 @@ Read: ``mission.items`` (``SimpleItem`` s; a ``ComplexItem`` — survey, corrido
 error naming it), ``mission.plannedHomePosition`` [lat, lon, alt AMSL] (the local frame's origin),
 ``mission.hoverSpeed`` (multirotors) or ``cruiseSpeed`` as the planner's speed unless a DO_CHANGE_SPEED
 sets it, and ``geoFence`` (one inclusion circle about home → a cylinder fence; one east-north aligned
-rectangle → a box). The commands and frames are those of :mod:`gcs.mission.items`. Every problem is located
-``file:line:col`` at its JSON value, named by its path (``mission.items[4]``).
+rectangle → a box; any other inclusion polygon → a polygon fence). The commands and frames are those of
+:mod:`gcs.mission.items`. Every problem is located ``file:line:col`` at its JSON value, named by its path
+(``mission.items[4]``).
 """
 
 from __future__ import annotations

@@ -153,12 +153,18 @@ def test_geofence_circle_rectangle_and_refusals() -> None:
     assert fence.box[0] == pytest.approx((-7.55, 15.10), abs=0.01)  # 1e-4 deg of longitude at 47.4° N
     assert fence.box[1] == pytest.approx((-11.12, 22.24), abs=0.01)
     assert fence.box[2] is None
-    doc["geoFence"]["polygons"][0]["polygon"][2] = [47.3980, 8.5459]
-    assert (
-        "geoFence.polygons[0]: a geofence polygon of 4 vertices that is not an east-north aligned"
-        in _error(doc)
-    )
-    assert "polygon fences arrive with the fence upload" in _error(doc)
+    doc["geoFence"]["polygons"][0]["polygon"][2] = [47.3980, 8.5459]  # not a rectangle: a polygon fence
+    fence = parse_plan(json.dumps(doc)).fence
+    assert fence is not None
+    assert fence.shape == "polygon"
+    assert fence.polygon is not None
+    expected = [(-7.55, -11.12), (15.10, -11.12), (22.65, 33.36), (-7.55, 22.24)]  # counter-clockwise
+    np.testing.assert_allclose(fence.polygon, expected, atol=0.01)
+    doc["geoFence"]["polygons"][0]["polygon"].append([47.3976, 8.5455])  # a closing vertex: dropped
+    assert parse_plan(json.dumps(doc)).fence == fence
+    doc["geoFence"]["polygons"][0]["polygon"][1:3] = [[47.3980, 8.5459], [47.3976, 8.5458]]  # a bow tie
+    assert "geoFence.polygons[0]: (as fence.polygon.vertices[" in _error(doc)
+    assert "expected a simple polygon" in _error(doc)
     doc = _plan()
     doc["geoFence"]["circles"][0]["circle"]["center"] = [47.3978, 8.5456]
     assert "geoFence.circles[0]: a geofence circle centred 11.1 m from home" in _error(doc)
