@@ -21,6 +21,7 @@ from gcs.offboard.flight import Flight, FlightAborted, FlightOptions
 from gcs.offboard.setpoints import SetpointGenerator
 from gcs.planning import Waypoints, plan_waypoints
 from gcs.vehicle import default_vehicle
+from tests.mission_peer import MissionPeer
 
 VEHICLE = default_vehicle()
 
@@ -41,6 +42,8 @@ class ScriptedPx4:
         self.ack: int | None = None
         self.read_only: set[str] = set()
         self.param_sets: list[tuple[str, float]] = []
+        self.lists = MissionPeer()  # its mission protocol (tests/mission_peer.py)
+        self.origin = mavlink.MAVLink_gps_global_origin_message(473977420, 85455940, 488000)
         self.transport = MockTransport(self, clock=clock)
         self.transport.push(mavlink.MAVLink_heartbeat_message(2, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 3, 3))
         self.session = MavlinkSession(self.transport, clock=clock, heartbeat_period_s=None)
@@ -61,9 +64,13 @@ class ScriptedPx4:
             return []
         self.sent.append((self.clock.monotonic(), msg))
         self.clock.advance(self.send_cost_s)
+        if kind.startswith("MISSION"):
+            return self.lists(msg)
         if kind == "COMMAND_LONG":
             self.commands.append((msg.command, (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
                                                 msg.param6, msg.param7)))  # fmt: skip
+            if msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE and msg.param1 == 49:
+                return [mavlink.MAVLink_command_ack_message(msg.command, 0), self.origin]
             return [] if self.ack is None else [mavlink.MAVLink_command_ack_message(msg.command, self.ack)]
         if kind == "PARAM_REQUEST_READ" and msg.param_id in self.params:
             return [self._value(msg.param_id)]
@@ -369,3 +376,96 @@ def test_a_reported_position_beyond_the_bound_aborts_the_trajectory_from_the_tel
     flight.judge.end()
     px4.transport.push(_position_report(1500, (3.0, 0.0, -2.0)))
     flight._drain(0.0)  # outside the trajectory the bound is the loop's business
+
+
+BOX = Fence(box=((-3.0, 4.0), (-2.0, 5.0), (0.0, 3.0)), margin_m=0.2)  # ENU
+
+
+def _fence_items(session: ScriptedPx4) -> list[tuple[float, float]]:
+    """The vehicle's fence list as (north, east) m about its origin (flat earth: a few metres)."""
+    o = session.origin
+    lat0, lon0 = o.latitude * 1e-7, o.longitude * 1e-7
+    r, c = 6_371_000.0, math.cos(math.radians(lat0))
+    return [(math.radians(i.x * 1e-7 - lat0) * r, math.radians(i.y * 1e-7 - lon0) * r * c)
+            for i in session.lists.lists[1]]  # fmt: skip
+
+
+def test_a_box_fence_goes_up_as_a_polygon_before_its_ceiling_and_comes_down_after() -> None:
+    flight, session, events = _flight(dict(PX4_FENCE_PARAMS), fence=BOX)
+    flight._upload_fence()
+    corners = sorted((round(n, 1), round(e, 1)) for n, e in _fence_items(session))
+    assert corners == sorted([(-2.0, -3.0), (-2.0, 4.0), (5.0, -3.0), (5.0, 4.0)])  # NED: (y, x) of ENU
+    assert {i.param1 for i in session.lists.lists[1]} == {4.0}
+    assert session.params["GF_MAX_VER_DIST"] == 3.0
+    assert session.params["GF_MAX_HOR_DIST"] == 0.0  # a box is no cylinder
+    first_set = next(k for k, (_, m) in enumerate(session.sent) if m.get_type() == "PARAM_SET")
+    first_count = next(k for k, (_, m) in enumerate(session.sent) if m.get_type() == "MISSION_COUNT")
+    assert first_count < first_set  # the polygon first: ArduPilot's FENCE_TYPE bit must find it there
+    report = flight.summary.vehicle_fence
+    assert report is not None
+    assert report["polygon"]["verified"]
+    assert any("4-vertex inclusion polygon" in e["message"] for e in events)
+    flight.last_vehicle_msg_s = session.clock.monotonic()
+    flight.restore_vehicle_fence()
+    assert session.lists.lists[1] == []
+    assert session.params["GF_MAX_VER_DIST"] == 120.0
+    report = flight.summary.vehicle_fence
+    assert report is not None
+    assert report["polygon"]["restored"]
+    assert report["restored"]
+
+
+def test_a_vehicle_outside_the_fence_polygon_is_refused_before_anything_goes_up() -> None:
+    flight, session, _ = _flight(dict(PX4_FENCE_PARAMS), fence=BOX)
+    flight.filter = flight.new_filter()
+    flight.filter.update(0.0, np.array([0.0, 6.0, -2.0]), np.zeros(3))  # 6 m east: beyond x max 4
+    with pytest.raises(FlightAborted, match=r"outside the mission's fence polygon") as err:
+        flight._upload_fence()
+    assert err.value.exit_code == ExitCode.PREFLIGHT
+    assert session.lists.order == []
+    assert session.param_sets == []
+
+
+def test_a_refused_fence_polygon_stops_the_flight_and_sets_no_parameter() -> None:
+    flight, session, _ = _flight(dict(PX4_FENCE_PARAMS), fence=BOX)
+    session.lists.refuse = mavlink.MAV_MISSION_NO_SPACE
+    with pytest.raises(FlightAborted, match=r"vehicle fence polygon: .*MAV_MISSION_NO_SPACE") as err:
+        flight._upload_fence()
+    assert err.value.exit_code == ExitCode.PREFLIGHT
+    assert session.param_sets == []
+
+
+def test_upload_mission_puts_the_plan_on_the_vehicle_and_its_own_back_after() -> None:
+    from gcs.link.missions import MissionItem
+    from gcs.offboard import onboard
+
+    flight, session, _ = _flight({})
+    theirs = [MissionItem(mavlink.MAV_CMD_NAV_WAYPOINT, 6, 473000000, 85000000, 30.0)]
+    session.lists.lists[0] = list(theirs)
+    flight.origin_ned = np.array([1.0, -2.0, 0.3])  # the mission origin in the vehicle's frame
+    onboard.upload_mission(flight, "waypoints")
+    held = session.lists.lists[0]
+    assert [i.command for i in held] == [22, 16, 16, 21]  # take-off, the two waypoints, land
+    o = session.origin
+    north = [math.radians(i.x * 1e-7 - o.latitude * 1e-7) * 6_371_000.0 for i in held]
+    assert north == pytest.approx([1.0, 1.0, 1.0, 1.0], abs=0.05)  # the waypoints are 0 and 1 m east
+    assert [i.z for i in held] == pytest.approx([2.0, 2.0, 2.0, 0.0])
+    mission = flight.summary.vehicle_mission
+    assert mission is not None
+    assert (mission["items"], mission["before_items"], mission["verified"]) == (4, 1, True)
+    assert mission["origin"]["source"] == "GPS_GLOBAL_ORIGIN"
+    flight.last_vehicle_msg_s = session.clock.monotonic()
+    onboard.restore_lists(flight, fence=False)
+    assert session.lists.lists[0] == theirs
+    assert flight.summary.vehicle_mission is not None
+    assert flight.summary.vehicle_mission["restored"]
+
+
+def test_a_refused_mission_stops_the_flight_with_the_vehicle_s_own_mission_kept() -> None:
+    from gcs.offboard import onboard
+
+    flight, session, _ = _flight({})
+    session.lists.refuse = mavlink.MAV_MISSION_UNSUPPORTED
+    with pytest.raises(FlightAborted, match=r"mission upload: .*MAV_MISSION_UNSUPPORTED.*--upload-mission"):
+        onboard.upload_mission(flight, "waypoints")
+    assert session.lists.lists[0] == []

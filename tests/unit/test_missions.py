@@ -31,80 +31,22 @@ from gcs.link.vehicle_mission import (
     geodetic_origin,
     mission_items,
 )
+from tests.mission_peer import MissionPeer
 
 WGS84_A = 6378137.0
 WGS84_E2 = 6.69437999014e-3
 
 
-class MissionVehicle:
-    """The vehicle side of the mission protocol, as the MAVLink spec describes it, with faults to order:
-    ``drop`` names (message type, seq) of gcs's messages to lose once; ``refuse`` answers MISSION_COUNT
-    with that MAV_MISSION_RESULT; ``silent`` answers nothing; ``mangle`` changes what it stores;
-    ``home_first`` keeps item 0 as its own home (ArduPilot)."""
+class MissionVehicle(MissionPeer):
+    """A :class:`~tests.mission_peer.MissionPeer` behind a real session (MockTransport, a ManualClock)."""
 
     def __init__(self, clock: ManualClock) -> None:
+        super().__init__()
         self.clock = clock
-        self.lists: dict[int, list[MissionItem]] = {MISSION: [], FENCE: []}
-        self.drop: set[tuple[str, int]] = set()
-        self.refuse: int | None = None
-        self.silent = False
-        self.mangle: Any = None
-        self.home_first: MissionItem | None = None
-        self.ask_again: set[int] = set()  # seqs asked for twice (as if the first item got lost)
-        self._upload: tuple[int, int, list[MissionItem]] | None = None  # (type, count, received)
-        self.acks_from_gcs: list[int] = []
         self.transport = MockTransport(self, clock=clock)
         self.transport.push(mavlink.MAVLink_heartbeat_message(2, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 3, 3))
         self.session = MavlinkSession(self.transport, clock=clock, heartbeat_period_s=None)
         self.session.wait_heartbeat(1.0)
-
-    def __call__(self, msg: Any) -> list[Any]:
-        kind = msg.get_type()
-        key = (kind, int(getattr(msg, "seq", getattr(msg, "count", -1))))
-        if key in self.drop:
-            self.drop.discard(key)
-            return []
-        if self.silent:
-            return []
-        mtype = int(getattr(msg, "mission_type", 0))
-        if kind == "MISSION_COUNT":
-            if self.refuse is not None:
-                return [mavlink.MAVLink_mission_ack_message(255, 190, self.refuse, mtype)]
-            if msg.count == 0:
-                self.lists[mtype] = []
-                return [mavlink.MAVLink_mission_ack_message(255, 190, 0, mtype)]
-            self._upload = (mtype, int(msg.count), [])
-            return [mavlink.MAVLink_mission_request_int_message(255, 190, 0, mtype)]
-        if kind == "MISSION_ITEM_INT" and self._upload is not None:
-            t, count, got = self._upload
-            if msg.seq != len(got):
-                return [mavlink.MAVLink_mission_request_int_message(255, 190, len(got), t)]
-            if msg.seq in self.ask_again:
-                self.ask_again.discard(msg.seq)
-                return [mavlink.MAVLink_mission_request_int_message(255, 190, msg.seq, t)]
-            got.append(MissionItem.from_message(msg))
-            if len(got) < count:
-                return [mavlink.MAVLink_mission_request_int_message(255, 190, len(got), t)]
-            stored = [self.mangle(i) if self.mangle else i for i in got]
-            if self.home_first is not None and t == MISSION:
-                stored[0] = self.home_first
-            self.lists[t] = stored
-            self._upload = None
-            return [mavlink.MAVLink_mission_ack_message(255, 190, 0, t)]
-        if kind == "MISSION_REQUEST_LIST":
-            return [mavlink.MAVLink_mission_count_message(255, 190, len(self.lists[mtype]), mtype)]
-        if kind == "MISSION_REQUEST_INT":
-            items = self.lists[mtype]
-            if msg.seq >= len(items):
-                return [mavlink.MAVLink_mission_ack_message(255, 190, 13, mtype)]
-            return [items[msg.seq].message((255, 190), msg.seq, mtype)]
-        if kind == "MISSION_CLEAR_ALL":
-            self.lists[mtype] = []
-            return [mavlink.MAVLink_mission_ack_message(255, 190, 0, mtype)]
-        if kind == "MISSION_ACK":
-            self.acks_from_gcs.append(int(msg.type))
-            self._upload = None
-        return []
 
 
 def _items(n: int) -> list[MissionItem]:
@@ -118,7 +60,9 @@ def vehicle() -> MissionVehicle:
     return MissionVehicle(ManualClock())
 
 
-def test_an_upload_puts_every_item_on_the_vehicle_and_the_download_reads_them_back(vehicle: MissionVehicle) -> None:
+def test_an_upload_puts_every_item_on_the_vehicle_and_the_download_reads_them_back(
+    vehicle: MissionVehicle,
+) -> None:
     client = MissionClient(vehicle.session)
     items = _items(5)
     client.upload(items)
@@ -148,7 +92,8 @@ def test_a_silent_vehicle_is_a_bounded_timeout_and_the_transfer_is_cancelled(veh
         client.upload(_items(3))
     assert vehicle.clock.monotonic() - t0 == pytest.approx(2.0)
     last = vehicle.transport.sent[-1]
-    assert last.get_type() == "MISSION_ACK" and last.type == CANCELLED
+    assert last.get_type() == "MISSION_ACK"
+    assert last.type == CANCELLED
 
 
 def test_a_vehicle_that_goes_silent_mid_upload_hears_the_cancel(vehicle: MissionVehicle) -> None:
@@ -205,11 +150,14 @@ def test_a_list_upload_keeps_the_old_list_and_puts_it_back(vehicle: MissionVehic
     assert (up.before, up.uploaded, up.verified) == (old, True, True)
     assert vehicle.lists[MISSION] == _items(6)
     up.restore(client)
-    assert up.restored and vehicle.lists[MISSION] == old
+    assert up.restored
+    assert vehicle.lists[MISSION] == old
     assert up.as_dict()["before_items"] == 2
 
 
-def test_a_vehicle_that_holds_another_list_is_an_error_and_gets_its_old_one_back(vehicle: MissionVehicle) -> None:
+def test_a_vehicle_that_holds_another_list_is_an_error_and_gets_its_old_one_back(
+    vehicle: MissionVehicle,
+) -> None:
     old = _items(1)
     vehicle.lists[MISSION] = list(old)
     vehicle.mangle = lambda i: MissionItem(i.command, i.frame, i.x, i.y, i.z + 0.5, i.param1, i.param2,
@@ -219,10 +167,12 @@ def test_a_vehicle_that_holds_another_list_is_an_error_and_gets_its_old_one_back
         up.apply(MissionClient(vehicle.session))
     assert not up.verified
     # put back (through the same mangling vehicle: the restore is not verified either, and says so)
-    assert not up.restored and "not restored" in up.notes[-1]
+    assert not up.restored
+    assert "not restored" in up.notes[-1]
     vehicle.mangle = None
     up.restore(MissionClient(vehicle.session))
-    assert up.restored and vehicle.lists[MISSION] == old
+    assert up.restored
+    assert vehicle.lists[MISSION] == old
 
 
 def test_ardupilot_s_home_item_is_not_compared_and_an_empty_list_is_cleared(vehicle: MissionVehicle) -> None:
@@ -232,9 +182,11 @@ def test_ardupilot_s_home_item_is_not_compared_and_an_empty_list_is_cleared(vehi
     up = ListUpload(_items(4), ardupilot=True)
     client = MissionClient(vehicle.session)
     up.apply(client)
-    assert up.verified and vehicle.lists[MISSION][0] == home
+    assert up.verified
+    assert vehicle.lists[MISSION][0] == home
     up.restore(client)
-    assert up.restored and vehicle.lists[MISSION] == []  # cleared (a real ArduPilot keeps its home)
+    assert up.restored
+    assert vehicle.lists[MISSION] == []
 
 
 def _ned_offset_m(lat0: float, lon0: float, lat: float, lon: float) -> tuple[float, float]:
@@ -255,13 +207,16 @@ def test_mission_items_are_the_points_about_the_vehicle_s_origin() -> None:
     assert kinds == [22, 16, 16, 16, 21]  # take-off, three waypoints, land
     for item, p in zip(items[1:4], points, strict=True):
         north, east = _ned_offset_m(origin.lat_deg, origin.lon_deg, item.lat_deg, item.lon_deg)
-        assert north == pytest.approx(p[0], abs=0.02) and east == pytest.approx(p[1], abs=0.02)
+        assert north == pytest.approx(p[0], abs=0.02)
+        assert east == pytest.approx(p[1], abs=0.02)
         assert item.z == pytest.approx(-p[2])
         assert item.frame == mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
     assert [i.param4 for i in items[1:4]] == pytest.approx([0.0, 90.0, 270.0])
-    assert items[0].z == pytest.approx(1.0) and items[-1].z == 0.0
+    assert items[0].z == pytest.approx(1.0)
+    assert items[-1].z == 0.0
     ap = mission_items(points, heading, origin, ardupilot=True, land=False)
-    assert [i.command for i in ap] == [16, 22, 16, 16, 16] and ap[0].z == 0.0  # its home first, no land
+    assert [i.command for i in ap] == [16, 22, 16, 16, 16]
+    assert ap[0].z == 0.0
 
 
 def test_a_fence_polygon_is_its_vertices_with_their_count() -> None:
@@ -291,14 +246,21 @@ def test_the_origin_is_gps_global_origin_or_home_less_its_local_position() -> No
     v.transport.handler = answer
     origin = geodetic_origin(v.session)
     assert origin.source == "HOME_POSITION"
-    assert asked[0] == mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN and asked[-1] == mavlink.MAVLINK_MSG_ID_HOME_POSITION
+    assert asked[0] == mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN
+    assert asked[-1] == mavlink.MAVLINK_MSG_ID_HOME_POSITION
     north, east = _ned_offset_m(origin.lat_deg, origin.lon_deg, 47.397742, 8.545594)
     assert (north, east) == (pytest.approx(10.0, abs=0.02), pytest.approx(-4.0, abs=0.02))
     assert origin.alt_m == pytest.approx(490.0 + (-2.0), abs=0.01)  # home is 2 m above the origin
-    v.transport.handler = lambda msg: [mavlink.MAVLink_gps_global_origin_message(-338688000, 1512093000, 20000)]
+    v.transport.handler = lambda msg: [
+        mavlink.MAVLink_gps_global_origin_message(-338688000, 1512093000, 20000)
+    ]
     v.session.latest.clear()
     direct = geodetic_origin(v.session)
-    assert (direct.source, direct.lat_deg, direct.alt_m) == ("GPS_GLOBAL_ORIGIN", pytest.approx(-33.8688), 20.0)
+    assert (direct.source, direct.lat_deg, direct.alt_m) == (
+        "GPS_GLOBAL_ORIGIN",
+        pytest.approx(-33.8688),
+        20.0,
+    )
 
 
 def test_a_float_twin_frame_is_the_same_list_and_dropped_params_are_a_note(vehicle: MissionVehicle) -> None:
@@ -309,7 +271,9 @@ def test_a_float_twin_frame_is_the_same_list_and_dropped_params_are_a_note(vehic
     up = ListUpload(_items(3))
     up.apply(MissionClient(vehicle.session))
     assert up.verified
-    assert up.notes == ["mission: the vehicle keeps its own params: item 1: param4 10 → 0; item 2: param4 20 → 0"]
+    assert up.notes == [
+        "mission: the vehicle keeps its own params: item 1: param4 10 → 0; item 2: param4 20 → 0"
+    ]
     vehicle.mangle = lambda i: MissionItem(i.command, mavlink.MAV_FRAME_GLOBAL, i.x, i.y, i.z)
     with pytest.raises(MissionTransferFailed, match="frame 6 ≠ 0"):
         ListUpload(_items(2)).apply(MissionClient(vehicle.session))
