@@ -11,6 +11,7 @@ string, as gcs would connect, which autopilot answers there.
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import re
 import socket
@@ -198,7 +199,8 @@ class GroundLink:
             self.params[msg.param_id] = msg.param_value
             self.param_history.append((msg.param_id, msg.param_value, self.armed))
         elif (
-            kind in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ACK")
+            kind
+            in ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ACK", "MISSION_REQUEST_INT", "MISSION_REQUEST")
             and msg.target_system == self.mav.srcSystem
         ):
             self._mission.append(msg)
@@ -229,10 +231,30 @@ class GroundLink:
             while item is None:
                 self.send(mavlink.MAVLink_mission_request_int_message(self.sysid, AUTOPILOT_COMPID, seq,
                                                                       mission_type))  # fmt: skip
-                item = self._await(lambda seq=seq: answer("MISSION_ITEM_INT", seq), deadline)
+                item = self._await(functools.partial(answer, "MISSION_ITEM_INT", seq), deadline)
             items.append(item)
         self.send(mavlink.MAVLink_mission_ack_message(self.sysid, AUTOPILOT_COMPID, 0, mission_type))
         return items
+
+    def upload(self, mission_type: int, items: list[Any], timeout_s: float = 20.0) -> int:
+        """Put ``items`` (MISSION_ITEM_INT messages; their seq and target are set here) on the vehicle as its
+        ``mission_type`` list, as a ground station does; returns the vehicle's MISSION_ACK result."""
+        deadline = time.monotonic() + timeout_s
+        self._mission.clear()
+        count = mavlink.MAVLink_mission_count_message(self.sysid, AUTOPILOT_COMPID, len(items), mission_type)
+        self.send(count)
+        answered = 0
+        while time.monotonic() < deadline:
+            self.poll(0.05)
+            for msg in self._mission[answered:]:
+                answered += 1
+                if msg.get_type() == "MISSION_ACK":
+                    return int(msg.type)
+                item = items[msg.seq]
+                item.seq, item.target_system, item.target_component = msg.seq, self.sysid, AUTOPILOT_COMPID
+                item.mission_type = mission_type
+                self.send(item)
+        raise TimeoutError(f"mission type {mission_type}: no MISSION_ACK within {timeout_s:g} s")
 
     def _await(self, found: Callable[[], Any], deadline: float) -> Any:
         """Poll for up to a second (and never past ``deadline``) until ``found()`` gives a message."""
