@@ -22,12 +22,13 @@ valid position estimate every failsafe is Land. Any mode the user selects afterw
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
 
+from sim.fence import FenceAreas, FenceCircle, FencePolygon
 from sim.interfaces import AttitudeTarget, Estimate, MotorsOff, PositionTarget, Target, TruthState, Vec
 
 # MAV_RESULT
@@ -161,6 +162,7 @@ class Autopilot:
         if params:
             self.params.update(params)
         self.geofence_box = geofence_box
+        self.fence_areas = FenceAreas()  # an uploaded fence (MAVLink FENCE list), set by the endpoint
         self.mode = Mode.HOLD
         self.armed = False
         self.failsafe = False
@@ -421,14 +423,21 @@ class Autopilot:
         self._fs_hold_until = None
 
     def geofence_breached(self, p: Vec) -> bool:
-        """Whether ``p`` (NED, m) is outside the geofence (False when no fence is set)."""
+        """Whether ``p`` (NED, m) is outside the geofence (False when no fence is set): the parameter
+        cylinder and ceiling, the uploaded areas (:meth:`set_fence`), the constructor's box."""
         r = self.p("GF_MAX_HOR_DIST")
         if r > 0 and math.hypot(float(p[0]), float(p[1])) > r:
             return True
         h = self.p("GF_MAX_VER_DIST")
         if h > 0 and -float(p[2]) > h:
             return True
+        if not self.fence_areas.allows(float(p[0]), float(p[1])):
+            return True
         return self.geofence_box is not None and not self.geofence_box.contains(p)
+
+    def set_fence(self, polygons: Sequence[FencePolygon], circles: Sequence[FenceCircle]) -> None:
+        """Enforce these uploaded areas (local NED) from now on, with the parameter fence; empty clears."""
+        self.fence_areas = FenceAreas.of(polygons, circles)
 
     def _capture_hold(self) -> None:
         if self._est is not None:

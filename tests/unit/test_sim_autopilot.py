@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from sim import autopilot as ap
 from sim import mavlink as mh
+from sim.fence import FenceCircle, FencePolygon
 from sim.interfaces import AttitudeTarget, Estimate, MotorsOff, PositionTarget, TruthState
 from sim.runner import KinematicVehicle
 
@@ -263,6 +264,40 @@ def test_geofence_box_and_ceiling() -> None:
     f.cmd(ap.CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, math.nan)
     f.run_until(lambda: f.ap.failsafe, 5.0)
     assert f.ap.mode is ap.Mode.LAND
+
+
+def _square(inclusion: bool, half_m: float, north_m: float = 0.0) -> FencePolygon:
+    return FencePolygon(inclusion, ((north_m - half_m, -half_m), (north_m - half_m, half_m),
+                                    (north_m + half_m, half_m), (north_m + half_m, -half_m)))  # fmt: skip
+
+
+def test_an_uploaded_fence_refuses_arming_outside_and_lands_on_a_breach() -> None:
+    f = Flight()
+    f.ap.set_fence([_square(True, 4.0, north_m=20.0)], [])  # home is outside
+    assert "outside geofence" in f.ap.arming_problems()
+    assert f.cmd(ap.CMD_COMPONENT_ARM_DISARM, 1) == ap.TEMPORARILY_REJECTED
+    assert "Arming denied: outside geofence" in f.texts()
+    f.ap.set_fence([_square(True, 4.0)], [FenceCircle(False, (0.0, 10.0), 1.0)])
+    assert f.ap.arming_problems() == []
+    _airborne(f)
+    f.stream(HOVER, 0.2)
+    f.cmd(ap.CMD_DO_SET_MODE, 1, 6, 0)
+    f.stream(PositionTarget(pos_ned_m=np.array([0.0, 8.0, -2.0])), 3.0)
+    assert f.ap.failsafe_reason == "geofence breach"
+    assert f.ap.mode is ap.Mode.LAND
+    assert "Failsafe: geofence breach, land" in f.texts()
+    assert f.vehicle.pos[1] == pytest.approx(4.0, abs=0.1)
+
+
+def test_an_uploaded_fence_with_gf_action_0_does_not_act_and_an_empty_one_clears() -> None:
+    f = Flight(GF_ACTION=0)
+    _airborne(f)
+    f.ap.set_fence([_square(False, 3.0)], [])  # the vehicle is in an exclusion area
+    assert f.ap.geofence_breached(f.vehicle.estimate.pos_ned_m)
+    f.run_for(1.0)
+    assert not f.ap.failsafe
+    f.ap.set_fence([], [])
+    assert not f.ap.geofence_breached(f.vehicle.estimate.pos_ned_m)
 
 
 def test_unknown_commands_and_modes_are_unsupported() -> None:
