@@ -27,6 +27,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from sim import autopilot as ap
 from sim import mavlink as mh
+from sim import missions as ms
+from sim.fence import FenceCircle, FencePolygon
 from sim.interfaces import AttitudeTarget, Estimate, PositionTarget, TruthState
 from wire import ports
 
@@ -72,6 +74,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
     M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 10.0,
     M.MAVLINK_MSG_ID_HOME_POSITION: 0.0,  # on request
+    M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN: 0.0,  # on request, and once when the position is valid (as PX4)
 }
 EARTH_RADIUS_M = 6_378_137.0
 
@@ -159,6 +162,9 @@ class _Link:
         }
         self.next_due: dict[int, float] = {}
         self.next_any_s = -math.inf  # the earliest next_due (-inf: recompute at the next tick)
+        self.missions: ms.MissionTransfer | None = None  # set by the endpoint (shares its store)
+        self.mission_addr: tuple[str, int] | None = None  # where the mission partner sends from
+        self.origin_sent = False
 
 
 class Endpoint:
@@ -189,9 +195,11 @@ class Endpoint:
         self._checker = mh.SignatureChecker(key) if key is not None else None
         autopilot.home_alt_m = self.config.home_alt_m
         self.links: dict[str, _Link] = {}
+        self.missions = ms.MissionStore(on_change=self._missions_changed)
         try:
             for name in self.config.links:
                 self.links[name] = _Link(name, self.config, self._signing_ts)
+                self.links[name].missions = ms.MissionTransfer(self.missions, autopilot.event)
         except OSError:
             self.close()
             raise
@@ -399,14 +407,12 @@ class Endpoint:
         elif mid == M.MAVLINK_MSG_ID_PARAM_SET:
             if self._for_us(msg):
                 self._param_set(link, msg, addr)
-        elif mid == M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST:
-            if self._for_us(msg):
-                mtype = getattr(msg, "mission_type", 0)
-                self._send(
-                    link,
-                    link.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0, mtype),
-                    addr,
-                )
+        elif mid in ms.MISSION_MESSAGE_IDS and link.missions is not None:
+            if self._for_us(msg, component=msg.target_component != ms.MISSIONPLANNER_COMPID):
+                link.mission_addr = addr
+                for reply in link.missions.handle(msg, self.t_s):
+                    self._send(link, reply, addr)
+                self.send_events()
         elif mid == M.MAVLINK_MSG_ID_PING:
             if msg.target_system == 0 and msg.target_component == 0:
                 reply = link.mav.ping_encode(
@@ -470,6 +476,8 @@ class Endpoint:
             return ap.ACCEPTED, lambda: self._send(link, self._autopilot_version(link), addr)
         if mid == M.MAVLINK_MSG_ID_HOME_POSITION:
             return ap.ACCEPTED, lambda: self._send(link, self._home_position(link), addr)
+        if mid == M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
+            return ap.ACCEPTED, lambda: self._send(link, self._gps_global_origin(link), addr)
         if mid in DEFAULT_RATES_HZ:
             return ap.ACCEPTED, lambda: self._send_stream(link, mid, addr)
         return ap.UNSUPPORTED, None
@@ -575,6 +583,7 @@ class Endpoint:
         self._report_rejections()
         self.send_events()
         for link in self.links.values():
+            self._tick_missions(link)
             if t_s < link.next_any_s:
                 continue  # nothing due on this link (most physics steps)
             for mid, interval in link.intervals_s.items():
@@ -647,6 +656,8 @@ class Endpoint:
             )
         if mid == M.MAVLINK_MSG_ID_HOME_POSITION:
             return self._home_position(link)
+        if mid == M.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
+            return self._gps_global_origin(link)
         if mid == M.MAVLINK_MSG_ID_ATTITUDE_TARGET:
             return self._attitude_target(link)
         if mid == M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
@@ -690,6 +701,39 @@ class Endpoint:
             east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0)))
         )
         return lat, lon
+
+    def _local_ne(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
+        """(north_m, east_m) of a position: the inverse of :meth:`_geodetic` (GLOBAL_POSITION_INT's)."""
+        lat0, lon0 = self.config.home_lat_deg, self.config.home_lon_deg
+        north = math.radians(lat_deg - lat0) * EARTH_RADIUS_M
+        east = math.radians(lon_deg - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
+        return north, east
+
+    # ----- missions (sim.missions) and the uploaded fence ---------------------------------------------------
+    def _tick_missions(self, link: _Link) -> None:
+        """Mission retries and timeouts; GPS_GLOBAL_ORIGIN once the position is valid (PX4 sends it when
+        the local origin is set)."""
+        if link.missions is not None:
+            for msg in link.missions.tick(self.t_s):
+                self._send(link, msg, link.mission_addr)
+        if not link.origin_sent and self.estimate is not None and self.estimate.pos_valid:
+            link.origin_sent = True
+            self._send(link, self._gps_global_origin(link))
+
+    def _missions_changed(self, mission_type: int, items: tuple[ms.MissionItem, ...]) -> None:
+        """A FENCE list was uploaded or cleared: the autopilot enforces it, in local NED."""
+        if mission_type != ms.FENCE:
+            return
+        polygons, circles = ms.fence_shapes(items)
+        self.autopilot.set_fence(
+            [FencePolygon(p.inclusion, tuple(self._local_ne(*v) for v in p.vertices_deg)) for p in polygons],
+            [FenceCircle(c.inclusion, self._local_ne(*c.center_deg), c.radius_m) for c in circles],
+        )
+
+    def _gps_global_origin(self, link: _Link) -> Any:
+        c = self.config
+        lat, lon, alt = round(c.home_lat_deg * 1e7), round(c.home_lon_deg * 1e7), round(c.home_alt_m * 1000)
+        return link.mav.gps_global_origin_encode(lat, lon, alt, round(self.t_s * 1e6))
 
     def _home_position(self, link: _Link) -> Any:
         c = self.config
