@@ -409,9 +409,10 @@ class Endpoint:
                 self._param_set(link, msg, addr)
         elif mid in ms.MISSION_MESSAGE_IDS and link.missions is not None:
             if self._for_us(msg, component=msg.target_component != ms.MISSIONPLANNER_COMPID):
-                link.mission_addr = addr
                 for reply in link.missions.handle(msg, self.t_s):
                     self._send(link, reply, addr)
+                if link.missions.partner == (msg.get_srcSystem(), msg.get_srcComponent()):
+                    link.mission_addr = addr  # retries go to the partner, never to a stranger
                 self.send_events()
         elif mid == M.MAVLINK_MSG_ID_PING:
             if msg.target_system == 0 and msg.target_component == 0:

@@ -18,7 +18,6 @@ from tests.integration.test_sim_endpoint import TIMEOUT_S, Vehicle, vehicle
 
 M = mavlink2
 LAND = 0x06040000
-OFFBOARD = 0x00060000
 EARTH_RADIUS_M = 6_378_137.0
 FIELDS = ("seq", "frame", "command", "current", "autocontinue", "param1", "param2", "param3", "param4",
           "x", "y", "z", "mission_type")  # fmt: skip
@@ -176,8 +175,7 @@ def test_an_uploaded_fence_refuses_arming_outside_and_a_breach_lands(monkeypatch
         assert v.ack(22, 0, 0, 0, math.nan, math.nan, math.nan, math.nan) == 0
         v.text("Takeoff complete")
         _fly_to(v, 0.0, 0.3)
-        assert v.ack(176, 1, 6, 0) == 0
-        v.heartbeat(lambda m: m.custom_mode == OFFBOARD)
+        assert v.ack(176, 1, 6, 0) == 0  # OFFBOARD: keep streaming at once (its loss is a failsafe too)
         deadline = time.monotonic() + TIMEOUT_S
         while not any("geofence breach" in t for t in v.texts) and time.monotonic() < deadline:
             _fly_to(v, 20.0, 0.1)
