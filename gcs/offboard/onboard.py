@@ -115,8 +115,9 @@ def upload_mission(flight: Flight, what: UploadWhat) -> None:
             flight.summary.vehicle_mission = mission_dict(flight)
     except LinkError as exc:
         raise _aborted(flight, "mission upload", exc, "fly without --upload-mission") from exc
-    flight.event("info", f"mission: {len(items)} items ({len(points)} {what} points) uploaded and read back "
-                         f"(the vehicle held {len(up.before or [])} before)")  # fmt: skip
+    source = "waypoints" if what == "waypoints" else "points of the path"
+    flight.event("info", f"mission: {len(items)} items ({len(points)} {source}) uploaded and read back (the "
+                         f"vehicle held {len(up.before or [])} before)")  # fmt: skip
 
 
 def restore_lists(flight: Flight, *, fence: bool) -> None:

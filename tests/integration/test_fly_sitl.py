@@ -246,12 +246,11 @@ def _flights_then_faults(kind: str, sitl: Sitl, tmp_path: Path) -> None:
                 assert s["vehicle_mission"]["restored"], s["vehicle_mission"]
             if mode == "attitude":
                 assert 0.2 < (s["hover_thrust"] or 0.0) < 0.7, s["thrust_model"]
-        # Everything as it was: parameters, mode, mission and fence (ArduPilot's home, item 0, moves to
-        # where it armed).
+        # Everything as it was: parameters, mode, mission and fence (ArduPilot's home, its item 0, moves to
+        # where it armed, and is not there at all before its first fix: its list right after boot is empty).
         assert sitl.read_params(PARAMS[name]) == before
         mission_after, fence_after = _lists(obs)
         assert (mission_after[1:] if ap else mission_after) == (mission_before[1:] if ap else mission_before)
-        assert len(mission_after) == len(mission_before)
         assert fence_after == fence_before
         assert obs.wait(lambda: obs.mode == mode_before, 10), (obs.history, mode_before)
         _print_rows(kind, rows)
