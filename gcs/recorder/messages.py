@@ -155,14 +155,16 @@ def _segment_cube(a: np.ndarray, b: np.ndarray, corridor: Corridor) -> dict[str,
 
 
 def fence_entity(t_ns: int, frame_id: str, fence: Fence, extent_m: float) -> dict[str, Any]:
-    """A scene entity for the mission's fence: its box, or its cylinder (between its z bounds, or
-    ``extent_m`` either side of the origin where it has none), translucent red."""
+    """A scene entity for the mission's fence: its box, its cylinder or its polygon's walls (between its z
+    bounds, or ``extent_m`` either side of the origin where it has none), translucent red."""
     colour = _color(0.9, 0.2, 0.2, 0.08)
     bounds = fence.axis_bounds()
     lo = [b[0] if b is not None else -extent_m for b in bounds]
     hi = [b[1] if b is not None else extent_m for b in bounds]
     centre = [(a + b) / 2 for a, b in zip(lo, hi, strict=True)]
     size = [b - a for a, b in zip(lo, hi, strict=True)]
+    if fence.polygon is not None:
+        return _polygon_fence_entity(t_ns, frame_id, fence.polygon, (lo[2], hi[2]), colour)
     if fence.radius_m is not None:
         d = 2.0 * fence.radius_m
         cyl = {"pose": pose((0.0, 0.0, centre[2]), (1.0, 0.0, 0.0, 0.0)), "size": vec3((d, d, size[2])),
@@ -170,6 +172,38 @@ def fence_entity(t_ns: int, frame_id: str, fence: Fence, extent_m: float) -> dic
         return _entity(t_ns, frame_id, "plan/fence", cylinders=[cyl])
     cube = {"pose": pose(centre, (1.0, 0.0, 0.0, 0.0)), "size": vec3(size), "color": colour}
     return _entity(t_ns, frame_id, "plan/fence", cubes=[cube])
+
+
+LINE_LOOP, LINE_LIST = 1, 2  # foxglove LineType
+
+
+def _polygon_fence_entity(
+    t_ns: int,
+    frame_id: str,
+    vertices: tuple[tuple[float, float], ...],
+    z_m: tuple[float, float],
+    colour: dict[str, float],
+) -> dict[str, Any]:
+    """The polygon's walls from ``z_m[0]`` to ``z_m[1]`` (two triangles per edge, translucent), outlined
+    by a loop at the bottom and at the top and the vertical edges."""
+    identity = pose((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
+    bottom = [vec3((x, y, z_m[0])) for x, y in vertices]
+    top = [vec3((x, y, z_m[1])) for x, y in vertices]
+    n = len(vertices)
+    walls: list[dict[str, float]] = []
+    for i in range(n):
+        j = (i + 1) % n
+        walls += [bottom[i], bottom[j], top[j], bottom[i], top[j], top[i]]
+    edge_colour = _color(0.9, 0.2, 0.2, 0.6)
+
+    def line(kind: int, points: list[dict[str, float]]) -> dict[str, Any]:
+        return {"type": kind, "pose": identity, "thickness": 0.03, "scale_invariant": False,
+                "points": points, "color": edge_colour, "colors": [], "indices": []}  # fmt: skip
+
+    uprights = [p for pair in zip(bottom, top, strict=True) for p in pair]
+    lines = [line(LINE_LOOP, bottom), line(LINE_LOOP, top), line(LINE_LIST, uprights)]
+    triangles = [{"pose": identity, "points": walls, "color": colour, "colors": [], "indices": []}]
+    return _entity(t_ns, frame_id, "plan/fence", lines=lines, triangles=triangles)
 
 
 def plan_scene(t_ns: int, traj: Trajectory, mission: Mission | None = None) -> dict[str, Any]:

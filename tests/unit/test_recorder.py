@@ -203,3 +203,26 @@ def test_planned_path_is_every_tenth_second_up_to_a_cap() -> None:
     assert len(capped["poses"]) == 500
     end = capped["poses"][-1]["position"]
     assert [end["x"], end["y"], end["z"]] == pytest.approx(list(long.position(long.end_time)))
+
+
+def test_scene_draws_a_polygon_fence_as_walls_and_outlines() -> None:
+    import jsonschema
+
+    mission = load_mission(REPO / "missions" / "polygon_fence.yaml")
+    assert mission.fence is not None
+    assert mission.fence.polygon is not None
+    scene = m.plan_scene(0, plan_mission(mission), mission)
+    schema = json.loads((REPO / "gcs" / "recorder" / "schemas" / "foxglove.SceneUpdate.json").read_text())
+    jsonschema.validate(scene, schema)
+    (fence,) = [e for e in scene["entities"] if e["id"] == "plan/fence"]
+    n = len(mission.fence.polygon)
+    (walls,) = fence["triangles"]
+    assert len(walls["points"]) == 6 * n  # two triangles per edge
+    assert {p["z"] for p in walls["points"]} == {0.0, 4.0}  # the fence's z bounds
+    assert walls["color"]["a"] < 0.2  # translucent
+    bottom, top, uprights = fence["lines"]
+    assert [(p["x"], p["y"]) for p in bottom["points"]] == list(mission.fence.polygon)
+    assert {p["z"] for p in top["points"]} == {4.0}
+    assert len(uprights["points"]) == 2 * n
+    assert fence["cubes"] == []
+    assert fence["cylinders"] == []
