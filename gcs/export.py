@@ -3,6 +3,11 @@
 :func:`polyline` samples the trajectory densely and simplifies the samples (Douglas–Peucker) so that every
 point of the trajectory lies within the tolerance of the polyline; :func:`export` renders it, geodetic
 through the mission's home (WGS-84, pymap3d). Altitudes are in the home's datum (AMSL).
+
+The mission's fence goes along as its outline in the horizontal plane (:meth:`Fence.horizontal_polygon`:
+a polygon, or a box bounding x and y): an inclusion polygon in the plan's ``geoFence``, a ``Polygon``
+feature in GeoJSON, a ``Polygon`` placemark in KML; a cylinder is a plan's inclusion circle about home.
+Those formats have no floor or ceiling and no margin: the fence's z bounds and margin are not written.
 """
 
 from __future__ import annotations
@@ -125,6 +130,64 @@ def _headings_deg(mission: Mission, yaw_rad: np.ndarray) -> list[float]:
     return [360.0 if round(v, 6) in (0.0, 360.0) else round(float(v), 6) for v in out]
 
 
+def fence_outline(mission: Mission) -> np.ndarray | None:
+    """(n, 3) lat deg, lon deg, alt m AMSL (the home's) of the fence's horizontal outline, counter-clockwise
+    seen from above (east-north), not closed; ``None`` when the fence has none."""
+    outline = mission.fence.horizontal_polygon() if mission.fence is not None else None
+    if outline is None:
+        return None
+    pos = np.array([(x, y, 0.0) for x, y in outline])
+    if mission.frame == "ned":  # counter-clockwise in (north, east) is clockwise seen from above
+        pos = pos[::-1]
+    return _geodetic(mission, pos)
+
+
+def _plan_geofence(mission: Mission) -> dict[str, object]:
+    """The plan's ``geoFence``: the fence's outline as an inclusion polygon, a cylinder as a circle."""
+    assert mission.home is not None
+    outline = fence_outline(mission)
+    polygons = []
+    if outline is not None:
+        vertices = [[round(lat, 10), round(lon, 10)] for lat, lon, _ in outline]
+        polygons.append({"inclusion": True, "version": 1, "polygon": vertices})
+    circles = []
+    if mission.fence is not None and mission.fence.radius_m is not None:
+        centre = [mission.home.lat_deg, mission.home.lon_deg]
+        circles.append(
+            {"inclusion": True, "version": 1, "circle": {"center": centre, "radius": mission.fence.radius_m}}
+        )
+    return {"circles": circles, "polygons": polygons, "version": 2}
+
+
+def _geojson_fence(mission: Mission) -> list[dict[str, object]]:
+    """A ``Polygon`` feature of the fence's outline (a closed counter-clockwise ring), if it has one."""
+    outline = fence_outline(mission)
+    if outline is None or mission.fence is None:
+        return []
+    ring = [[round(lon, 10), round(lat, 10)] for lat, lon, _ in outline]
+    fence = mission.fence
+    z = fence.axis_bounds()[2]
+    properties = {"name": "fence", "shape": fence.shape, "description": fence.describe(),
+                  "frame": mission.frame, "z_m": list(z) if z is not None else None,
+                  "margin_m": fence.margin_m}  # fmt: skip
+    return [{"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [[*ring, ring[0]]]},
+             "properties": properties}]  # fmt: skip
+
+
+def _kml_fence(mission: Mission) -> str:
+    """A ``Polygon`` placemark of the fence's outline (on the ground), if it has one."""
+    outline = fence_outline(mission)
+    if outline is None or mission.fence is None:
+        return ""
+    ring = [*outline, outline[0]]
+    coords = " ".join(f"{lon:.10f},{lat:.10f}" for lat, lon, _ in ring)
+    return (
+        f"<Placemark><name>fence ({escape(mission.fence.describe())})</name><Polygon>"
+        "<altitudeMode>clampToGround</altitudeMode><outerBoundaryIs><LinearRing>"
+        f"<coordinates>{coords}</coordinates></LinearRing></outerBoundaryIs></Polygon></Placemark>\n"
+    )
+
+
 def render(mission: Mission, line: Polyline, fmt: Format) -> str:
     """The text of the exported file."""
     geo = _geodetic(mission, line.pos_m)
@@ -144,7 +207,8 @@ def render(mission: Mission, line: Polyline, fmt: Format) -> str:
         }  # fmt: skip
         home_point = {"type": "Feature", "geometry": {"type": "Point", "coordinates": [
             home.lon_deg, home.lat_deg, home.alt_m]}, "properties": {"name": "home"}}  # fmt: skip
-        return json.dumps({"type": "FeatureCollection", "features": [feature, home_point]}, indent=1) + "\n"
+        features = [feature, home_point, *_geojson_fence(mission)]
+        return json.dumps({"type": "FeatureCollection", "features": features}, indent=1) + "\n"
     if fmt == "kml":
         coords = " ".join(f"{lon:.10f},{lat:.10f},{alt:.4f}" for lat, lon, alt in geo)
         name = escape(mission.name)
@@ -156,7 +220,7 @@ def render(mission: Mission, line: Polyline, fmt: Format) -> str:
             "</Placemark>\n"
             f"<Placemark><name>home</name><Point><altitudeMode>absolute</altitudeMode><coordinates>"
             f"{home.lon_deg:.10f},{home.lat_deg:.10f},{home.alt_m:.4f}</coordinates></Point></Placemark>\n"
-            "</Document>\n</kml>\n"
+            f"{_kml_fence(mission)}</Document>\n</kml>\n"
         )
     rel = [(lat, lon, alt - home.alt_m) for lat, lon, alt in geo]
     if fmt == "waypoints":
@@ -178,7 +242,7 @@ def render(mission: Mission, line: Polyline, fmt: Format) -> str:
         "fileType": "Plan",
         "groundStation": "gcs",
         "version": 1,
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "geoFence": _plan_geofence(mission),
         "rallyPoints": {"points": [], "version": 2},
         "mission": {"version": 2, "firmwareType": 0, "vehicleType": 2, "globalPlanAltitudeMode": 1,
                     "cruiseSpeed": mission.planner.speed_mps, "hoverSpeed": mission.planner.speed_mps,

@@ -171,3 +171,80 @@ def test_cli_export_writes_and_refuses_cleanly(tmp_path: Path) -> None:
     for r in (bad_tol, refused, missing_dir):
         assert "Traceback" not in r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["nohome.yaml", "square-trajectory.waypoints"]
+
+
+# ----- the fence --------------------------------------------------------------------------------------------
+POLYGON = ROOT / "missions" / "polygon_fence.yaml"
+
+
+def _shoelace(xy: np.ndarray) -> float:
+    return 0.5 * float(np.sum(xy[:, 0] * np.roll(xy[:, 1], -1) - np.roll(xy[:, 0], -1) * xy[:, 1]))
+
+
+@pytest.mark.parametrize("frame", ["enu", "ned"])
+def test_a_polygon_fence_is_exported_to_plan_geojson_and_kml(tmp_path: Path, frame: str) -> None:
+    mission = load_mission(POLYGON)
+    if frame == "ned":  # the same ground outline and route written in NED: (x, y, z) → (y, x, −z)
+        text = POLYGON.read_text().replace("frame: enu", "frame: ned")
+        text = text.replace("[[-1, -1], [7, -1], [7, 2], [2, 2], [2, 7], [-1, 7]]",
+                            "[[-1, -1], [-1, 7], [2, 7], [2, 2], [7, 2], [7, -1]]")  # fmt: skip
+        text = text.replace("z: [0, 4]", "z: [-4, 0]")
+        for x, y, z in [
+            ("0.5", "0.5", "1.5"),
+            ("0.5", "5.5", "2.0"),
+            ("0.5", "1.0", "2.0"),
+            ("5.5", "0.5", "1.5"),
+        ]:
+            text = text.replace(f"{{x: {x}, y: {y}, z: {z}", f"{{x: {y}, y: {x}, z: -{z}")
+        mission = parse_mission(text, source="ned.yaml")
+    assert mission.fence is not None
+    outline = mission.fence.horizontal_polygon()
+    assert outline is not None
+    east_north = np.array(outline) if frame == "enu" else np.array(outline)[:, ::-1]
+    expected = {tuple(v) for v in np.round(east_north, 6)}
+    # .plan: re-read by gcs's own reader, the same polygon (east, north of home) to a millimetre
+    plan, _, _ = export(mission, "plan")
+    assert json.loads(plan)["geoFence"]["circles"] == []
+    out = tmp_path / "back.plan"
+    out.write_text(plan)
+    back = load_mission(out).fence
+    assert back is not None
+    assert back.polygon is not None
+    assert back.z_m is None  # a QGC geofence has no floor or ceiling
+    assert {tuple(v) for v in np.round(back.polygon, 3)} == {tuple(v) for v in np.round(east_north, 3)}
+    # GeoJSON: a closed counter-clockwise ring [lon, lat]
+    doc = json.loads(export(mission, "geojson")[0])
+    (fence,) = [f for f in doc["features"] if f["geometry"]["type"] == "Polygon"]
+    (ring,) = fence["geometry"]["coordinates"]
+    assert ring[0] == ring[-1]
+    local = _local(mission, [[lon, lat, mission.home.alt_m] for lon, lat in ring[:-1]])  # type: ignore[union-attr]
+    assert {tuple(v) for v in np.round(local[:, :2], 3)} == {tuple(v) for v in np.round(east_north, 3)}
+    assert _shoelace(local[:, :2]) > 0
+    assert len(expected) == len(ring) - 1
+    assert fence["properties"]["shape"] == "polygon"
+    assert fence["properties"]["margin_m"] == 0.3
+    # KML: a Polygon placemark, the same ring
+    ns = {"k": "http://www.opengis.net/kml/2.2"}
+    root = ET.fromstring(export(mission, "kml")[0])
+    text_coords = root.findtext(".//k:Polygon//k:coordinates", namespaces=ns) or ""
+    kml_ring = [[float(v) for v in c.split(",")] for c in text_coords.split()]
+    np.testing.assert_allclose(kml_ring, ring, atol=1e-9)
+
+
+def test_box_and_cylinder_fences_are_exported_as_qgc_reads_them(tmp_path: Path) -> None:
+    square = load_mission(SQUARE)
+    out = tmp_path / "square.plan"
+    out.write_text(export(square, "plan")[0])
+    back = load_mission(out).fence
+    assert back is not None
+    assert back.radius_m == 8.0  # the cylinder: a circle about home
+    assert json.loads(export(square, "geojson")[0])["features"][2:] == []  # no outline to draw
+    boxed = SQUARE.read_text().replace("{cylinder: {radius: 8, z: [0, 4]}, margin: 0.3}",
+                                       "{box: {x: [-1, 5], y: [-2, 6], z: [0, 4]}}")  # fmt: skip
+    mission = parse_mission(boxed, source="boxed.yaml")
+    out.write_text(export(mission, "plan")[0])
+    back = load_mission(out).fence
+    assert back is not None
+    assert back.box is not None
+    np.testing.assert_allclose([back.box[0], back.box[1]], [(-1, 5), (-2, 6)], atol=1e-3)
+    assert back.box[2] is None
