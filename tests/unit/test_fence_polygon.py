@@ -43,9 +43,8 @@ def _signed_distance(vertices: np.ndarray, pts: np.ndarray) -> np.ndarray:
         dx, dy = bx - ax, by - ay
         u = np.clip(((pts[:, 0] - ax) * dx + (pts[:, 1] - ay) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
         best = np.minimum(best, np.hypot(pts[:, 0] - ax - u * dx, pts[:, 1] - ay - u * dy))
-        t0 = np.arctan2(ay - pts[:, 1], ax - pts[:, 0])
-        t1 = np.arctan2(by - pts[:, 1], bx - pts[:, 0])
-        winding += np.angle(np.exp(1j * (t1 - t0)))
+        rax, ray, rbx, rby = ax - pts[:, 0], ay - pts[:, 1], bx - pts[:, 0], by - pts[:, 1]
+        winding += np.arctan2(rax * rby - ray * rbx, rax * rbx + ray * rby)  # the angle a-p-b subtends
     inside = np.abs(winding) > np.pi
     return np.where(inside, best, -best)
 
@@ -204,6 +203,31 @@ def test_the_polygon_check_matches_dense_sampling(case: str) -> None:
                 "grazes": 0.0 < check.excess_m < margin, "well_inside": check.excess_m < -0.1}  # fmt: skip
     assert expected[case], check
     assert check.inside == (case == "well_inside")
+
+
+def test_random_non_convex_polygons_match_dense_sampling(rng: np.random.Generator) -> None:
+    """Star-shaped polygons (3 to 30 vertices, reflex ones among them) about random routes, inside and out."""
+    left = 0
+    for _ in range(25):
+        n = int(rng.integers(3, 31))
+        angle, radius = np.sort(rng.uniform(0.0, 2.0 * np.pi, n)), rng.uniform(1.2, 6.0, n)
+        vertices = tuple(
+            (float(r * np.cos(a)), float(r * np.sin(a))) for a, r in zip(angle, radius, strict=True)
+        )
+        route = [
+            (float(x), float(y)) for x, y in np.round(rng.uniform(-2.2, 2.2, (int(rng.integers(2, 6)), 2)), 3)
+        ]
+        traj = plan_mission(parse_mission(_text(route, None, f"planner: {{speed: {rng.uniform(1, 5):.2f}}}")))
+        margin = float(rng.uniform(0.0, 0.3))
+        fence = Fence(polygon=vertices, margin_m=margin)  # counter-clockwise: angles ascending
+        check = fence_check(traj, fence)
+        dense = _dense_excess(traj, vertices, margin)
+        assert check.excess_m >= dense - 1e-9  # never below what samples see
+        # at most the samples' spacing above them (where two edges are equally near, a kink between samples)
+        assert check.excess_m <= dense + 1e-3
+        assert fence.excess_m(check.pos_m)[0] == pytest.approx(check.excess_m, abs=1e-9)  # a vertex: 2 faces
+        left += check.excess_m > margin
+    assert 5 <= left <= 20, left  # both kinds of trajectory were checked
 
 
 def test_the_notch_crossing_is_farthest_out_at_the_corner_bisector() -> None:
