@@ -31,11 +31,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.planning.extrema import GRID, critical_points, polyval_rows, product_rows
+from gcs.planning.extrema import GRID, critical_points, max_on_unit_interval, polyval_rows, product_rows
 from gcs.planning.polynomial import FloatArray
 
 CHUNK = 2_000_000  # points × edges evaluated at once by the full signed distance
 TOUCH_M = 1.0e-9  # a row minimum this close to its edge: the trajectory reaches the boundary
+BOX_PAD_M = 1.0e-6  # pieces' bounding boxes are widened by this (their extremes are found to rounding)
 
 
 @dataclass(frozen=True)
@@ -77,13 +78,14 @@ def signed_distance(vertices: FloatArray, pts: FloatArray) -> tuple[FloatArray, 
     return np.where(inside, dist, -dist), edge
 
 
-def _edge_rows(x: FloatArray, y: FloatArray, vertices: FloatArray) -> dict[str, FloatArray]:
-    """Per (edge, piece) row, edge-major: the polynomials of the module docstring, and the tiled x, y."""
-    n_edges, n_pieces = len(vertices), x.shape[0]
-    a = np.repeat(vertices, n_pieces, axis=0)  # (E·P, 2)
-    d = np.repeat(np.roll(vertices, -1, axis=0) - vertices, n_pieces, axis=0)
+def _edge_rows(
+    x: FloatArray, y: FloatArray, vertices: FloatArray, edge: np.ndarray, piece: np.ndarray
+) -> dict[str, FloatArray]:
+    """Per (``edge[r]``, ``piece[r]``) row: the polynomials of the module docstring, and its x, y."""
+    a = vertices[edge]
+    d = np.roll(vertices, -1, axis=0)[edge] - a
     length = np.hypot(d[:, 0], d[:, 1])[:, None]
-    X, Y = np.tile(x, (n_edges, 1)), np.tile(y, (n_edges, 1))
+    X, Y = x[piece], y[piece]
     rx, ry = X.copy(), Y.copy()
     rx[:, 0] -= a[:, 0]
     ry[:, 0] -= a[:, 1]
@@ -94,7 +96,7 @@ def _edge_rows(x: FloatArray, y: FloatArray, vertices: FloatArray) -> dict[str, 
     w_end = w.copy()
     w_end[:, 0] -= length[:, 0] ** 2
     return {
-        "x": X, "y": Y,
+        "x": X, "y": Y, "a": a, "d": d,
         "line": (-d[:, 1:] * rx + d[:, :1] * ry) / length,
         "w": w, "w_end": w_end,
         "to_a": product_rows(rx, rx) + product_rows(ry, ry),
@@ -103,7 +105,7 @@ def _edge_rows(x: FloatArray, y: FloatArray, vertices: FloatArray) -> dict[str, 
 
 
 def _candidates(rows: dict[str, FloatArray]) -> FloatArray:
-    """(E·P, K) every candidate s of each row: its ends and the roots of the module docstring."""
+    """(R, K) every candidate s of each row: its ends and the roots of the module docstring."""
     n = rows["x"].shape[0]
     return np.concatenate([
         np.zeros((n, 1)), np.ones((n, 1)),
@@ -113,14 +115,20 @@ def _candidates(rows: dict[str, FloatArray]) -> FloatArray:
     ], axis=1)  # fmt: skip
 
 
-def _edge_distance(rows: dict[str, FloatArray], s: FloatArray, vertices: FloatArray) -> FloatArray:
-    """(E·P, K) each row's distance to its own edge at ``s`` (E·P, K)."""
-    n_pieces = rows["x"].shape[0] // len(vertices)
-    a = np.repeat(vertices, n_pieces, axis=0)[:, None, :]
-    d = np.repeat(np.roll(vertices, -1, axis=0) - vertices, n_pieces, axis=0)[:, None, :]
+def _edge_distance(rows: dict[str, FloatArray], s: FloatArray) -> FloatArray:
+    """(R, K) each row's distance to its own edge at ``s`` (R, K)."""
+    a, d = rows["a"][:, None, :], rows["d"][:, None, :]
     px, py = polyval_rows(rows["x"], s) - a[..., 0], polyval_rows(rows["y"], s) - a[..., 1]
     u = np.clip((px * d[..., 0] + py * d[..., 1]) / (d[..., 0] ** 2 + d[..., 1] ** 2), 0.0, 1.0)
     return np.asarray(np.hypot(px - u * d[..., 0], py - u * d[..., 1]))
+
+
+def _worst_rows(
+    x: FloatArray, y: FloatArray, vertices: FloatArray, piece: np.ndarray, s: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """(signed distance, nearest edge) at the points of pieces ``piece`` (M,) at ``s`` (M,)."""
+    pts = np.column_stack([polyval_rows(x[piece], s), polyval_rows(y[piece], s)])
+    return signed_distance(vertices, pts)
 
 
 def _worst_at(
@@ -136,55 +144,69 @@ def _least(piece: np.ndarray, s: FloatArray, sd: FloatArray, edge: FloatArray) -
     return PolygonWorst(float(sd[k]), int(piece[k]), float(s[k]), int(edge[k]))
 
 
+def _box_gaps_m(x: FloatArray, y: FloatArray, vertices: FloatArray) -> FloatArray:
+    """(E, P) the gap between each edge's bounding box and each piece's (a lower bound of their distance)."""
+    lo_x, _ = max_on_unit_interval(-x)
+    hi_x, _ = max_on_unit_interval(x)
+    lo_y, _ = max_on_unit_interval(-y)
+    hi_y, _ = max_on_unit_interval(y)
+    pad = BOX_PAD_M
+    piece_lo = np.column_stack([-lo_x - pad, -lo_y - pad])  # (P, 2)
+    piece_hi = np.column_stack([hi_x + pad, hi_y + pad])
+    b = np.roll(vertices, -1, axis=0)
+    edge_lo, edge_hi = np.minimum(vertices, b), np.maximum(vertices, b)  # (E, 2)
+    gap = np.maximum(
+        0.0, np.maximum(edge_lo[:, None, :] - piece_hi[None], piece_lo[None] - edge_hi[:, None, :])
+    )
+    return np.asarray(np.hypot(gap[..., 0], gap[..., 1]))
+
+
 def polygon_worst(x: FloatArray, y: FloatArray, polygon: tuple[tuple[float, float], ...]) -> PolygonWorst:
-    """The least signed distance to ``polygon`` (counter-clockwise) of the pieces ``x``, ``y`` (P, m+1)."""
+    """The least signed distance to ``polygon`` (counter-clockwise) of the pieces ``x``, ``y`` (P, m+1).
+
+    Only the (edge, piece) rows that can hold the least distance are solved: those whose bounding boxes are
+    no farther apart than the least distance at a 64-point grid on every piece.
+    """
     vertices = np.asarray(polygon, dtype=float)
     n_pieces = x.shape[0]
-    rows = _edge_rows(x, y, vertices)
-    cand = _candidates(rows)
-    dist = _edge_distance(rows, cand, vertices)
-    best = np.argmin(dist, axis=1)
-    row_min = dist[np.arange(len(best)), best]
-    pieces = np.arange(len(best)) % n_pieces
-    worst = _worst_at(x, y, vertices, pieces, cand[np.arange(len(best)), best])
-    touched = pieces[row_min <= TOUCH_M]
-    if worst.inside_m > TOUCH_M and touched.size == 0:
-        return worst
     grid = np.linspace(0.0, 1.0, GRID + 1)
     grid_p, grid_s = np.repeat(np.arange(n_pieces), grid.size), np.tile(grid, n_pieces)
     sd_grid, edge_grid = _worst_rows(x, y, vertices, grid_p, grid_s)
+    edge, piece = np.nonzero(_box_gaps_m(x, y, vertices) <= float(np.min(np.abs(sd_grid))))
+    rows = _edge_rows(x, y, vertices, edge, piece)
+    cand = _candidates(rows)
+    dist = _edge_distance(rows, cand)
+    best = np.argmin(dist, axis=1)
+    at = np.arange(len(best))
+    worst = _worst_at(x, y, vertices, piece, cand[at, best])
+    touched = piece[dist[at, best] <= TOUCH_M]
     outside = grid_p[sd_grid < 0.0]
+    if worst.inside_m > TOUCH_M and touched.size == 0 and outside.size == 0:
+        return worst
     found = [worst, _least(grid_p, grid_s, sd_grid, edge_grid)]
     for p in np.unique(np.concatenate([touched, outside])):
-        found.append(_deeper_on_piece(x, y, vertices, rows, cand[pieces == p], int(p)))
+        s = np.concatenate([cand[piece == p].ravel(), grid])
+        found.append(_deeper_on_piece(x, y, vertices, s, int(p)))
     return min(found, key=lambda w: w.inside_m)
 
 
-def _worst_rows(
-    x: FloatArray, y: FloatArray, vertices: FloatArray, piece: np.ndarray, s: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """(signed distance, nearest edge) at the points of pieces ``piece`` (M,) at ``s`` (M,)."""
-    pts = np.column_stack([polyval_rows(x[piece], s), polyval_rows(y[piece], s)])
-    return signed_distance(vertices, pts)
-
-
 def _deeper_on_piece(
-    x: FloatArray, y: FloatArray, vertices: FloatArray, rows: dict[str, FloatArray], cand: FloatArray, p: int
+    x: FloatArray, y: FloatArray, vertices: FloatArray, s: FloatArray, p: int
 ) -> PolygonWorst:
     """The least signed distance on piece ``p`` where it reaches or leaves the polygon.
 
-    Searched: every edge's candidates ``cand`` (E, K) on the piece, the midpoints between consecutive ones,
-    and where two features (an edge's line, its end vertices) of the edges nearest at those points are
-    equally far (the farthest point outside can be such a kink of the distance).
+    Searched: the candidates ``s`` already found on the piece, the midpoints between consecutive ones, and,
+    for the edges nearest at those points, their own candidates and where two of their features (an edge's
+    line, its end vertices) are equally far (the farthest point outside can be such a kink of the distance).
     """
-    s = np.unique(cand)
+    s = np.unique(s)
     s = np.concatenate([s, 0.5 * (s[:-1] + s[1:])])
     _, nearest = _worst_rows(x, y, vertices, np.full(s.size, p), s)
-    n_pieces = x.shape[0]
-    idx = np.unique(nearest) * n_pieces + p
-    line = rows["line"][idx]
-    features = np.concatenate([product_rows(line, line), rows["to_a"][idx], rows["to_b"][idx]])
+    edges = np.unique(nearest)
+    rows = _edge_rows(x, y, vertices, edges, np.full(edges.size, p))
+    line = rows["line"]
+    features = np.concatenate([product_rows(line, line), rows["to_a"], rows["to_b"]])
     i, j = np.triu_indices(len(features), k=1)
     kinks = roots_on_unit_interval(features[i] - features[j]).ravel()
-    s = np.concatenate([s, kinks])
+    s = np.concatenate([s, _candidates(rows).ravel(), kinks])
     return _worst_at(x, y, vertices, np.full(s.size, p), s)
