@@ -688,27 +688,15 @@ class _Reader:
             if box is None or margin is None:
                 return None
             fence = Fence(box=box, margin_m=margin)
-        elif "cylinder" in fields:
-            cyl = self.mapping(fields["cylinder"], "fence.cylinder", _CYLINDER_KEYS, required=("radius",))
-            if cyl is None or "radius" not in cyl:
-                return None
-            radius = self.number(
-                cyl["radius"],
-                "fence.cylinder.radius",
-                lo=0,
-                lo_open=True,
-                hi=MAX_COORD_M,
-                what="a radius in m",
-            )
-            z = self.interval(cyl["z"], "fence.cylinder.z") if "z" in cyl else None
-            if radius is None or margin is None or ("z" in cyl and z is None):
-                return None
-            fence = Fence(radius_m=radius, z_m=z, margin_m=margin)
         else:
-            polygon_fence = self.polygon_fence(fields["polygon"], margin)
-            if polygon_fence is None or margin is None:
+            shaped = (
+                self.cylinder_fence(fields["cylinder"], margin)
+                if "cylinder" in fields
+                else self.polygon_fence(fields["polygon"], margin)
+            )
+            if shaped is None or margin is None:
                 return None
-            fence = polygon_fence
+            fence = shaped
         extents = [(f"{a} extent", b[1] - b[0]) for a, b in zip("xyz", fence.axis_bounds(), strict=True) if b]
         if fence.radius_m is not None:
             extents.append(("diameter", 2.0 * fence.radius_m))
@@ -721,6 +709,19 @@ class _Reader:
                       f"got {margin:g}")  # fmt: skip
             return None
         return fence
+
+    def cylinder_fence(self, node: yaml.Node, margin: float | None) -> Fence | None:
+        """``{radius: R, z: [a, b]}``: a vertical cylinder about the origin."""
+        cyl = self.mapping(node, "fence.cylinder", _CYLINDER_KEYS, required=("radius",))
+        if cyl is None or "radius" not in cyl:
+            return None
+        radius = self.number(
+            cyl["radius"], "fence.cylinder.radius", lo=0, lo_open=True, hi=MAX_COORD_M, what="a radius in m"
+        )
+        z = self.interval(cyl["z"], "fence.cylinder.z") if "z" in cyl else None
+        if radius is None or ("z" in cyl and z is None):
+            return None
+        return Fence(radius_m=radius, z_m=z, margin_m=margin or 0.0)
 
     def polygon_fence(self, node: yaml.Node, margin: float | None) -> Fence | None:
         """``{vertices: [[x, y], ..], z: [a, b]}``: a simple polygon, stored counter-clockwise."""
