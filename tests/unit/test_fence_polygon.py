@@ -15,6 +15,7 @@ import pytest
 from gcs.cli.main import main
 from gcs.errors import MissionError
 from gcs.mission import Fence, parse_mission
+from gcs.mission.polygon import crossing_edges, narrowest_width_m
 from gcs.planning import Trajectory, plan_mission
 from gcs.planning.fence import FenceViolation, fence_check
 
@@ -148,6 +149,15 @@ def test_excess_of_a_point_is_the_margin_less_its_signed_distance(rng: np.random
 def test_a_bad_polygon_fence_is_a_located_error(fence: str, where: str) -> None:
     issues = _issues(fence)
     assert any(i.startswith(where) for i in issues), issues
+
+
+def test_simplicity_refuses_touching_but_not_reflex_corners() -> None:
+    assert crossing_edges(L_SHAPE) is None  # non-convex is fine
+    assert crossing_edges([(0, 0), (4, 0), (4, 4), (2, 1), (0, 4)]) is None  # a deep notch
+    assert crossing_edges([(0, 0), (4, 0), (4, 2), (2, 0), (0, 2)]) == (0, 2)  # vertex 3 on edge 0
+    assert crossing_edges([(0, 0), (4, 0), (4, 4), (0, 4), (2, 0)]) is not None  # vertex 4 on edge 0
+    assert narrowest_width_m([(0, 0), (10, 0), (10, 1), (0, 1)]) == pytest.approx(1.0)
+    assert narrowest_width_m([(0, 0), (4, 0), (0, 3)]) == pytest.approx(2.4)  # the height onto the hypotenuse
 
 
 def test_up_to_1000_vertices_are_read() -> None:
