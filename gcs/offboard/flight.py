@@ -40,6 +40,7 @@ from gcs.link.vehicle_fence import FenceUpload
 from gcs.link.vehicle_mission import GeoOrigin, ListUpload
 from gcs.mission.model import Fence, Home
 from gcs.offboard import onboard, preflight
+from gcs.offboard.aborted import FlightAborted
 from gcs.offboard.disturbance import Correction, DisturbanceConfig, DisturbanceFilter
 from gcs.offboard.estimator import TelemetryFilter
 from gcs.offboard.judge import FlightJudge
@@ -81,15 +82,6 @@ COMMAND_TIMEOUT_S = 5.0  # a mode switch or land command streamed through must s
 # over by itself (a fence breach, a failsafe) it flies before its heartbeat says so, and that is "left
 # OFFBOARD", not a disturbance (measured: 0.5 s turned the fence test's breach into a tracking abort).
 DISTURBANCE_ABORT_S = 1.5
-
-
-class FlightAborted(GcsError):
-    """The flight ended early; ``exit_code`` says why (docs/flying.md, "Abort rules and exit codes")."""
-
-    def __init__(self, message: str, exit_code: ExitCode, summary: FlightSummary | None = None) -> None:
-        super().__init__(message)
-        self.exit_code = exit_code
-        self.summary = summary
 
 
 @dataclass(frozen=True)

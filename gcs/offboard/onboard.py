@@ -19,6 +19,7 @@ from gcs.frames import vec_from_ned, vec_to_ned, yaw_to_ned
 from gcs.link.errors import LinkError
 from gcs.link.missions import FENCE, MISSION, MissionClient
 from gcs.link.vehicle_mission import GeoOrigin, ListUpload, fence_items, geodetic_origin, mission_items
+from gcs.offboard.aborted import FlightAborted
 
 if TYPE_CHECKING:
     from gcs.offboard.flight import Flight
@@ -43,8 +44,6 @@ def _client(flight: Flight) -> MissionClient:
 
 
 def _aborted(flight: Flight, what: str, exc: LinkError, hint: str) -> Exception:
-    from gcs.offboard.flight import FlightAborted
-
     return FlightAborted(f"{what}: {exc} ({hint})", ExitCode.PREFLIGHT)
 
 
@@ -67,11 +66,10 @@ def upload_fence_polygon(flight: Flight, polygon_xy_m: tuple[tuple[float, float]
     xy = vec_from_ned(pos_ned, frame)
     here = (float(xy[0]), float(xy[1]))
     if not inside_polygon(here, polygon_xy_m):
-        from gcs.offboard.flight import FlightAborted
-
-        raise FlightAborted(f"vehicle fence: the vehicle stands at ({here[0]:.2f}, {here[1]:.2f}) m, outside "
-                            "the mission's fence polygon: it would refuse to arm, or fail safe at once; move "
-                            "it inside, or fly with --vehicle-fence off", ExitCode.PREFLIGHT)  # fmt: skip
+        at = f"({here[0]:.2f}, {here[1]:.2f}) m"
+        raise FlightAborted(f"vehicle fence: the vehicle stands at {at}, outside the mission's fence polygon: "
+                            "it would refuse to arm, or fail safe at once; move it inside, or fly with "
+                            "--vehicle-fence off", ExitCode.PREFLIGHT)  # fmt: skip
     ned = vec_to_ned(np.array([[x, y, 0.0] for x, y in polygon_xy_m]), frame) + flight.origin_ned
     try:
         origin = _origin(flight)

@@ -13,6 +13,7 @@ import numpy as np
 from gcs.exitcode import ExitCode
 from gcs.link.errors import LinkError
 from gcs.link.streams import Stream
+from gcs.offboard.aborted import FlightAborted
 
 if TYPE_CHECKING:
     from gcs.offboard.flight import Flight
@@ -24,8 +25,6 @@ HOVER_STILL_MPS = 0.15  # the hover thrust is measured only while the vehicle is
 
 
 def _aborted(flight: Flight, message: str) -> Exception:
-    from gcs.offboard.flight import FlightAborted
-
     flight.event("error", message)
     return FlightAborted(message, ExitCode.PREFLIGHT)
 

@@ -18,9 +18,9 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 NOT_PRODUCT = ("rig", "tests", "scripts", "benchmarks")
-# Known circles outside gcs.planning, owned elsewhere: preflight's lazy import of gcs.offboard.flight
-# (FlightAborted) against flight's of preflight. A new circle anywhere fails the test below.
-KNOWN_CYCLES = [{"gcs.offboard.flight", "gcs.offboard.preflight"}]
+# Known circles: none (FlightAborted lives in gcs.offboard.aborted, so the flight's steps raise it without
+# importing the flight). A new circle anywhere fails the test below.
+KNOWN_CYCLES: list[set[str]] = []
 _DYNAMIC_IMPORTS = ("import_module", "__import__")
 
 
