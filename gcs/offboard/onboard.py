@@ -67,7 +67,7 @@ def upload_fence_polygon(flight: Flight, polygon_xy_m: tuple[tuple[float, float]
     here = (float(xy[0]), float(xy[1]))
     if not inside_polygon(here, polygon_xy_m):
         at = f"({here[0]:.2f}, {here[1]:.2f}) m"
-        raise FlightAborted(f"vehicle fence: the vehicle stands at {at}, outside the mission's fence polygon: "
+        raise FlightAborted(f"vehicle fence: the vehicle stands at {at}, outside the mission fence polygon: "
                             "it would refuse to arm, or fail safe at once; move it inside, or fly with "
                             "--vehicle-fence off", ExitCode.PREFLIGHT)  # fmt: skip
     ned = vec_to_ned(np.array([[x, y, 0.0] for x, y in polygon_xy_m]), frame) + flight.origin_ned

@@ -419,7 +419,7 @@ def test_a_vehicle_outside_the_fence_polygon_is_refused_before_anything_goes_up(
     flight, session, _ = _flight(dict(PX4_FENCE_PARAMS), fence=BOX)
     flight.filter = flight.new_filter()
     flight.filter.update(0.0, np.array([0.0, 6.0, -2.0]), np.zeros(3))  # 6 m east: beyond x max 4
-    with pytest.raises(FlightAborted, match=r"outside the mission's fence polygon") as err:
+    with pytest.raises(FlightAborted, match=r"outside the mission fence polygon") as err:
         flight._upload_fence()
     assert err.value.exit_code == ExitCode.PREFLIGHT
     assert session.lists.order == []
