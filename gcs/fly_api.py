@@ -36,6 +36,7 @@ if TYPE_CHECKING:
     from gcs.link import MavlinkSession
     from gcs.link.transport import Transport
     from gcs.mission import Mission
+    from gcs.offboard.fleet_hooks import FleetHooks
     from gcs.recorder import Recorder
     from gcs.recorder.writer import LiveSink
     from gcs.vehicle import Vehicle
@@ -83,6 +84,7 @@ class SimOptions:
     scenario: str | Path | None = None
     args: tuple[str, ...] = ()
     require_signing: bool = False
+    home: tuple[float, float, float] | None = None  # where it starts (lat, lon, alt); None: the mission's
 
 
 FlightSummary = _FlightSummary  # what the flight, the link and the log did; ``gcs fly --json`` is its asdict
@@ -224,6 +226,7 @@ def fly(
     on_abort: Callable[[FlightAborted], None] | None = None,
     live: LiveSink | None = None,
     progress: Callable[[str], None] | None = None,
+    fleet: FleetHooks | None = None,
 ) -> FlightSummary:
     """Plan ``mission`` (a file, a Mission, or a :class:`Plan` from :func:`gcs.plan`) and fly it.
 
@@ -242,7 +245,8 @@ def fly(
     held and landed; ``live``: a started :class:`gcs.recorder.live.LiveServer` (``gcs fly --live``) that
     serves everything the flight's log records as it is written (needs a ``recorder`` path or folder; left
     running); ``progress``: a line per phase as it ends — plan, start vehicle, connect, ..., touchdown — with
-    its duration and result (``gcs fly`` prints them).
+    its duration and result (``gcs fly`` prints them); ``fleet``: this flight is one vehicle of a fleet
+    (:func:`gcs.offboard.fleet.fly_fleet` gives each its hooks: the shared start, the others' faults).
 
     Returns the :class:`FlightSummary` of a completed flight; raises :class:`FlightAborted` (carrying the
     summary and the ``ExitCode``) otherwise — see the module's documentation.
@@ -268,7 +272,7 @@ def fly(
 
         spec = parse_connection(link)  # a malformed string is refused before anything starts (exit 4)
     return _fly(setup, link=link, spec=spec, clock=link_clock, sysid=sysid, realtime=realtime,
-                status=status, on_abort=on_abort, progress=progress)  # fmt: skip
+                status=status, on_abort=on_abort, progress=progress, fleet=fleet)  # fmt: skip
 
 
 def _prepare(
@@ -337,7 +341,7 @@ def _start(setup: _Setup) -> BundledVehicle:
         signing_key=setup.key_file or setup.key, require_signing=sim.require_signing,
         vehicle_file=setup.sim_vehicle_file, extra_args=sim.args,
         scenario=Path(sim.scenario) if sim.scenario is not None else None, lockstep=sim.lockstep,
-        home=_home_of(setup.plan.mission),
+        home=sim.home if sim.home is not None else _home_of(setup.plan.mission),
     )  # fmt: skip
 
 
@@ -379,6 +383,7 @@ def _fly(
     status: Callable[[str], None] | None,
     on_abort: Callable[[FlightAborted], None] | None,
     progress: Callable[[str], None] | None = None,
+    fleet: FleetHooks | None = None,
 ) -> FlightSummary:
     """The flight itself, everything checked: start or open, fly, abort, restore, stop, close."""
     from gcs.offboard.flight import Flight
@@ -417,7 +422,7 @@ def _fly(
         if setup.key is not None:
             session.setup_signing(setup.key)
         flight = Flight(session, p.trajectory, p.vehicle, setup.options, flight_clock, record=log.write,
-                        status=status, home=p.mission.home, progress=progress)  # fmt: skip
+                        status=status, home=p.mission.home, progress=progress, fleet=fleet)  # fmt: skip
         flight.summary.vehicle_model = setup.model
         flight.event("info", f"vehicle model: {setup.model}")
         if realtime:

@@ -43,6 +43,7 @@ from gcs.offboard import onboard, preflight
 from gcs.offboard.aborted import FlightAborted
 from gcs.offboard.disturbance import Correction, DisturbanceConfig, DisturbanceFilter
 from gcs.offboard.estimator import TelemetryFilter
+from gcs.offboard.fleet_hooks import FleetHooks
 from gcs.offboard.judge import FlightJudge
 from gcs.offboard.setpoints import (
     OuterLoopGains,
@@ -100,6 +101,9 @@ class FlightOptions:
     gains: OuterLoopGains = field(default_factory=OuterLoopGains)
     vehicle_fence: Fence | None = None  # the mission's fence, put on the vehicle for the flight
     upload_mission: str | None = None  # "waypoints" | "path": the plan as the vehicle's mission (onboard)
+    # (lat, lon, alt) of the mission origin: placed about the vehicle's own GPS origin (a fleet's shared
+    # frame) instead of at its local origin
+    mission_origin_geo: tuple[float, float, float] | None = None
     ready_timeout_s: float = 120.0  # readiness to arm (a SITL needs about 40 s after boot)
     failsafe: bool = True  # set the loss failsafes to land for the flight (gcs.link.flight_params)
     hold_confirm_s: float = 2.0  # --no-land: the hover is watched this long before success is reported
@@ -179,8 +183,10 @@ class Flight:
         status: Status | None = None,
         home: Home | None = None,
         progress: Status | None = None,
+        fleet: FleetHooks | None = None,
     ) -> None:
         self.s = session
+        self.fleet = fleet  # one vehicle of a fleet: its start, its and the others' faults (offboard.fleet)
         self.traj = traj
         self.vehicle = vehicle
         self.o = options
@@ -422,6 +428,8 @@ class Flight:
         d_pos = pos - ref[0]
         err = float(np.linalg.norm(d_pos))
         self.judge.add(err)
+        if self.fleet is not None and self.judge.active in ("trajectory", "hold"):
+            self.fleet.track(t_v, vec_from_ned(pos, self.traj.frame))
         if self.judge.active == "trajectory" and err > self.o.max_error_m:
             # the reported position itself, whatever the setpoint loop managed to send meanwhile; raised
             # once the report is recorded (_on_message)
@@ -583,6 +591,8 @@ class Flight:
                     return
                 raise FlightAborted(f"timed out after {duration_s:g} s while streaming", ExitCode.PREFLIGHT)
             self._check_link()
+            if self.fleet is not None:
+                self.fleet.tick(self.vehicle_time_s())  # another's fault; lockstep: the fleet's pace
             if require_offboard and self.mode != self.offboard_mode:
                 raise FlightAborted(f"the vehicle left {self.offboard_mode} (now {self.mode}); not "
                                     "fighting it", ExitCode.LEFT_OFFBOARD)  # fmt: skip
@@ -730,6 +740,9 @@ class Flight:
             preflight.request_streams(self)
         with self.phase("ready"):
             preflight.wait_ready(self)
+        if self.o.mission_origin_geo is not None:
+            with self.phase("place", "the mission origin about the vehicle's GPS origin") as done:
+                done.detail = onboard.place_mission(self, self.o.mission_origin_geo)
         with self.phase("params"):
             self._read_params()
             preflight.set_flight_params(self)
@@ -762,6 +775,11 @@ class Flight:
             with self.phase("transfer", f"{transfer.duration:.2f} s to the trajectory's start"):
                 self._stream(self._generator(transfer), transfer.duration,
                              require_offboard=True, track=False, phase="transfer")  # fmt: skip
+        if self.fleet is not None:
+            with self.phase("fleet-start", "the fleet's start, then this vehicle's offset"):
+                self.fleet.wait_start(lambda s: self._stream(_Frozen(self._generator(self.traj)), s,
+                                                             require_offboard=True, track=False),
+                                      self.vehicle_time_s)  # fmt: skip
         self.errors.clear()
         self.ticks.clear()
         main = self._generator(self.traj)
@@ -771,6 +789,8 @@ class Flight:
         self._finish_stats()
         with self.phase("hold", f"{self.o.hold_final_s:g} s on the final frame"):
             self._stream(_Final(main), self.o.hold_final_s, require_offboard=True, track=False, phase="hold")
+        if self.fleet is not None:
+            self.fleet.left()
         self.summary.duration_s = self.vehicle_time_s() - started
         self._finish_stats()
         self.land_or_hold(main)
@@ -1152,16 +1172,22 @@ class Flight:
     def abort(self, reason: FlightAborted) -> None:
         """After an abort: tracking, Ctrl-C, a failed log: hold, then land; otherwise leave the vehicle be."""
         self._finish_stats()
+        if self.fleet is not None:
+            self.fleet.left()
         self.summary.result = f"aborted: {reason}"
-        recover = reason.exit_code in (ExitCode.TRACKING, ExitCode.INTERRUPTED, ExitCode.LOG_FAILED)
-        then = ("holding, then landing" if self.o.land else "holding") if recover else "leaving it be"
+        recover = reason.exit_code in (ExitCode.TRACKING, ExitCode.INTERRUPTED, ExitCode.LOG_FAILED,
+                                       ExitCode.FLEET)  # fmt: skip
+        by_fleet = reason.exit_code == ExitCode.FLEET and self.fleet is not None
+        fleet_hold = by_fleet and self.fleet is not None and not self.fleet.land_on_fault
+        land = self.o.land and not fleet_hold
+        then = ("holding, then landing" if land else "holding") if recover else "leaving it be"
         label = ExitCode(reason.exit_code).label
         self.event("error", f"abort ({label}): {reason}; {then}", "gcs.flight.abort")
         if recover:
             try:
                 with self.phase("abort-hold"):
                     self.hold()
-                if self.o.land:
+                if land:
                     self.land_or_hold()
             except GcsError:
                 pass

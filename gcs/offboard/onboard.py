@@ -47,6 +47,21 @@ def _aborted(flight: Flight, what: str, exc: LinkError, hint: str) -> Exception:
     return FlightAborted(f"{what}: {exc} ({hint})", ExitCode.PREFLIGHT)
 
 
+def place_mission(flight: Flight, origin_geo: tuple[float, float, float]) -> str:
+    """A fleet's shared frame: the mission origin (``origin_geo``: lat, lon, alt) placed in the vehicle's
+    local frame through its GPS origin, so a vehicle that stands away from it flies the mission where it is
+    (and not about where it happens to stand). Before the fence and the origin's height."""
+    import pymap3d
+
+    o = _origin(flight)
+    n, e, _ = pymap3d.geodetic2ned(origin_geo[0], origin_geo[1], origin_geo[2], o.lat_deg, o.lon_deg, o.alt_m)
+    jump = np.array([float(n), float(e), 0.0]) - np.array([flight.origin_ned[0], flight.origin_ned[1], 0.0])
+    flight.origin_ned = flight.origin_ned + jump
+    flight.filter = flight.new_filter()  # its state was about the old origin
+    flight._wait(lambda: flight.filter.updates > 3, 5.0, "a position estimate about the mission origin")
+    return f"the mission origin at ({float(n):.2f}, {float(e):.2f}) m north, east of the vehicle's origin"
+
+
 def inside_polygon(point: tuple[float, float], vertices: tuple[tuple[float, float], ...]) -> bool:
     """Whether ``point`` lies inside the simple polygon ``vertices`` (even-odd rule)."""
     x, y = point

@@ -1,0 +1,96 @@
+"""Fleets from one gcs process (gcs.offboard.fleet): real bundled vehicles (``gcs sim`` subprocesses, UDP on
+127.0.0.1, lockstep at max speed), one Flight per vehicle on its own thread, one coordinator.
+
+Checked: two vehicles that cross fly their plans (each within its bound, each started on the ground below
+its first waypoint, its mission placed about the fleet's origin through its GPS origin); the separation
+flown matches the separation of the plans, computed here independently by dense sampling; the fleet's log
+holds every vehicle under its namespace with its own frames and forms one frame tree; and a fault of one
+vehicle stops the others as ``--on-fault`` says, at the same fleet time (lockstep pace).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import gcs
+from gcs.exitcode import ExitCode
+from gcs.mission.loader import parse_mission
+from gcs.offboard.fleet import FleetFlightOptions, FleetMember, fly_fleet
+from rig.ports import free_instance
+from tests.scene_checks import assert_tree, records
+
+
+def _line(name: str, a: tuple[float, float], b: tuple[float, float], z: float = 1.5) -> gcs.Plan:
+    return gcs.plan(
+        parse_mission(f"""name: {name}
+frame: enu
+planner: {{method: min_snap, speed: 1.5, limits: {{velocity: 3, acceleration: 3}}}}
+waypoints:
+  - {{x: {a[0]}, y: {a[1]}, z: {z}, yaw_deg: 0}}
+  - {{x: {b[0]}, y: {b[1]}, z: {z}}}
+""")
+    )
+
+
+def _planned_separation(p: gcs.Plan, q: gcs.Plan, start_p: float, start_q: float) -> float:
+    """The plans' smallest distance over the time both fly them (each on the fleet's time), sampled."""
+    lo = max(start_p, start_q)
+    hi = min(start_p + p.trajectory.duration, start_q + q.trajectory.duration)
+    t = np.linspace(lo, hi, 20001)
+    tp, tq = p.trajectory, q.trajectory
+    return float(np.min(np.linalg.norm(tp.position(t - start_p + tp.start_time)
+                                       - tq.position(t - start_q + tq.start_time), axis=1)))  # fmt: skip
+
+
+def test_two_crossing_vehicles_fly_their_plans_and_the_separation_they_were_planned(tmp_path: Path) -> None:
+    base = free_instance(220, span=30)
+    east = _line("east", (0.0, 0.0), (4.0, 0.0))
+    north = _line("north", (2.0, -2.0), (2.0, 2.0), z=2.0)  # crosses east's line 0.5 m above it
+    members = [FleetMember("v1", east, 0.0, instance=base), FleetMember("v2", north, 0.8, instance=base + 1)]
+    log = tmp_path / "fleet.mcap"
+    s = fly_fleet(members, FleetFlightOptions(speed=float("inf")), log_path=str(log))
+    assert s.result == "completed", s.vehicles
+    assert s.exit_code == 0
+    for v in s.vehicles:
+        assert v["result"] == "completed", v["result"]
+        assert v["rms_error_m"] < 0.03, v["id"]
+        assert v["landing_error_m"] < 0.1, v["id"]
+    # v2 stood below its first waypoint, (2, -2) ENU: the mission origin is 2 m north, 2 m west of it
+    np.testing.assert_allclose(s.vehicles[1]["origin_ned_m"][:2], [2.0, -2.0], atol=0.02)
+    planned = _planned_separation(east, north, 0.0, 0.8)
+    assert abs(s.min_separation_flown_m - planned) < 0.05, (s.min_separation_flown_m, planned)
+    assert s.min_separation_pair == ["v1", "v2"]
+    f = records(log)
+    assert {"/v1/telemetry", "/v2/telemetry", "/tf", "/v1/vehicle/model"} <= set(f), sorted(f)[:20]
+    frames = {t["child_frame_id"] for _, d in f["/tf"] for t in d["transforms"]}
+    assert {"v1/base_link", "v2/base_link", "map_ned"} <= frames, frames
+    assert_tree([f])
+
+
+@pytest.mark.parametrize("policy", ["continue", "hold-all", "land-all"])
+def test_one_vehicle_s_fault_stops_the_others_as_the_policy_says(policy: str, tmp_path: Path) -> None:
+    base = free_instance(250, span=30)
+    ok = _line("ok", (0.0, 0.0), (4.0, 0.0))
+    bad = _line("bad", (0.0, 3.0), (4.0, 3.0))
+    members = [FleetMember("v1", ok, 0.0, instance=base),
+               FleetMember("v2", bad, 0.0, instance=base + 1, changes={"max_error_m": 1e-4})]  # fmt: skip
+    s = fly_fleet(members, FleetFlightOptions(speed=float("inf"), on_fault=policy))  # type: ignore[arg-type]
+    v1, v2 = s.vehicles
+    assert v2["exit_code"] == ExitCode.TRACKING, v2["result"]  # its own abort: held, then landed
+    assert s.first_fault is not None
+    assert s.first_fault.startswith("v2: tracking error")
+    assert s.exit_code == ExitCode.TRACKING
+    if policy == "continue":
+        assert v1["exit_code"] == 0, v1["result"]
+        assert v1["landing_error_m"] < 0.1
+    else:
+        assert v1["exit_code"] == ExitCode.FLEET, v1["result"]
+        assert "fleet: v2 failed (tracking" in v1["result"]
+        # stopped at the fleet time of v2's fault (its first setpoints): at its start (still at the fleet's
+        # start, or a few reports into its trajectory), not its end
+        assert v1["phases"].get("trajectory", {"samples": 0})["samples"] < 20, v1["phases"]
+        landed = not np.isnan(v1["landing_error_m"]) or "AUTO.LAND" in v1["modes"]
+        assert landed == (policy == "land-all"), v1["modes"]
