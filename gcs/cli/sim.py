@@ -41,6 +41,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--home", type=_home, metavar="LAT,LON,ALT", help="the vehicle's home: WGS-84 degrees and metres "
         "above mean sea level (default PX4 SITL's, 47.397742,8.545594,488); gcs fly gives the mission's",
     )  # fmt: skip
+    p.add_argument("--count", type=int, default=1, metavar="N",
+                   help="N vehicles, instances --instance … --instance+N-1 (ports and system ids as PX4 "
+                   "multi-instance SITL), one process each, --spacing apart east of --home")  # fmt: skip
+    p.add_argument("--spacing", type=float, default=2.0, metavar="M",
+                   help="with --count: metres between neighbours' homes, east (default 2)")  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no start-up banner (ports, connection strings)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and of a scenario's wind")
     p.add_argument(
@@ -93,7 +98,93 @@ def _home(text: str) -> tuple[float, float, float]:
     return lat, lon, alt
 
 
+MAX_COUNT = 64  # instances ports stay below 65535 and a 2-core box is long saturated before
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.count != 1:
+        return run_many(args)
+    return run_one(args)
+
+
+def _child_argv(argv: list[str], k: int, args: argparse.Namespace) -> list[str]:
+    """``gcs sim`` arguments of vehicle ``k`` of ``--count``: the user's, less the fleet's own options, with
+    its instance, its home and (with --record) its own log."""
+    import pymap3d
+
+    drop_value = {"--count", "--spacing", "--instance", "--home", "--record"}
+    out: list[str] = []
+    skip = False
+    for a in argv:
+        if skip:
+            skip = False
+            continue
+        name = a.split("=", 1)[0]
+        if name in drop_value:
+            skip = "=" not in a
+            continue
+        out.append(a)
+    home = args.home or (47.397742, 8.545594, 488.0)
+    lat, lon, alt = pymap3d.ned2geodetic(0.0, k * args.spacing, 0.0, *home)
+    where = f"{float(lat):.9f},{float(lon):.9f},{float(alt):.3f}"
+    out += ["--instance", str(args.instance + k), "--home", where, "--quiet"]
+    if args.record is not None:
+        rec = Path(args.record)
+        out += ["--record", str(rec.with_name(f"{rec.stem}-{args.instance + k}{rec.suffix}"))]
+    return out
+
+
+def run_many(args: argparse.Namespace) -> int:
+    """``--count N``: N vehicles, one ``gcs sim`` process each (measured best: one process per vehicle keeps
+    each vehicle's step on its own core when there is one, and one vehicle's stall off the others), stopped
+    together on SIGTERM or Ctrl-C; the first that fails stops the rest and gives the exit code."""
+    import subprocess
+    import time
+
+    if not 1 <= args.count <= MAX_COUNT:
+        sys.stderr.write(f"gcs sim: --count must be 1 to {MAX_COUNT}, got {args.count}\n")
+        return ExitCode.USAGE
+    if not (math.isfinite(args.spacing) and args.spacing >= 0):
+        sys.stderr.write(f"gcs sim: --spacing must be a finite number >= 0, got {args.spacing}\n")
+        return ExitCode.USAGE
+    if args.live is not None:
+        sys.stderr.write("gcs sim: --live serves one vehicle: run each with its own --instance and --live\n")
+        return ExitCode.USAGE
+    argv = sys.argv[sys.argv.index("sim") + 1 :] if "sim" in sys.argv else []
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda signum, frame: stop.set())
+    if not args.quiet:
+        for k in range(args.count):
+            sys.stderr.write(banner(args.instance + k, args.bind, lockstep=args.lockstep, speed=args.speed))
+            sys.stderr.write(f"  home: {k * args.spacing:g} m east of the first\n")
+        sys.stderr.flush()
+    procs = [subprocess.Popen([sys.executable, "-m", "gcs.cli.main", "sim", *_child_argv(argv, k, args)])
+             for k in range(args.count)]  # fmt: skip
+    code = 0
+    try:
+        while not stop.is_set():
+            done = [p.returncode for p in procs if p.poll() is not None]
+            if done:
+                code = next((c for c in done if c), 0)
+                break
+            time.sleep(0.1)
+    except KeyboardInterrupt:
+        code = ExitCode.OK
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        deadline = time.monotonic() + 10.0
+        for p in procs:
+            try:
+                p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+    return code
+
+
+def run_one(args: argparse.Namespace) -> int:
     from sim.runner import SimConfig
     from sim.runner import run as run_sim
     from sim.scenario import ScenarioError, scenario_from_args
