@@ -49,6 +49,7 @@ MAX_ACCEL_MPS2 = 100.0
 MIN_SPEED_MPS = 1.0e-3  # below these (down to 5e-324, which YAML reads) time allocation overflows
 MIN_ACCEL_MPS2 = 1.0e-3
 MAX_YAW_DEG = 1.0e5
+MAX_HOLD_S = 3600.0  # a waypoint's wait: an hour is a long hover for a multirotor
 MAX_WAYPOINTS = 100_000
 MAX_DEPTH = 32  # YAML nesting levels (a mission uses 6)
 MAX_ISSUES = 100  # problems listed before the reader stops
@@ -102,6 +103,8 @@ _WAYPOINT_KEYS = (
     "stop",
     "corridor",
     "guide",
+    "speed",
+    "hold_s",
 )
 _LOCAL_KEYS = ("x", "y", "z")
 _GEODETIC_KEYS = ("lat", "lon", "alt")
@@ -825,6 +828,15 @@ class _Reader:
             return None
         return Guide(weight=weight, samples=samples)
 
+    def speed(self, node: yaml.Node, path: str) -> float | None:
+        """A cruise speed (m/s), in the range of ``planner.speed``."""
+        return self.number(node, path, lo=0, lo_open=True, least=MIN_SPEED_MPS, hi=MAX_SPEED_MPS,
+                           what="a speed in m/s")  # fmt: skip
+
+    def hold(self, node: yaml.Node, path: str) -> float | None:
+        """A hold time (s), in (0, MAX_HOLD_S]."""
+        return self.number(node, path, lo=0, lo_open=True, hi=MAX_HOLD_S, what="a hold time in s")
+
     def waypoints(self, node: yaml.Node, geo: _Geodetic | None = None) -> tuple[Waypoint, ...] | None:
         if not isinstance(node, yaml.SequenceNode):
             self.fail(node, "waypoints", f"expected a list of waypoints, got {_kind(node)}")
@@ -866,6 +878,16 @@ class _Reader:
                 None,
             )
             stop = self.optional(fields, "stop", path, self.boolean, False)
+            speed = self.optional(fields, "speed", path, self.speed, None)
+            hold = self.optional(fields, "hold_s", path, self.hold, None)
+            if ("speed" in fields and speed is None) or ("hold_s" in fields and hold is None):
+                ok = False
+                continue
+            if hold is not None and "stop" in fields and stop is False:
+                self.fail(fields["stop"], f"{path}.stop", "a waypoint with 'hold_s' comes to rest there; "
+                                                          "expected 'stop: true' or no 'stop'")  # fmt: skip
+                ok = False
+                continue
             corridor = self.corridor(fields["corridor"], f"{path}.corridor") if "corridor" in fields else None
             guide = self.guide(fields["guide"], f"{path}.guide") if "guide" in fields else None
             if yaw_deg is None or stop is None:
@@ -895,10 +917,12 @@ class _Reader:
                     z_m=z,
                     yaw_rad=math.radians(yaw_deg),
                     t_s=t,
-                    stop=stop,
+                    stop=stop or hold is not None,
                     corridor=corridor,
                     guide=guide,
                     line=item.start_mark.line + 1,
+                    speed_mps=speed,
+                    hold_s=hold,
                 )
             )
             nodes.append(item)
@@ -982,6 +1006,20 @@ class _Reader:
                         return False
         return True
 
+    def untimed_keys_absent(self, wps: list[Waypoint], nodes: list[yaml.Node]) -> bool:
+        """``speed`` and ``hold_s`` shape the times the planner allocates: a timed mission has its own."""
+        instead = {"speed": "the times set the speeds",
+                   "hold_s": "for a hold, give two waypoints at one place and heading, their times apart "
+                             "by the hold"}  # fmt: skip
+        for i, (wp, node) in enumerate(zip(wps, nodes, strict=True)):
+            for key, value in (("speed", wp.speed_mps), ("hold_s", wp.hold_s)):
+                if value is not None:
+                    self.fail(_field_node(node, key), f"waypoints[{i}].{key}",
+                              f"'{key}' applies to missions whose times the planner allocates; this one "
+                              f"gives times ('t'): {instead[key]}")  # fmt: skip
+                    return False
+        return True
+
     def timing(self, wps: list[Waypoint], nodes: list[yaml.Node]) -> bool:
         """Either every waypoint has ``t`` (0 first, strictly increasing) or none does."""
         timed = [w.t_s is not None for w in wps]
@@ -997,6 +1035,8 @@ class _Reader:
             )
             return False
         if all(timed):
+            if not self.untimed_keys_absent(wps, nodes):
+                return False
             t0 = wps[0].t_s
             if t0 != 0.0:
                 self.fail(nodes[0], "waypoints[0].t", f"expected the first waypoint at t: 0, got {t0:g}")

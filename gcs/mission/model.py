@@ -202,6 +202,9 @@ class Waypoint:
     ``t_s`` is the absolute time from the start, or ``None`` when the mission leaves timing to the planner.
     ``stop`` asks for rest (zero velocity and higher derivatives up to the method's order) at this waypoint.
     ``corridor`` and ``guide`` override the planner's for the segment that *ends* at this waypoint.
+    ``speed_mps`` is the cruise speed of the segments from this waypoint on (untimed missions; ``None``:
+    the speed before it). ``hold_s`` is a wait at rest (position and yaw held) here before the next
+    segment (untimed missions; ``None``: no wait; ``stop`` is then set).
     ``line`` is the 1-based line of the waypoint in its file, for messages.
     """
 
@@ -214,6 +217,8 @@ class Waypoint:
     corridor: Corridor | None = None
     guide: Guide | None = None
     line: int = 0
+    speed_mps: float | None = None
+    hold_s: float | None = None
 
     @property
     def pos_m(self) -> tuple[float, float, float]:
@@ -241,6 +246,20 @@ class Mission:
     def segment_guide(self, i: int) -> Guide | None:
         """Guide of segment ``i``: the override on waypoint i+1 or the planner's."""
         return self.waypoints[i + 1].guide or self.planner.guide
+
+    def segment_speeds_mps(self) -> tuple[float, ...]:
+        """The cruise speed of each segment (m/s): the last ``speed_mps`` set at or before its start
+        waypoint, else ``planner.speed_mps``."""
+        speeds: list[float] = []
+        current = self.planner.speed_mps
+        for wp in self.waypoints[:-1]:
+            current = wp.speed_mps if wp.speed_mps is not None else current
+            speeds.append(current)
+        return tuple(speeds)
+
+    def hold_times_s(self) -> tuple[float, ...]:
+        """Each waypoint's hold (s, 0 where none)."""
+        return tuple(wp.hold_s or 0.0 for wp in self.waypoints)
 
     @property
     def timed(self) -> bool:
