@@ -374,8 +374,10 @@ def plan_feasible(
 ) -> tuple[Trajectory, FeasibilityReport]:
     """Plan ``mission`` and make it feasible for ``vehicle`` by time scaling (unless ``scale`` is False).
 
-    Untimed missions treat ``planner.speed`` as their top speed (with ``limits.velocity``), and may be sped
-    up as well as slowed down to the shortest time within the limits; timed ones are only slowed down.
+    Untimed missions treat their fastest segment speed (``planner.speed`` and the waypoints' ``speed``) as
+    their top speed (with ``limits.velocity``), and may be sped up as well as slowed down to the shortest
+    time within the limits; timed ones are only slowed down. Holds keep their length: scaling stretches
+    the moving segments only.
     """
     from gcs.planning.planner import Waypoints, mission_waypoints, plan_waypoints, segment_specs
 
@@ -385,14 +387,17 @@ def plan_feasible(
     specs = segment_specs(mission)
     limits = cfg.limits
     if not mission.timed:
-        top = min(v for v in (cfg.speed_mps, limits.velocity_mps) if v is not None)
+        fastest = max(mission.segment_speeds_mps())
+        top = min(v for v in (fastest, limits.velocity_mps) if v is not None)
         limits = replace(limits, velocity_mps=top)
     durations = np.diff(wp.times)
+    holds = wp.hold_segments()
 
     def plan(d: FloatArray) -> Trajectory:
+        d = np.where(holds, durations, d)  # a hold lasts what the mission says, whatever the scaling
         times = np.concatenate([[wp.times[0]], wp.times[0] + np.cumsum(d)])
         return plan_waypoints(
-            Waypoints(times=times, pos=wp.pos, yaw=wp.yaw, stops=wp.stops),
+            Waypoints(times=times, pos=wp.pos, yaw=wp.yaw, stops=wp.stops, origin=wp.origin),
             method=chosen,
             yaw_method=cfg.yaw_method,
             frame=mission.frame,
@@ -409,7 +414,7 @@ def plan_feasible(
     if not scale:
         return first, check(first)
     # Sped up (untimed), no segment may get shorter than the floor its allocation respected.
-    min_stretch = cfg.min_segment_time_s / float(np.min(durations))
+    min_stretch = cfg.min_segment_time_s / float(np.min(durations[~holds]))
     traj, report = scale_to_limits(plan, durations, check, allow_speedup=not mission.timed,
                                    min_stretch=min_stretch)  # fmt: skip
     if traj.duration > MAX_FLIGHT_S:

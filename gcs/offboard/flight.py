@@ -946,7 +946,7 @@ class Flight:
             why = (
                 f"the vehicle's own fence (radius {radius_m:g} m, ceiling {ceiling_m} m), kept because it is "
                 "tighter than the mission's, would stop the flight: the trajectory leaves it by "
-                f"{c.excess_m:.3g} m in segment {c.segment} at t={c.t_s:.3f} s (beyond its {c.face}); widen "
+                f"{c.excess_m:.3g} m in {c.segment_label} at t={c.t_s:.3f} s (beyond its {c.face}); widen "
                 "the vehicle's fence or shrink the mission's"
             )
             raise FlightAborted(why, ExitCode.PREFLIGHT) from exc

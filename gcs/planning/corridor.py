@@ -93,6 +93,7 @@ class SegmentSpec:
     guide_weight: float = 0.0
     pieces: int = 1
     samples: int = 1
+    name: str = ""  # for messages: "segment 2 (waypoints[2] to waypoints[3])"; "" names it by its index
 
 
 @dataclass(frozen=True)
@@ -361,10 +362,11 @@ def _plan_normalised(
         if solver_name == "direct":
             solver_name = "osqp"
             working = None
+    named = specs[worst_seg].name if worst_seg is not None else ""
     raise InfeasibleTrajectory(
-        f"segment {worst_seg} cannot be kept inside its corridor: after {solves} solves the trajectory still "
-        f"leaves it by {worst * 1e3:.1f} mm (tolerance {tolerance_m * 1e3:.1f} mm); widen the corridor, "
-        "add samples or give the segment more time"
+        f"{named or f'segment {worst_seg}'} cannot be kept inside its corridor: after {solves} solves the "
+        f"trajectory still leaves it by {worst * 1e3:.1f} mm (tolerance {tolerance_m * 1e3:.1f} mm); widen "
+        "the corridor, add samples or give the segment more time"
     )
 
 

@@ -33,9 +33,10 @@ class FenceCheck:
 
     excess_m: float
     t_s: float
-    segment: int  # waypoint segment: from waypoints[segment] to waypoints[segment + 1]
+    segment: int  # trajectory segment (a hold is one: see Trajectory.knot_waypoints)
     face: str  # "x max 5", "radius 3", "polygon edge 2 ((4,0)→(4,3))", ...
     pos_m: tuple[float, float, float]
+    segment_label: str = ""  # the segment in the mission's terms: "segment 2 (waypoints[2] to waypoints[3])"
 
     @property
     def inside(self) -> bool:
@@ -51,8 +52,8 @@ class FenceViolation(InfeasibleTrajectory):
         x, y, z = check.pos_m
         less = " less its margin" if fence.margin_m else ""
         super().__init__(
-            f"the trajectory leaves the fence{less} in segment {check.segment} (waypoints[{check.segment}] "
-            f"to waypoints[{check.segment + 1}]) at t={check.t_s:.3f} s: ({x:.3f}, {y:.3f}, {z:.3f}) is "
+            f"the trajectory leaves the fence{less} in {check.segment_label} at t={check.t_s:.3f} s: "
+            f"({x:.3f}, {y:.3f}, {z:.3f}) is "
             f"{check.excess_m:.3g} m beyond its {check.face} ({fence.describe()}); the waypoints are inside, "
             "the path between them is not: add a waypoint there, or a corridor (planner.corridor)"
         )
@@ -112,12 +113,14 @@ def fence_check(traj: Trajectory, fence: Fence) -> FenceCheck:
     t = float(breaks[worst_piece] + worst_s * (breaks[worst_piece + 1] - breaks[worst_piece]))
     s_row = np.array([worst_s])
     pos = tuple(float(polyval_rows(c[worst_piece : worst_piece + 1], s_row)[0]) for c in coeffs)
+    segment = _segment_of(traj, t)
     return FenceCheck(
         excess_m=worst_excess,
         t_s=t,
-        segment=_segment_of(traj, t),
+        segment=segment,
         face=worst_face,
         pos_m=(pos[0], pos[1], pos[2]),
+        segment_label=traj.segment_label(segment),
     )
 
 

@@ -16,15 +16,17 @@ from gcs.planning.minderiv import min_derivative_coefficients
 from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
 from gcs.planning.timing import allocate_times, unwrap_shortest
 from gcs.planning.trajectory import Trajectory
-from gcs.planning.waypoints import Waypoints
+from gcs.planning.waypoints import Waypoints, insert_holds
 
 
 def mission_waypoints(mission: Mission, method: str | None = None) -> Waypoints:
     """Waypoint arrays of ``mission``, with times allocated when the mission gives none.
 
-    Untimed waypoints get the trapezoid allocation, then, with ``time_allocation: optimize``, the
-    durations minimising cost + ρ·time for ``method`` (default the mission's). A timed mission keeps its
-    times whatever the allocation setting: they are the user's.
+    Untimed waypoints get the trapezoid allocation at each segment's speed, then, with
+    ``time_allocation: optimize``, the durations minimising cost + ρ·time for ``method`` (default the
+    mission's). A timed mission keeps its times whatever the allocation setting: they are the user's.
+    A waypoint's hold (``hold_s``) then becomes a segment of exactly that length between two copies of it
+    (both at rest, so the plan there is constant); ``origin`` maps the knots back to the waypoints.
     """
     wps = mission.waypoints
     pos = np.array([w.pos_m for w in wps], dtype=float)
@@ -37,7 +39,7 @@ def mission_waypoints(mission: Mission, method: str | None = None) -> Waypoints:
         durations = allocate_times(
             pos,
             yaw,
-            speed_mps=cfg.speed_mps,
+            speed_mps=np.array(mission.segment_speeds_mps(), dtype=float),
             velocity_limit_mps=cfg.limits.velocity_mps,
             accel_limit_mps2=cfg.limits.acceleration_mps2,
             yaw_rate_limit_radps=cfg.limits.yaw_rate_radps,
@@ -53,7 +55,8 @@ def mission_waypoints(mission: Mission, method: str | None = None) -> Waypoints:
                 trapezoid, method or cfg.method, cfg.time_weight, cfg.min_segment_time_s, cfg.yaw_method
             )
             times = np.concatenate([[0.0], np.cumsum(durations)])
-    return Waypoints(times=times, pos=pos, yaw=yaw, stops=stops)
+    moving = Waypoints(times=times, pos=pos, yaw=yaw, stops=stops)
+    return insert_holds(moving, np.array(mission.hold_times_s(), dtype=float))
 
 
 def plan_axes(
@@ -97,7 +100,12 @@ def plan_waypoints(
         raise PlanningError("a trajectory needs at least two waypoints")
     if not np.all(np.isfinite(wp.times)) or np.any(np.diff(wp.times) <= 0):
         raise PlanningError("waypoint times must be finite and strictly increasing")
+    if method == "global_poly" and wp.hold_segments().any():
+        raise PlanningError("method 'global_poly' is one polynomial through every waypoint and cannot rest "
+                            "at one: a hold (hold_s) needs another method")  # fmt: skip
     meta: dict[str, object] = dict(metadata or {})
+    if wp.origin is not None:
+        meta["knot_waypoints"] = [int(i) for i in wp.origin]  # holds repeat a waypoint (Trajectory docs)
     constrained = segments is not None and any(s.corridor is not None or s.guide_weight > 0 for s in segments)
     if constrained:
         assert segments is not None
@@ -126,9 +134,13 @@ def plan_waypoints(
 
 
 def segment_specs(mission: Mission) -> list[SegmentSpec]:
-    """Each segment's corridor and guide, with the mission-wide ones as defaults."""
-    specs = []
+    """Each trajectory segment's corridor and guide, with the mission-wide ones as defaults; a hold (see
+    :func:`mission_waypoints`) has neither (the vehicle rests at its waypoint)."""
+    specs: list[SegmentSpec] = []
+    holds = mission.hold_times_s()
     for i in range(len(mission.waypoints) - 1):
+        if holds[i] > 0:
+            specs.append(SegmentSpec(name=f"the hold at waypoints[{i}]"))
         corridor = mission.segment_corridor(i)
         guide = mission.segment_guide(i)
         weight = guide.weight if guide is not None else 0.0
@@ -138,8 +150,11 @@ def segment_specs(mission: Mission) -> list[SegmentSpec]:
                 guide_weight=weight,
                 pieces=guide.samples if guide is not None and weight > 0 else 1,
                 samples=corridor.samples if corridor is not None else 1,
+                name=f"segment {i} (waypoints[{i}] to waypoints[{i + 1}])",
             )
         )
+    if holds[-1] > 0:
+        specs.append(SegmentSpec(name=f"the hold at waypoints[{len(holds) - 1}]"))
     return specs
 
 

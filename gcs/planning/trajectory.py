@@ -23,7 +23,9 @@ class Trajectory:
     x, y, z : position axes, m; yaw : rad about the frame's z axis, unwrapped (continuous).
     waypoint_times : (n+1,) s, the time at which each mission waypoint is passed; the span of every axis.
     frame : "enu" or "ned" (the mission's frame). ``method`` and ``yaw_method`` say how it was planned;
-    ``metadata`` is free-form JSON-compatible information (mission name, cost, ...).
+    ``metadata`` is free-form JSON-compatible information (mission name, cost, ...); its
+    ``knot_waypoints`` (when the mission holds somewhere) lists the mission waypoint of each knot of
+    ``waypoint_times``: a hold repeats its waypoint, and the segment between the two copies is the hold.
 
     Axes may have different pieces (LSPB has three per segment, yaw may be planned otherwise), but all
     span the same time interval.
@@ -72,6 +74,20 @@ class Trajectory:
     @property
     def segment_count(self) -> int:
         return int(self.waypoint_times.size - 1)
+
+    def knot_waypoints(self) -> list[int]:
+        """The mission waypoint of each knot (``waypoint_times``): i for knot i unless holds repeat some."""
+        given = self.metadata.get("knot_waypoints")
+        return [int(i) for i in given] if given else list(range(self.waypoint_times.size))
+
+    def segment_label(self, j: int) -> str:
+        """Trajectory segment ``j`` in the mission's own terms: "segment k (waypoints[k] to waypoints[k+1])"
+        or "the hold at waypoints[k]"."""
+        knots = self.knot_waypoints()
+        k, k_next = knots[j], knots[j + 1]
+        if k == k_next:
+            return f"the hold at waypoints[{k}]"
+        return f"segment {k} (waypoints[{k}] to waypoints[{k_next}])"
 
     # -- evaluation -----------------------------------------------------------------------------
     def axes(self) -> tuple[PiecewisePolynomial, ...]:
