@@ -8,13 +8,16 @@ back where it came from in the original file (``file:line:col: mission.items[4] 
 Supported (anything else is an error naming the item, never dropped):
 
 ========================  ===============================================================================
-MAV_CMD_NAV_WAYPOINT 16   a waypoint; p1 hold time > 0 → ``stop``; p4 yaw (compass heading, deg) when set
+MAV_CMD_NAV_WAYPOINT 16   a waypoint; p1 hold time > 0 → ``hold_s`` (and ``stop``); p4 yaw (compass heading,
+                          deg) when set
 MAV_CMD_NAV_TAKEOFF 22    a waypoint at its altitude (at home when it gives no position); p4 yaw
 MAV_CMD_NAV_LAND 21       the final waypoint, on the ground (altitude 0 above home); p4 yaw
-MAV_CMD_NAV_LOITER_TIME   a waypoint with ``stop`` (p1 the time)
+MAV_CMD_NAV_RETURN_TO_    the last two waypoints: above home at the previous waypoint's altitude, then on the
+LAUNCH 20                 ground at home (altitude 0 above home); the last navigation item
+MAV_CMD_NAV_LOITER_TIME   a waypoint with ``stop``; p1 > 0 → ``hold_s``
 19
-MAV_CMD_DO_CHANGE_SPEED   p2 (m/s) → the planner's speed: one speed per mission (p2 <= 0: no change)
-178
+MAV_CMD_DO_CHANGE_SPEED   p2 (m/s) → ``speed`` of the waypoint before it (the segments after that waypoint,
+178                       as PX4 flies it), or ``planner.speed`` before any waypoint (p2 <= 0: no change)
 ========================  ===============================================================================
 
 Frames: MAV_FRAME_GLOBAL (0) and GLOBAL_INT (5): altitude AMSL; GLOBAL_RELATIVE_ALT (3) and
@@ -35,8 +38,11 @@ from gcs.errors import Location, MissionError, MissionIssue
 if TYPE_CHECKING:
     from gcs.mission.model import Home, Mission
 
-NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 16, 19, 21, 22, 178
-SUPPORTED_COMMANDS = (NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND, NAV_LOITER_TIME, DO_CHANGE_SPEED)
+NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 16, 19, 20, 21, 22
+DO_CHANGE_SPEED = 178
+SUPPORTED_COMMANDS = (
+    NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND, NAV_RETURN_TO_LAUNCH, NAV_LOITER_TIME, DO_CHANGE_SPEED
+)  # fmt: skip
 ALT_FRAMES = {0: "amsl", 5: "amsl", 3: "relative", 6: "relative"}  # MAV_FRAME → the altitude's reference
 MISSION_FRAME = 2  # MAV_FRAME_MISSION: what QGC writes for commands without a position (DO_CHANGE_SPEED)
 HOME_TOLERANCE_M = 0.5  # a geofence circle centred this close to home is the mission's cylinder
@@ -143,8 +149,9 @@ def build_mission(
         raise MissionError(b.issues)
     waypoints: list[dict[str, object]] = []
     origins: list[Where] = []
-    speeds: list[tuple[float, Where]] = []
-    landed: Where | None = None
+    field_origins: dict[str, Where] = {}  # generated fields that come from another item than their waypoint
+    speed_origin = speed_where
+    landed: tuple[Item, Where] | None = None
     last_pos: tuple[float, float] = (lat0, lon0)
     for item in items:
         w = item.where
@@ -157,16 +164,29 @@ def build_mission(
             continue
         p1, p2, _p3, p4, lat, lon, alt = item.params
         if item.command == DO_CHANGE_SPEED:
-            if _set(p2) and p2 > 0:
-                speeds.append((p2, w))
+            if _set(p2) and p2 > 0 and waypoints:
+                waypoints[-1]["speed"] = p2  # PX4 changes speed when it reaches the waypoint before this
+                field_origins[f"waypoints[{len(waypoints) - 1}].speed"] = w
+            elif _set(p2) and p2 > 0:
+                speed_mps, speed_origin = p2, w
+            continue
+        if landed is not None:
+            b.fail(w, f"{command_name(item.command)} after {command_name(landed[0].command)} at "
+                      f"{landed[1].label}: that is the mission's last navigation item")  # fmt: skip
+            continue
+        if item.command == NAV_RETURN_TO_LAUNCH:
+            if not waypoints:
+                b.fail(w, f"{command_name(item.command)} as the first position: expected a waypoint before "
+                          "it (the return flies back at its altitude)")  # fmt: skip
+                continue
+            for wp_rtl in _return_to_launch(waypoints[-1], (lat0, lon0)):
+                waypoints.append(wp_rtl)
+                origins.append(w)
+            landed, last_pos = (item, w), (lat0, lon0)
             continue
         if item.frame not in ALT_FRAMES:
             b.fail(w, f"{command_name(item.command)} in {frame_name(item.frame)} is not supported; "
                       f"supported frames: {_supported_frames()}")  # fmt: skip
-            continue
-        if landed is not None:
-            b.fail(w, f"{command_name(item.command)} after MAV_CMD_NAV_LAND (21) at {landed.label}: "
-                      "the landing is the mission's last waypoint")  # fmt: skip
             continue
         no_position = not (_set(lat) and _set(lon)) or (lat == 0.0 and lon == 0.0)
         if no_position:
@@ -188,22 +208,15 @@ def build_mission(
         yaw_given = _set(p4) and not (yaw_zero_is_unset and p4 == 0.0)
         if item.command in (NAV_WAYPOINT, NAV_TAKEOFF, NAV_LAND) and yaw_given:
             wp["yaw_deg"] = math.remainder(90.0 - p4, 360.0)  # compass heading → ENU yaw
-        if (item.command == NAV_WAYPOINT and _set(p1) and p1 > 0) or item.command == NAV_LOITER_TIME:
+        if item.command in (NAV_WAYPOINT, NAV_LOITER_TIME) and _set(p1) and p1 > 0:
+            wp["hold_s"] = p1
+        if "hold_s" in wp or item.command == NAV_LOITER_TIME:
             wp["stop"] = True
         if item.command == NAV_LAND:
-            landed = w
+            landed = (item, w)
         waypoints.append(wp)
         origins.append(w)
         last_pos = (lat, lon)
-    distinct = sorted({s for s, _ in speeds})
-    if len(distinct) > 1:
-        second = next(w for s, w in speeds if s != speeds[0][0])
-        b.fail(second, f"{command_name(DO_CHANGE_SPEED)} to {_num(distinct[-1])} m/s after "
-                       f"{_num(speeds[0][0])} m/s at {speeds[0][1].label}: gcs plans one speed per "
-                       "mission; expected one speed")  # fmt: skip
-    speed_origin = speed_where
-    if speeds:
-        speed_mps, speed_origin = speeds[0]
     fence_doc, fence_where = _fence(b, fences, Home(lat0, lon0, alt0))
     if b.issues:
         raise MissionError(b.issues)
@@ -225,21 +238,39 @@ def build_mission(
     try:
         mission = parse_mission(text, source=source)
     except MissionError as exc:
-        raise MissionError([_relocate(i, origins, origin_of, whole) for i in exc.issues]) from None
+        raise MissionError(
+            [_relocate(i, origins, origin_of, whole, field_origins) for i in exc.issues]
+        ) from None
     moved = tuple(replace(wp, line=origins[i].line) for i, wp in enumerate(mission.waypoints))
     return replace(mission, waypoints=moved)
+
+
+def _return_to_launch(previous: dict[str, object], home: tuple[float, float]) -> list[dict[str, object]]:
+    """The waypoints of a return to launch after ``previous``: over home at its altitude (a level flight
+    back), then down to the ground at home; a point ``previous`` already is, is left out."""
+    above = {"lat": home[0], "lon": home[1], "alt": previous["alt"], "alt_frame": previous["alt_frame"]}
+    ground = {"lat": home[0], "lon": home[1], "alt": 0.0, "alt_frame": "relative"}
+    at_home = previous["lat"] == home[0] and previous["lon"] == home[1]
+    return [ground] if at_home else [above, ground]
 
 
 _WAYPOINT_FIELD = re.compile(r"^waypoints\[(\d+)\]")
 
 
 def _relocate(
-    issue: MissionIssue, origins: list[Where], origin_of: dict[str, Where], whole: Where
+    issue: MissionIssue,
+    origins: list[Where],
+    origin_of: dict[str, Where],
+    whole: Where,
+    field_origins: dict[str, Where] | None = None,
 ) -> MissionIssue:
-    """An issue of the generated YAML, put where its element is in the original file."""
+    """An issue of the generated YAML, put where its element is in the original file (``field_origins``:
+    fields of a waypoint that another item gave, as a DO_CHANGE_SPEED its ``speed``)."""
     field = issue.location.field
     match = _WAYPOINT_FIELD.match(field)
-    if match and int(match.group(1)) < len(origins):
+    if field_origins and field in field_origins:
+        where = field_origins[field]
+    elif match and int(match.group(1)) < len(origins):
         where = origins[int(match.group(1))]
     else:
         where = origin_of.get(field.split(".")[0].split("[")[0], whole)

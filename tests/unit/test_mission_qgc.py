@@ -35,7 +35,7 @@ fence: {cylinder: {radius: 8}}
 waypoints:
   - {x: 0, y: 0, z: 1.5, yaw_deg: 0}
   - {x: 4, y: 0, z: 2.0, yaw_deg: 90}
-  - {x: 4, y: 4, z: 2.0, stop: true}
+  - {x: 4, y: 4, z: 2.0, hold_s: 1}
   - {x: 0, y: 4, z: 1.5}
   - {x: 0, y: 0, z: 1.5, yaw_deg: 0}
 """
@@ -59,6 +59,7 @@ def test_qgc_square_plans_as_the_local_square(path: Path) -> None:
         assert math.dist(a.pos_m, b.pos_m) < 1e-4
         assert math.remainder(a.yaw_rad - b.yaw_rad, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
         assert a.stop == b.stop
+        assert a.hold_s == b.hold_s  # the third corner's 1 s hold time (p1)
     assert [w.line for w in mission.waypoints] == (
         [43, 62, 81, 100, 119] if path == PLAN else [3, 4, 5, 6, 7]
     )
@@ -120,8 +121,8 @@ def test_land_loiter_and_amsl_frame() -> None:
 
 def test_speed_home_and_json_errors() -> None:
     doc = _plan()
-    doc["mission"]["items"].append(_item(178, [1, 3.5, -1, 0, 0, 0, 0], frame=2))
-    assert "to 3.5 m/s after 2 m/s at mission.items[0]: gcs plans one speed per mission" in _error(doc)
+    doc["mission"]["items"].insert(3, _item(178, [1, 150, -1, 0, 0, 0, 0], frame=2))
+    assert "mission.items[3]: (as waypoints[1].speed) expected a value <= 100, got 150" in _error(doc)
     doc = _plan()
     del doc["mission"]["items"][0]  # no DO_CHANGE_SPEED: the hover speed of a multirotor plan
     doc["mission"]["hoverSpeed"] = 1.25
