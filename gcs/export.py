@@ -40,6 +40,7 @@ class Polyline:
     yaw_rad: np.ndarray
     tolerance_m: float
     max_error_m: float  # the largest distance of a dense sample from the polyline
+    hold_s: np.ndarray | None = None  # (n,) s the trajectory rests at each point (a hover), 0 where it passes
 
 
 def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -94,17 +95,37 @@ def polyline(traj: Trajectory, tolerance_m: float = DEFAULT_TOLERANCE_M) -> Poly
     keep = simplify(pos, inner)
     keep = np.union1d(keep, np.searchsorted(t, traj.waypoint_times))
     yaw = traj.yaw_at(t)
-    # A hover (timed waypoints at one place and heading) is one point: a mission file has no such segment.
-    kept = [int(keep[0])]
+    keep, hold = _merge_hovers(keep, t, pos, yaw)
+    error = float(np.max(distance_to_polyline(pos, pos[keep]))) if len(keep) > 1 else 0.0
+    return Polyline(t[keep], pos[keep], yaw[keep], tolerance_m, error, hold)
+
+
+HOVER_TOLERANCE = 1e-6  # m and rad: points this close in position and yaw are one place
+MIN_HOLD_S = 1e-3  # a hover shorter than this is a pass
+
+
+def _merge_hovers(
+    keep: np.ndarray, t: np.ndarray, pos: np.ndarray, yaw: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``keep`` with each hover (kept samples at one place and heading: a hold, or timed waypoints there)
+    one point, and the time (s, rounded to ms) the trajectory rests at each kept point.
+
+    A mission file has no zero-length segment; its hold time (p1) is the hover's length. The end of the
+    trajectory stays the end point.
+    """
+    kept, arrived, hold = [int(keep[0])], [float(t[keep[0]])], [0.0]
     for k in keep[1:]:
-        if np.linalg.norm(pos[k] - pos[kept[-1]]) < 1e-6 and abs(yaw[k] - yaw[kept[-1]]) < 1e-6:
+        last = kept[-1]
+        if np.linalg.norm(pos[k] - pos[last]) < HOVER_TOLERANCE and abs(yaw[k] - yaw[last]) < HOVER_TOLERANCE:
+            hold[-1] = float(t[k]) - arrived[-1]
             if k == keep[-1]:
-                kept[-1] = int(k)  # the end of the trajectory stays the end
+                kept[-1] = int(k)
             continue
         kept.append(int(k))
-    keep = np.array(kept)
-    error = float(np.max(distance_to_polyline(pos, pos[keep]))) if len(keep) > 1 else 0.0
-    return Polyline(t[keep], pos[keep], yaw[keep], tolerance_m, error)
+        arrived.append(float(t[k]))
+        hold.append(0.0)
+    rested = np.array([round(h, 3) if h >= MIN_HOLD_S else 0.0 for h in hold])
+    return np.array(kept), rested
 
 
 def _geodetic(mission: Mission, pos_m: np.ndarray) -> np.ndarray:
@@ -125,8 +146,26 @@ def _headings_deg(mission: Mission, yaw_rad: np.ndarray) -> list[float]:
     return [360.0 if round(v, 6) in (0.0, 360.0) else round(float(v), 6) for v in out]
 
 
-def render(mission: Mission, line: Polyline, fmt: Format) -> str:
-    """The text of the exported file."""
+def speed_changes(mission: Mission, traj: Trajectory, line: Polyline) -> dict[int, float]:
+    """The mission's per-waypoint speeds as DO_CHANGE_SPEED after polyline points: point index → m/s.
+
+    A waypoint's speed applies from where it leaves it (after its hold): the last point of ``line`` at or
+    before that time (PX4 changes speed when it reaches the item before the change).
+    """
+    knots = traj.knot_waypoints()
+    out: dict[int, float] = {}
+    for k, wp in enumerate(mission.waypoints[:-1]):
+        if wp.speed_mps is None:
+            continue
+        leave_s = float(traj.waypoint_times[max(j for j, i in enumerate(knots) if i == k)])
+        point = int(np.searchsorted(line.t_s, leave_s + 1e-9, side="right")) - 1
+        out[max(point, 0)] = wp.speed_mps
+    return out
+
+
+def render(mission: Mission, line: Polyline, fmt: Format, speeds: dict[int, float] | None = None) -> str:
+    """The text of the exported file; ``speeds`` (point index → m/s, :func:`speed_changes`): a
+    DO_CHANGE_SPEED after those points (.plan and .waypoints), each point's hover its hold time (p1)."""
     geo = _geodetic(mission, line.pos_m)
     assert mission.home is not None
     home = mission.home
@@ -159,21 +198,16 @@ def render(mission: Mission, line: Polyline, fmt: Format) -> str:
             "</Document>\n</kml>\n"
         )
     rel = [(lat, lon, alt - home.alt_m) for lat, lon, alt in geo]
+    rows = _mission_rows(rel, heading, line, speeds or {})
     if fmt == "waypoints":
-        rows = [
+        lines = [
             "QGC WPL 110",
             f"0\t1\t0\t16\t0\t0\t0\t0\t{home.lat_deg:.10f}\t{home.lon_deg:.10f}\t{home.alt_m:.4f}\t1",
         ]
-        numbered = enumerate(zip(rel, heading, strict=True), start=1)
-        rows += [f"{i}\t0\t3\t16\t0\t0\t0\t{hd:.6f}\t{lat:.10f}\t{lon:.10f}\t{alt:.4f}\t1"
-                 for i, ((lat, lon, alt), hd) in numbered]  # fmt: skip
-        return "\r\n".join(rows) + "\r\n"
-    items = [
-        {"autoContinue": True, "command": 16, "doJumpId": i, "frame": 3, "type": "SimpleItem",
-         "params": [0, 0, 0, hd, round(lat, 10), round(lon, 10), round(alt, 4)],
-         "AMSLAltAboveTerrain": None, "Altitude": round(alt, 4), "AltitudeMode": 1}
-        for i, ((lat, lon, alt), hd) in enumerate(zip(rel, heading, strict=True), start=1)
-    ]  # fmt: skip
+        lines += [f"{i}\t0\t{frame}\t{cmd}\t" + "\t".join(_wpl_number(v) for v in params) + "\t1"
+                  for i, (cmd, frame, params) in enumerate(rows, start=1)]  # fmt: skip
+        return "\r\n".join(lines) + "\r\n"
+    items = [_plan_item(i, cmd, frame, params) for i, (cmd, frame, params) in enumerate(rows, start=1)]
     doc = {
         "fileType": "Plan",
         "groundStation": "gcs",
@@ -185,6 +219,39 @@ def render(mission: Mission, line: Polyline, fmt: Format) -> str:
                     "plannedHomePosition": [home.lat_deg, home.lon_deg, home.alt_m], "items": items},
     }  # fmt: skip
     return json.dumps(doc, indent=4) + "\n"
+
+
+MissionRow = tuple[int, int, list[float]]  # command, frame, params p1..p7
+
+
+def _mission_rows(
+    rel: list[tuple[float, float, float]], heading: list[float], line: Polyline, speeds: dict[int, float]
+) -> list[MissionRow]:
+    """The mission items of the polyline: a NAV_WAYPOINT (16) per point (p1 its hold, p4 the heading,
+    altitude above home), each followed by the DO_CHANGE_SPEED (178) that ``speeds`` puts after it."""
+    holds = line.hold_s if line.hold_s is not None else np.zeros(len(rel))
+    rows: list[MissionRow] = []
+    for i, ((lat, lon, alt), hd) in enumerate(zip(rel, heading, strict=True)):
+        rows.append((16, 3, [float(holds[i]), 0.0, 0.0, hd, round(lat, 10), round(lon, 10), round(alt, 4)]))
+        if i in speeds:
+            rows.append((178, 2, [1.0, speeds[i], -1.0, 0.0, 0.0, 0.0, 0.0]))  # p1 1: ground speed
+    return rows
+
+
+def _plan_item(seq: int, command: int, frame: int, params: list[float]) -> dict[str, object]:
+    item: dict[str, object] = {"autoContinue": True, "command": command, "doJumpId": seq, "frame": frame,
+                               "type": "SimpleItem", "params": [_plan_number(v) for v in params]}  # fmt: skip
+    if command == 16:
+        item.update({"AMSLAltAboveTerrain": None, "Altitude": params[6], "AltitudeMode": 1})
+    return item
+
+
+def _plan_number(value: float) -> float | int:
+    return int(value) if value.is_integer() and abs(value) < 1e6 else value
+
+
+def _wpl_number(value: float) -> str:
+    return f"{value:.10f}" if abs(value) < 1000 else f"{value:.4f}"
 
 
 def export(
@@ -202,5 +269,6 @@ def export(
         what = "exporting needs the mission's home {lat, lon, alt}: the geodetic origin of its local frame"
         issue = MissionIssue(Location(m.source, 1, 1, "home"), what)
         raise MissionError([issue])
-    line = polyline(plan(m).trajectory, tolerance_m)
-    return render(m, line, fmt), line, m
+    traj = plan(m).trajectory
+    line = polyline(traj, tolerance_m)
+    return render(m, line, fmt, speed_changes(m, traj, line)), line, m
