@@ -69,8 +69,10 @@ class Plan:
             "frame": mission.frame,
             "method": traj.method,
             "yaw_method": traj.yaw_method,
-            "waypoints": int(traj.waypoint_times.size),
-            "segments": traj.segment_count,
+            "waypoints": len(mission.waypoints),
+            "segments": traj.segment_count,  # of the trajectory: holds are segments (see "holds")
+            "speeds": waypoint_speeds(mission),
+            "holds": waypoint_holds(mission),
             "timed": mission.timed,
             "time_allocation": mission.planner.time_allocation,
             "durations_s": traj.durations.tolist(),
@@ -112,6 +114,18 @@ class Plan:
             info["bounds"] = report.bounds()
             info["violations"] = self.violations
         return info
+
+
+def waypoint_speeds(mission: Mission) -> list[dict[str, float | int]]:
+    """The waypoints that set a speed: ``{"waypoint": i, "speed_mps": v}`` (the segments from i on)."""
+    return [{"waypoint": i, "speed_mps": w.speed_mps} for i, w in enumerate(mission.waypoints)
+            if w.speed_mps is not None]  # fmt: skip
+
+
+def waypoint_holds(mission: Mission) -> list[dict[str, float | int]]:
+    """The waypoints with a hold: ``{"waypoint": i, "hold_s": h}``."""
+    return [{"waypoint": i, "hold_s": w.hold_s} for i, w in enumerate(mission.waypoints)
+            if w.hold_s is not None]  # fmt: skip
 
 
 def as_mission(mission: str | Path | Mission) -> Mission:

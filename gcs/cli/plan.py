@@ -57,6 +57,7 @@ def print_summary(info: dict[str, Any], out: TextIO, bad: Collection[str] = ()) 
         f"mission   {info['mission']}  ({info['source']}, frame {info['frame'].upper()})",
         f"method    {info['method']} (yaw: {info['yaw_method']})",
         f"waypoints {info['waypoints']}  segments {info['segments']}  times {timing}",
+        *_speed_and_hold_lines(info),
         f"duration  {info['total_time_s']:.3f} s"
         + (
             f"  (segment times scaled x{info['time_scale']:.4f} to meet the limits)"
@@ -98,6 +99,16 @@ def print_summary(info: dict[str, Any], out: TextIO, bad: Collection[str] = ()) 
         lines.append(f"violation {v}")
     lines.append(f"solved in {info['solve_ms']:.3f} ms")
     out.write("\n".join(lines) + "\n")
+
+
+def _speed_and_hold_lines(info: dict[str, Any]) -> list[str]:
+    """The waypoints' own speeds and holds, where set: ``speeds    waypoints[2] 4 m/s, ...``."""
+    lines = []
+    for key, field, unit in (("speeds", "speed_mps", "m/s"), ("holds", "hold_s", "s")):
+        if info[key]:
+            each = ", ".join(f"waypoints[{e['waypoint']}] {e[field]:g} {unit}" for e in info[key])
+            lines.append(f"{key:<9} {each}")
+    return lines
 
 
 def write_csv(path: Path, traj: Trajectory, dt_s: float, vehicle: Vehicle | None) -> None:
