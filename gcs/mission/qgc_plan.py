@@ -3,8 +3,9 @@
 Read: ``mission.items`` (``SimpleItem`` s; a ``ComplexItem`` — survey, corridor scan, structure scan — is an
 error naming it), ``mission.plannedHomePosition`` [lat, lon, alt AMSL] (the local frame's origin),
 ``mission.hoverSpeed`` (multirotors) or ``cruiseSpeed`` as the planner's speed unless a DO_CHANGE_SPEED
-sets it, and ``geoFence`` (one inclusion circle about home → a cylinder fence; one east-north aligned
-rectangle → a box; any other inclusion polygon → a polygon fence). The commands and frames are those of
+before any position sets it (one after a waypoint is that waypoint's speed), and ``geoFence`` (one
+inclusion circle about home → a cylinder fence; one east-north aligned rectangle → a box; any other
+inclusion polygon → a polygon fence). The commands and frames are those of
 :mod:`gcs.mission.items`. Every problem is located ``file:line:col`` at its JSON value, named by its path
 (``mission.items[4]``).
 """
