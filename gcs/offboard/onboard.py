@@ -94,7 +94,9 @@ def plan_points(flight: Flight, what: UploadWhat) -> tuple[np.ndarray, np.ndarra
         line = polyline(traj, PATH_TOLERANCE_M)
         pos, yaw = line.pos_m, line.yaw_rad
     else:
-        t = np.asarray(traj.waypoint_times, dtype=float)
+        knots = traj.knot_waypoints()  # a hold repeats its waypoint: the mission's own waypoints once each
+        first = [j for j, k in enumerate(knots) if j == 0 or knots[j - 1] != k]
+        t = np.asarray(traj.waypoint_times, dtype=float)[first]
         pos, yaw = traj.position(t), traj.yaw_at(t)
     ned = vec_to_ned(pos, traj.frame)
     ned[:, :2] += flight.origin_ned[:2]
