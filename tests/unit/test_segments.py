@@ -283,3 +283,13 @@ def test_cli_plan_prints_speeds_and_holds(tmp_path: Path) -> None:
     assert out.returncode == 0, out.stderr
     assert "\nspeeds    waypoints[2] 1.5 m/s\n" in out.stdout
     assert "\nholds     waypoints[1] 4.5 s, waypoints[3] 2 s\n" in out.stdout
+
+
+def test_a_hold_stays_exact_and_constant_with_a_corridor_and_optimised_times() -> None:
+    text = HOLD.replace("planner: {speed: 2}",
+                        "planner: {speed: 2, time_allocation: optimize, corridor: {width: 0.3}}")  # fmt: skip
+    traj = gcs.plan(parse_mission(text)).trajectory
+    assert traj.durations[[1, 4]] == pytest.approx([4.5, 2.0], abs=1e-12)
+    for j in (1, 4):
+        t = _hold_window(traj, j)
+        assert np.max(np.abs(traj.position(t) - traj.position(t[:1]))) < 1e-9
