@@ -22,7 +22,7 @@ class ExitCode(IntEnum):
     LEFT_OFFBOARD = 12  # the vehicle left the offboard mode (pilot, failsafe): not fought
     PREFLIGHT = 13  # the vehicle never became ready, refused to arm, take off or switch mode
     LOG_FAILED = 14  # the flight log could not be written during the flight (disk full, ...)
-    FLEET = 15  # another vehicle of the fleet failed: this one held (--on-fault hold-all) or landed (land-all)
+    FLEET = 15  # another vehicle of the fleet failed first: this one held (hold-all) or landed (land-all)
     INTERRUPTED = 130  # Ctrl-C / SIGTERM: held, then landed
 
     @property
