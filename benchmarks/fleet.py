@@ -1,6 +1,6 @@
-"""How many bundled vehicles one gcs process flies at 50 Hz: fleets of N (parallel 4 m lines 2 m apart, attitude
-mode, one `gcs sim` process per vehicle) through gcs.offboard.fleet.fly_fleet, in lockstep at max speed and in
-real time (lockstep off, speed 1: the setpoint loops paced by the wall clock, as with real vehicles).
+"""How many bundled vehicles one gcs process flies at 50 Hz: fleets of N (parallel 4 m lines 2 m apart,
+attitude mode, one `gcs sim` process per vehicle) through gcs.offboard.fleet.fly_fleet, in lockstep at max
+speed and in real time (lockstep off, speed 1: the loops paced by the wall clock, as with real vehicles).
 
 For each N and clock: per vehicle the result, RMS / max tracking error (reported position against the plan,
 every phase) and the setpoint period error p99 (|interval − period|, from each flight's summary); the fleet
@@ -52,8 +52,11 @@ def run(n: int, clock: str, rate_hz: float) -> tuple[bool, str]:
     rms = max(float(v.get("rms_error_m") or math.nan) for v in s.vehicles)
     done = sum(v["result"] == "completed" for v in s.vehicles)
     ok = done == n and p99 <= P99_MS and rms <= RMS_M
-    line = (f"{clock:9} N={n:3}  completed {done}/{n}  worst p99 {p99:6.2f} ms  worst RMS {rms * 100:5.1f} cm  "
-            f"min separation {s.min_separation_flown_m:5.2f} m  wall {wall:6.1f} s  {'pass' if ok else 'FAIL'}")  # fmt: skip
+    verdict = "pass" if ok else "FAIL"
+    line = (
+        f"{clock:9} N={n:3}  completed {done}/{n}  worst p99 {p99:6.2f} ms  worst RMS {rms * 100:5.1f} "
+        f"cm  min separation {s.min_separation_flown_m:5.2f} m  wall {wall:6.1f} s  {verdict}"
+    )
     return ok, line
 
 
@@ -73,9 +76,8 @@ def main() -> None:
                 break
             best[clock] = n
     for clock, n in best.items():
-        print(
-            f"largest N passing ({clock}, {a.rate:g} Hz, p99 <= {P99_MS:g} ms, RMS <= {RMS_M * 100:g} cm): {n}"
-        )
+        bound = f"p99 <= {P99_MS:g} ms, RMS <= {RMS_M * 100:g} cm"
+        print(f"largest N passing ({clock}, {a.rate:g} Hz, {bound}): {n}")
 
 
 if __name__ == "__main__":
