@@ -66,6 +66,7 @@ class FleetMember:
     sysid: int | None = None
     instance: int = 0
     changes: dict[str, Any] = field(default_factory=dict)  # this vehicle's FlightOptions changes
+    offset_m: tuple[float, float] = (0.0, 0.0)  # its mission moved by this (x, y) in the shared frame
 
 
 @dataclass(frozen=True)
@@ -122,9 +123,10 @@ class FleetCoordinator:
         self.start_s: dict[str, float] = {}
         self.fleet_t: dict[str, float] = {}  # the fleet time of each vehicle streaming (lockstep pace)
 
-    def hooks(self, vehicle_id: str, start_s: float, *, lockstep: bool) -> VehicleHooks:
+    def hooks(self, vehicle_id: str, start_s: float, *, lockstep: bool,
+              offset_m: tuple[float, float] = (0.0, 0.0)) -> VehicleHooks:  # fmt: skip
         self.start_s[vehicle_id] = start_s
-        return VehicleHooks(self, vehicle_id, start_s, lockstep=lockstep)
+        return VehicleHooks(self, vehicle_id, start_s, lockstep=lockstep, offset_m=offset_m)
 
     def report(self, vehicle_id: str, reason: FlightAborted | GcsError) -> None:
         """``vehicle_id``'s flight aborted: the first such fault decides the others' fate."""
@@ -197,11 +199,13 @@ class FleetCoordinator:
 class VehicleHooks:
     """One vehicle's :class:`~gcs.offboard.fleet_hooks.FleetHooks`."""
 
-    def __init__(self, fleet: FleetCoordinator, vehicle_id: str, start_s: float, *, lockstep: bool) -> None:
+    def __init__(self, fleet: FleetCoordinator, vehicle_id: str, start_s: float, *, lockstep: bool,
+                 offset_m: tuple[float, float] = (0.0, 0.0)) -> None:  # fmt: skip
         self.fleet = fleet
         self.id = vehicle_id
         self.start_s = start_s
         self.lockstep = lockstep
+        self.offset_m = np.array([offset_m[0], offset_m[1], 0.0])
         self._stopped = False
 
     @property
@@ -252,7 +256,7 @@ class VehicleHooks:
             stream_for(self.start_s)
 
     def track(self, vehicle_time_s: float, pos_m: np.ndarray) -> None:
-        self.fleet.tracks[self.id].append((vehicle_time_s, np.array(pos_m, dtype=float)))
+        self.fleet.tracks[self.id].append((vehicle_time_s, np.array(pos_m, dtype=float) + self.offset_m))
 
 
 def _frames(value: Any, prefix: str) -> Any:
@@ -293,16 +297,25 @@ def namespaced(shared: Recorder, vehicle_id: str) -> Recorder:
     return _Namespaced()
 
 
-def bundled_home(plan: Plan, origin_geo: tuple[float, float, float]) -> tuple[float, float, float]:
-    """Where a bundled vehicle starts: on the ground below its mission's first waypoint, about the origin."""
+def _moved(
+    origin_geo: tuple[float, float, float], xy_m: tuple[float, float], frame: str
+) -> tuple[float, float, float]:
+    """``origin_geo`` moved by the mission-frame (x, y) offset, on the ground (WGS-84)."""
     import pymap3d
 
     from gcs.frames import vec_to_ned
 
-    traj = plan.trajectory
-    n, e, _ = vec_to_ned(traj.position(traj.start_time), traj.frame)
+    n, e, _ = vec_to_ned(np.array([xy_m[0], xy_m[1], 0.0]), frame)
     lat, lon, alt = pymap3d.ned2geodetic(float(n), float(e), 0.0, *origin_geo)
     return float(lat), float(lon), float(alt)
+
+
+def bundled_home(member: FleetMember, origin_geo: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Where a bundled vehicle starts: on the ground below its mission's first waypoint (its offset too)."""
+    traj = member.plan.trajectory
+    first = traj.position(traj.start_time)
+    return _moved(origin_geo, (float(first[0]) + member.offset_m[0], float(first[1]) + member.offset_m[1]),
+                  traj.frame)  # fmt: skip
 
 
 def fly_fleet(
@@ -331,10 +344,11 @@ def fly_fleet(
 
     def one(v: FleetMember) -> None:
         bundled = v.link is None
-        hooks = coord.hooks(v.id, v.start_s, lockstep=bundled and options.lockstep)
+        hooks = coord.hooks(v.id, v.start_s, lockstep=bundled and options.lockstep, offset_m=v.offset_m)
         sim = gcs.SimOptions(instance=v.instance, speed=options.speed, lockstep=options.lockstep,
-                             home=bundled_home(v.plan, origin)) if bundled else None  # fmt: skip
-        changes = {**options.changes, **v.changes, "mission_origin_geo": origin}
+                             home=bundled_home(v, origin)) if bundled else None  # fmt: skip
+        mission_origin = _moved(origin, v.offset_m, v.plan.trajectory.frame)
+        changes = {**options.changes, **v.changes, "mission_origin_geo": mission_origin}
         opts = gcs.default_options(v.plan, link=v.link, sim=sim, **changes)
         say = (lambda line: progress(f"[{v.id}] {line}")) if progress is not None else None
         try:

@@ -35,21 +35,26 @@ waypoints:
     )
 
 
-def _planned_separation(p: gcs.Plan, q: gcs.Plan, start_p: float, start_q: float) -> float:
-    """The plans' smallest distance over the time both fly them (each on the fleet's time), sampled."""
+def _planned_separation(
+    p: gcs.Plan, q: gcs.Plan, start_p: float, start_q: float, q_offset: np.ndarray
+) -> float:
+    """The plans' smallest distance over the time both fly them (each on the fleet's time, ``q`` moved by
+    its offset), sampled."""
     lo = max(start_p, start_q)
     hi = min(start_p + p.trajectory.duration, start_q + q.trajectory.duration)
     t = np.linspace(lo, hi, 20001)
     tp, tq = p.trajectory, q.trajectory
-    return float(np.min(np.linalg.norm(tp.position(t - start_p + tp.start_time)
-                                       - tq.position(t - start_q + tq.start_time), axis=1)))  # fmt: skip
+    a = tp.position(t - start_p + tp.start_time)
+    b = tq.position(t - start_q + tq.start_time) + q_offset
+    return float(np.min(np.linalg.norm(a - b, axis=1)))
 
 
 def test_two_crossing_vehicles_fly_their_plans_and_the_separation_they_were_planned(tmp_path: Path) -> None:
     base = free_instance(220, span=30)
     east = _line("east", (0.0, 0.0), (4.0, 0.0))
-    north = _line("north", (2.0, -2.0), (2.0, 2.0), z=2.0)  # crosses east's line 0.5 m above it
-    members = [FleetMember("v1", east, 0.0, instance=base), FleetMember("v2", north, 0.8, instance=base + 1)]
+    north = _line("north", (0.0, -2.0), (0.0, 2.0), z=2.0)  # flown 2 m east: crosses east's line 0.5 m above
+    members = [FleetMember("v1", east, 0.0, instance=base),
+               FleetMember("v2", north, 0.8, instance=base + 1, offset_m=(2.0, 0.0))]  # fmt: skip
     log = tmp_path / "fleet.mcap"
     s = fly_fleet(members, FleetFlightOptions(speed=float("inf")), log_path=str(log))
     assert s.result == "completed", s.vehicles
@@ -58,9 +63,10 @@ def test_two_crossing_vehicles_fly_their_plans_and_the_separation_they_were_plan
         assert v["result"] == "completed", v["result"]
         assert v["rms_error_m"] < 0.03, v["id"]
         assert v["landing_error_m"] < 0.1, v["id"]
-    # v2 stood below its first waypoint, (2, -2) ENU: the mission origin is 2 m north, 2 m west of it
-    np.testing.assert_allclose(s.vehicles[1]["origin_ned_m"][:2], [2.0, -2.0], atol=0.02)
-    planned = _planned_separation(east, north, 0.0, 0.8)
+    # v2 stood below its first waypoint, (0, -2) + its offset (2, 0) in ENU: its mission origin (the fleet
+    # origin moved by the offset) is 2 m north of it
+    np.testing.assert_allclose(s.vehicles[1]["origin_ned_m"][:2], [2.0, 0.0], atol=0.02)
+    planned = _planned_separation(east, north, 0.0, 0.8, np.array([2.0, 0.0, 0.0]))
     assert abs(s.min_separation_flown_m - planned) < 0.05, (s.min_separation_flown_m, planned)
     assert s.min_separation_pair == ["v1", "v2"]
     f = records(log)
