@@ -41,7 +41,7 @@ waypoints:
 
 
 def run(n: int, clock: str, rate_hz: float) -> tuple[bool, str]:
-    base = free_instance(300, span=200)
+    base = free_instance(100, span=120)
     lockstep = clock == "lockstep"
     opts = FleetFlightOptions(speed=math.inf if lockstep else 1.0, lockstep=lockstep,
                               changes={"rate_hz": rate_hz, "mode": "attitude"})  # fmt: skip

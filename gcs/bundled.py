@@ -103,7 +103,7 @@ class BundledVehicle:
 def free_instance(start: int = 0, *, span: int = 100) -> int:
     """The first instance from ``start`` whose loopback ports are all free now (for flights side by side;
     another process may still take them before the vehicle starts)."""
-    for i in range(start, start + span):
+    for i in range(start, min(start + span, 255)):  # system id 1 + i: at most 255
         socks: list[socket.socket] = []
         try:
             for port in (API_PORT, *OTHER_PORTS):

@@ -294,6 +294,9 @@ def _prepare(
     if sim_o is not None and not (sim_o.speed > 0 and (sim_o.lockstep or math.isfinite(sim_o.speed))):
         raise FlyUsageError(f"the bundled vehicle's speed must be positive (max: in lockstep only), got "
                             f"{sim_o.speed}")  # fmt: skip
+    if sim_o is not None and not 0 <= sim_o.instance <= 254:
+        raise FlyUsageError(f"the bundled vehicle's instance must be 0 to 254 (its system id is 1 + "
+                            f"instance, at most 255), got {sim_o.instance}")  # fmt: skip
     if live is not None and (recorder is None or isinstance(recorder, Recorder)):
         raise FlyUsageError("live serves what the flight's log records: give a recorder path or "
                             "LogFolder (an open Recorder takes its own: Recorder(live=...))")  # fmt: skip

@@ -101,7 +101,15 @@ def _home(text: str) -> tuple[float, float, float]:
 MAX_COUNT = 64  # instances ports stay below 65535 and a 2-core box is long saturated before
 
 
+MAX_INSTANCE = 254  # system id 1 + i: MAVLink's are 1..255
+
+
 def run(args: argparse.Namespace) -> int:
+    last = args.instance + max(args.count, 1) - 1
+    if not (args.instance >= 0 and last <= MAX_INSTANCE):
+        sys.stderr.write(f"gcs sim: --instance must be 0 to {MAX_INSTANCE} (system id 1 + instance, at most "
+                         f"255), got {args.instance if args.instance < 0 else last}\n")  # fmt: skip
+        return ExitCode.USAGE
     if args.count != 1:
         return run_many(args)
     return run_one(args)
