@@ -73,3 +73,15 @@ def test_flight_logs_are_not_committed() -> None:
     if res.returncode == 128:
         pytest.skip("not a git checkout")
     assert res.returncode == 0, "flights/ is in .gitignore"
+
+
+@pytest.mark.parametrize(
+    "args",
+    [("sim", "--instance", "255"), ("sim", "--instance", "250", "--count", "6"), ("sim", "--instance", "-1"),
+     ("fly", "missions/square.yaml", "--instance", "300"), ("sim", "--count", "0")],
+)  # fmt: skip
+def test_an_instance_beyond_system_id_255_is_a_usage_error(args: tuple[str, ...]) -> None:
+    res = gcs(*args)
+    assert res.returncode == 2, res.stderr
+    assert "Traceback" not in res.stderr
+    assert ("0 to 254" in res.stderr) or ("--count must be 1 to" in res.stderr), res.stderr
