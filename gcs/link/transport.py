@@ -77,7 +77,9 @@ class UdpTransport:
         self.sender: tuple[str, int] | None = None  # where the last datagram came from
         try:
             if spec.kind == "udpin":
-                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                # No SO_REUSEADDR: on Linux it lets a second ground station bind the same port, and the
+                # vehicle's datagrams are then split between them (seen: a campaign's run and a test's
+                # flight on one instance). A port in use is an error here instead.
                 self.sock.bind((spec.host, spec.port))
             else:
                 self.sock.bind(("0.0.0.0" if spec.host not in ("127.0.0.1", "localhost") else "127.0.0.1", 0))

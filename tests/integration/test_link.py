@@ -275,3 +275,15 @@ def test_rate_keeper_keeps_an_absolute_schedule_without_drift() -> None:
     stats = keeper.stats()
     assert stats["skipped"] == 2
     assert stats["ticks"] == 500
+
+
+def test_a_second_ground_station_on_a_udpin_port_is_refused() -> None:
+    """Two sockets on one UDP port split the vehicle's datagrams between them: the second is an error."""
+    port = free_port()
+    first = open_transport(parse_connection(f"udpin:127.0.0.1:{port}"))
+    try:
+        with pytest.raises(LinkError, match="cannot open"):
+            open_transport(parse_connection(f"udpin:127.0.0.1:{port}"))
+    finally:
+        first.close()
+    open_transport(parse_connection(f"udpin:127.0.0.1:{port}")).close()  # free again once closed
