@@ -15,7 +15,7 @@ import sys
 from collections.abc import Sequence
 
 from gcs import __version__
-from gcs.cli import export, figures, fly, log, plan, relay, sim
+from gcs.cli import campaign, export, figures, fly, log, plan, relay, sim
 from gcs.errors import GcsError, MissionError
 from gcs.exitcode import ExitCode
 
@@ -62,6 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     log.add_parser(sub)
     sim.add_parser(sub)
     relay.add_parser(sub)
+    campaign.add_parsers(sub)
     for p in _parsers(parser):
         p.formatter_class = PlainHelp
     return parser
