@@ -40,7 +40,7 @@ def _rate(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _badness(row: dict[str, Any]) -> tuple[int, float]:
     err = row.get("max_error_m")
-    e = float(err) if isinstance(err, int | float) and math.isfinite(err) else math.inf
+    e = float(err) if isinstance(err, int | float) and math.isfinite(err) else -math.inf  # none: last
     return (0 if _passed(row) else 1, e)
 
 
