@@ -127,7 +127,7 @@ def execute(
                 for future in futures:
                     take(future)
             except KeyboardInterrupt:
-                for future in futures.futures:
+                for future in list(futures.futures):
                     future.cancel()
     finally:
         table.write()
