@@ -133,3 +133,28 @@ def test_a_resumed_campaign_flies_only_its_new_runs(flown: tuple, tmp_path: Path
         if r["run_id"] in before:  # not flown again: the same row, its wall time too
             assert r["wall_s"] == before[r["run_id"]]["wall_s"]
             assert math.isclose(r["rms_error_m"], before[r["run_id"]]["rms_error_m"])
+
+
+def test_a_failed_run_is_a_row_with_its_error_and_its_logs(tmp_path: Path) -> None:
+    from gcs.campaign.matrix import plan_runs, write_scenarios
+    from gcs.campaign.model import load_campaign
+    from gcs.campaign.runner import fly_run
+
+    (tmp_path / "hop.yaml").write_text(HOP)
+    # a 5 mm tracking bound: the hop (RMS ~1.5 cm) is aborted, held and landed (exit 10)
+    text = CAMPAIGN.replace("seeds: [1, 2]", "seeds: [1]").replace(
+        "rate_hz: 50}", "rate_hz: 50, max_error_m: 0.005}"
+    )
+    (tmp_path / "hops.yaml").write_text(text)
+    c = load_campaign(tmp_path / "hops.yaml")
+    files = write_scenarios(c, tmp_path / "scenarios")
+    run = plan_runs(c, scenario_files=files, log_dir=tmp_path / "logs", instance_base=int(INSTANCE_BASE))[0]
+    row = fly_run(run)
+    assert row["exit_code"] == 10, row["error"]
+    assert "tracking" in row["error"]
+    assert row["result"].startswith("aborted")
+    assert row["attempts"] == 1  # it flew: not a stranger on its ports
+    assert Path(row["log"]).is_file()
+    assert Path(row["vehicle_log"]).is_file()
+    assert Path(row["log"]).parent == tmp_path / "logs"
+    assert "--max-error 0.005" in row["command"]
