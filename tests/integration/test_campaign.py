@@ -15,7 +15,7 @@ import pytest
 
 from gcs.campaign.table import read_rows
 
-pytestmark = pytest.mark.slow  # about 6 flights, 2 at a time: ~40 s on an idle 2-core machine
+pytestmark = pytest.mark.slow  # 8 flights (6 on 2 workers): 98 s on the 2-core machine under load 13
 
 REPO = Path(__file__).resolve().parents[2]
 HOP = """\
