@@ -215,12 +215,22 @@ def _line_col(text: str, offset: int) -> tuple[int, int]:
 
 def parse_mission(text: str, *, source: str = "<string>") -> Mission:
     """Validate mission YAML ``text``; ``source`` names it in messages."""
-    root = compose_located(text, source)
+    return parse_mission_node(compose_located(text, source), source=source)
+
+
+def parse_mission_node(root: yaml.Node | None, *, source: str) -> Mission:
+    """Validate a mission composed elsewhere (a YAML node tree): a mission written inside another file
+    (a fleet's vehicle, :mod:`gcs.fleet.loader`) is located in that file. Raises MissionError."""
     reader = _Reader(source)
     mission = reader.mission(root)
     if reader.issues or mission is None:
         raise MissionError(reader.issues or [_issue_at(source, 1, 1, "", "empty mission")])
     return mission
+
+
+def issue_at(file: str, line: int, column: int, field: str, message: str) -> MissionIssue:
+    """A located issue (1-based line and column; 0: the file as a whole)."""
+    return _issue_at(file, line, column, field, message)
 
 
 def _issue_at(file: str, line: int, column: int, field: str, message: str) -> MissionIssue:
@@ -1139,3 +1149,8 @@ def _short(value: object, limit: int = 40) -> str:
     if len(text) > limit:
         return f"{text[: limit - 12]}… ({len(str(value))} characters)"
     return text
+
+
+# The node walker, for files that embed missions or share their conventions (gcs.fleet.loader): its generic
+# shapes (mapping, number, string, choice, home, name) report located issues exactly as a mission's do.
+NodeReader = _Reader
