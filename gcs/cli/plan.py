@@ -28,7 +28,9 @@ FLATNESS_COLUMNS = ("qw", "qx", "qy", "qz", "thrust_n", "p_radps", "q_radps", "r
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plan", help="plan a mission into a trajectory", description=__doc__)
-    p.add_argument("mission", type=Path, help="mission file: YAML, QGroundControl .plan or .waypoints")
+    p.add_argument(
+        "mission", type=Path, help="mission file: YAML, QGroundControl .plan or .waypoints; or a fleet file"
+    )
     p.add_argument("--method", choices=METHODS, help="override the mission's planner.method")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--out", type=Path, metavar="PLAN.json", help="write the trajectory as JSON")
@@ -41,6 +43,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--no-feasibility", action="store_true", help="plan only: no vehicle, no limits (any method plans)"
+    )
+    p.add_argument(
+        "--resolve",
+        choices=("delay",),
+        help="a fleet's conflicts: delay vehicles' starts until every pair keeps separation_m",
     )
     p.set_defaults(run=run)
 
@@ -142,11 +149,19 @@ def write_plan_log(path: Path, traj: Trajectory, mission: Mission, info: dict[st
 
 
 def run(args: argparse.Namespace) -> int:
+    from gcs.fleet.loader import is_fleet_file
     from gcs.plan_api import plan
     from gcs.planning import Trajectory
 
     if not args.dt > 0:
         sys.stderr.write(f"gcs plan: --dt must be > 0, got {args.dt}\n")
+        return ExitCode.USAGE
+    if is_fleet_file(args.mission):
+        from gcs.cli.fleet import run_fleet
+
+        return run_fleet(args)
+    if args.resolve:
+        sys.stderr.write("gcs plan: --resolve is for a fleet file (a YAML file with 'vehicles:')\n")
         return ExitCode.USAGE
     p = plan(args.mission, method=args.method, scale=not args.no_scale, feasibility=not args.no_feasibility)
     info = p.summary()
