@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gcs.fleet import is_fleet_file
 from gcs.planning import Trajectory
 
 REPO = Path(__file__).resolve().parents[2]
@@ -246,7 +247,12 @@ def test_figures_of_plans_only_fly_nothing(tmp_path: Path) -> None:
 
 
 # every example, the figure missions too (missions/paper links to gcs/data/paper; rglob follows no link)
-EXAMPLES = sorted({*(REPO / "missions").rglob("*.yaml"), *(REPO / "missions" / "paper").glob("*.yaml")})
+# (fleet files plan too, with their own summary: tests/unit/test_fleet_cli.py)
+EXAMPLES = sorted(
+    p
+    for p in {*(REPO / "missions").rglob("*.yaml"), *(REPO / "missions" / "paper").glob("*.yaml")}
+    if not is_fleet_file(p)
+)
 
 
 @pytest.mark.parametrize("mission", EXAMPLES, ids=lambda p: p.stem)
