@@ -101,6 +101,7 @@ class _Entry:
     path: str
     mission_node: yaml.Node
     mission_field: str  # "mission" or "waypoints"
+    fields: dict[str, yaml.Node]
 
 
 class _FleetReader(NodeReader):
@@ -213,7 +214,7 @@ class _FleetReader(NodeReader):
             offset_m=offset,
             line=node.start_mark.line + 1,
         )
-        return _Entry(vehicle, path, fields[field], field)
+        return _Entry(vehicle, path, fields[field], field, fields)
 
     def time(self, node: yaml.Node, path: str) -> float | None:
         return self.number(node, path, lo=0, hi=MAX_TIME_S, what="a time in s")
@@ -322,14 +323,11 @@ class _FleetReader(NodeReader):
                     continue
                 if value in seen:
                     message = f"duplicate {what} {value!r}: vehicles[{seen[value]}] has it too"
-                    self.fail_line(e, f"{e.path}.{what}", message)
+                    self.fail(e.fields[key], f"{e.path}.{what}", message)
                     ok = False
                 else:
                     seen[value] = i
         return ok
-
-    def fail_line(self, entry: _Entry, field: str, message: str) -> None:
-        self.issues.append(issue_at(self.source, entry.vehicle.line, 1, field, message))
 
     def shared_frame(self, entries: list[_Entry], frame: str | None) -> Frame | None:
         """The fleet's frame: its own, else its first vehicle's; every mission must be in it."""
