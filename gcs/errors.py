@@ -47,12 +47,19 @@ class MissionError(GcsError):
     """The mission file is invalid; ``issues`` lists every problem found, each located."""
 
     exit_code = ExitCode.USAGE
+    what = "mission"  # what the file is, for the command's message ("invalid mission (2 problems)")
 
     def __init__(self, issues: list[MissionIssue]) -> None:
         if not issues:
             raise ValueError("MissionError needs at least one issue")
         self.issues = tuple(issues)
         super().__init__("\n".join(str(i) for i in self.issues))
+
+
+class FleetError(MissionError):
+    """The fleet file, or a vehicle's mission in it, is invalid; ``issues`` as for a mission."""
+
+    what = "fleet"
 
 
 class PlanningError(GcsError):

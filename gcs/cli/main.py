@@ -80,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         code: int = args.run(args)
     except MissionError as exc:
         sys.stderr.write(
-            f"gcs {args.command}: invalid mission ({len(exc.issues)} problem"
+            f"gcs {args.command}: invalid {exc.what} ({len(exc.issues)} problem"
             f"{'s' if len(exc.issues) != 1 else ''}):\n"
         )
         for issue in exc.issues:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import yaml
 
-from gcs.errors import MissionError
+from gcs.errors import FleetError, MissionError
 from gcs.fleet.model import DEFAULT_SEPARATION_M, Fleet, FleetVehicle
 from gcs.link.errors import LinkError
 from gcs.link.transport import parse_connection
@@ -75,21 +75,27 @@ def is_fleet_text(text: str, source: str = "<string>") -> bool:
 def load_fleet(path: str | Path) -> Fleet:
     """Read and validate the fleet file at ``path``; mission files are relative to its folder.
 
-    Raises :class:`~gcs.errors.MissionError` listing every problem found, each located.
+    Raises :class:`~gcs.errors.FleetError` (a MissionError) listing every problem found, each located.
     """
-    return parse_fleet(read_source(path), source=str(path))
+    try:
+        text = read_source(path)
+    except MissionError as exc:
+        raise FleetError(list(exc.issues)) from None
+    return parse_fleet(text, source=str(path))
 
 
 def parse_fleet(text: str, *, source: str = "<string>", base_dir: str | Path | None = None) -> Fleet:
     """Validate fleet YAML ``text``; ``source`` names it in messages, ``base_dir`` is where mission files
     are looked up (default: the folder of ``source``, or the working directory for ``<...>`` sources)."""
-    root = compose_located(text, source)
     if base_dir is None:
         base_dir = Path(source).parent if not source.startswith("<") else Path.cwd()
     reader = _FleetReader(source, Path(base_dir))
-    fleet = reader.fleet(root)
+    try:
+        fleet = reader.fleet(compose_located(text, source))
+    except MissionError as exc:  # a YAML syntax error, or stopped after too many problems
+        raise FleetError(list(exc.issues)) from None
     if reader.issues or fleet is None:
-        raise MissionError(reader.issues or [issue_at(source, 1, 1, "", "empty fleet")])
+        raise FleetError(reader.issues or [issue_at(source, 1, 1, "", "empty fleet")])
     return fleet
 
 
@@ -138,8 +144,6 @@ class _FleetReader(NodeReader):
             return None
         if ("home" in top and home is None) or ("frame" in top and frame is None):
             return None
-        if not self.unique(entries):
-            return None
         frame_value = self.shared_frame(entries, frame)
         shared_home = self.shared_home(entries, home)
         if frame_value is None or self.issues:
@@ -167,7 +171,9 @@ class _FleetReader(NodeReader):
             self.fail(node, "vehicles", f"expected at most {MAX_VEHICLES} vehicles, got {len(node.value)}")
             return None
         entries = [self.fleet_vehicle(i, item, shared) for i, item in enumerate(node.value)]
-        return [e for e in entries if e is not None] if all(entries) else None
+        valid = [e for e in entries if e is not None]
+        self.unique(valid)  # duplicates among the valid ones are reported with the other problems
+        return valid if len(valid) == len(entries) else None
 
     def fleet_vehicle(
         self, i: int, node: yaml.Node, shared: list[tuple[yaml.Node, yaml.Node]]

@@ -177,6 +177,7 @@ def test_an_invalid_fleet_is_exit_2_located(capsys: pytest.CaptureFixture[str], 
     path = _fleet(tmp_path, CROSSING.replace("sysid: 2", "sysid: 0"))
     code, _, err = _run(capsys, path)
     assert code == ExitCode.USAGE
+    assert err.startswith("gcs plan: invalid fleet (1 problem):")
     assert f"{path}:10:12: vehicles[1].sysid: expected a value >= 1, got 0" in err
     assert "Traceback" not in err
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs.errors import MissionError, MissionIssue
+from gcs.errors import FleetError, MissionError, MissionIssue
 from gcs.fleet import is_fleet_file, load_fleet
 from gcs.fleet.loader import MAX_VEHICLES
 
@@ -192,3 +192,19 @@ def test_a_fleet_file_as_a_vehicles_mission_is_refused(tmp_path: Path) -> None:
     issues = _issues(_write(tmp_path, inner, **{"other.yaml": inner}))
     assert path.exists()
     assert any("is a fleet file, not a mission" in i.message for i in issues)
+
+
+def test_duplicates_are_reported_with_the_other_problems(tmp_path: Path) -> None:
+    text = FLEET.replace("sysid: 2,", "sysid: 1,").replace("planner: {speed: 1.5}", "planner: {speed: 0}")
+    issues = _issues(_write(tmp_path, text))
+    fields = {i.location.field for i in issues}
+    assert {"vehicles[1].sysid", "vehicles[2].planner.speed"} <= fields
+
+
+def test_the_error_is_a_fleet_error(tmp_path: Path) -> None:
+    with pytest.raises(FleetError, match="vehicles"):
+        load_fleet(_write(tmp_path, "vehicles: 3\n"))
+    with pytest.raises(FleetError, match="YAML syntax error"):
+        load_fleet(_write(tmp_path, "vehicles: [\n"))
+    with pytest.raises(FleetError, match="file not found"):
+        load_fleet(tmp_path / "none.yaml")
