@@ -77,6 +77,16 @@ def test_parabola_over_a_line_closest_at_its_vertex() -> None:
     assert s.t_s == pytest.approx(3.0, abs=1e-9)
 
 
+def test_a_flat_touch_is_found() -> None:
+    # b: (t, (t-3)³, 0) on [0, 6]: d² = (t-3)⁶, whose derivative has a 5-fold root at t=3 (s = 1/2).
+    cubic = np.polynomial.Polynomial([-3.0, 6.0]) ** 3  # (6 s - 3)³ in s
+    a = _traj([0, 6], [[0, 6]], [[0]], [[0]])
+    b = _traj([0, 6], [[0, 6]], [list(cubic.coef)], [[0]])
+    s = separation(a, b)
+    assert s.min_distance_m == pytest.approx(0.0, abs=1e-6)
+    assert s.t_s == pytest.approx(3.0, abs=1e-2)
+
+
 def test_a_vehicle_crossing_where_another_holds_is_caught() -> None:
     # a ends at (10, 0, 2) at t=10 and holds there; b passes that point at t=15: no overlap in flight.
     a = _line((0, 0, 2), (10, 0, 2), 0.0, 10.0)
@@ -107,12 +117,17 @@ def test_distance_while_both_fly_is_the_overlaps_least() -> None:
 
 
 def _random_piecewise(rng: np.random.Generator, t0: float, pieces: int, degree: int) -> Trajectory:
+    """Random pieces joined end to start (continuous, as a trajectory is; a jump's one-sided limit is a
+    value no sample reaches)."""
     breaks = t0 + np.concatenate([[0.0], np.cumsum(rng.uniform(0.3, 3.0, pieces))])
     coeffs = [rng.normal(0, 2, (pieces, degree + 1)) for _ in range(3)]
+    for c in coeffs:
+        for i in range(1, pieces):
+            c[i, 0] = c[i - 1].sum()
     return _traj(list(breaks), *(c.tolist() for c in coeffs))
 
 
-@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("seed", range(40))
 def test_random_piecewise_polynomials_against_dense_sampling(seed: int) -> None:
     rng = np.random.default_rng(seed)
     a = _random_piecewise(rng, rng.uniform(0, 3), int(rng.integers(1, 6)), int(rng.integers(1, 8)))
