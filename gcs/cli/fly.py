@@ -23,7 +23,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "fly", help="fly a mission over MAVLink (the bundled vehicle by default)", description=__doc__
     )
-    p.add_argument("mission", type=Path, help="mission file: YAML, QGroundControl .plan or .waypoints")
+    p.add_argument(
+        "mission",
+        type=Path,
+        help="mission file: YAML, QGroundControl .plan or .waypoints; or a "
+        "fleet file (docs/fleets.md), all its vehicles flown from this process",
+    )
     p.add_argument(
         "--connect", help="connection string (udpin:0.0.0.0:14540, udpout:..., tcp:..., /dev/...:baud)"
     )
@@ -64,6 +69,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "MAVProxy show what gcs flies (MAVLink mission protocol: read back, the vehicle's own "
                    "mission restored after landing): its waypoints (the default), or 'path': the trajectory "
                    "as a polyline within 10 cm")  # fmt: skip
+    p.add_argument("--on-fault", choices=("continue", "hold-all", "land-all"), default="hold-all",
+                   help="a fleet file: when one vehicle's flight fails (link loss, failsafe, tracking), the "
+                   "others go on, hold where they are (the default), or land")  # fmt: skip
     p.add_argument("--failsafe", choices=("land", "keep"), default="land",
                    help="land (default): for the flight, the vehicle lands by itself when gcs's heartbeats "
                    "or setpoints stop (ArduPilot FS_GCS_ENABLE, GUID_TIMEOUT; PX4 "
@@ -136,6 +144,12 @@ def run(args: argparse.Namespace) -> int:
                             "clock runs at a speed it was started with (give that number)")  # fmt: skip
     if args.bind != live.LOOPBACK and args.live is None:
         raise FlyUsageError("--bind is the address of the live view: give --live too")
+    from gcs.fleet.loader import is_fleet_file
+
+    if is_fleet_file(args.mission):
+        from gcs.cli import fly_fleet
+
+        return fly_fleet.run(args, _option_changes(args))
     mission = load_mission(args.mission)
     sim = None
     if bundled:

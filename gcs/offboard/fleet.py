@@ -12,9 +12,11 @@ link, telemetry, estimator, aborts and restore) on its own thread, all tied by o
 - **one log**: everything each flight records goes to one MCAP under ``/<id>`` (``/v1/telemetry``...), its
   frames renamed ``<id>/base_link`` (``map`` and ``map_ned`` are shared) and its transforms on the one
   ``/tf``, so Foxglove shows the fleet as one scene.
-- **separation flown**: each vehicle's reported positions on its trajectory and final hold, on fleet time
-  (its trajectory time plus its ``start_s``), interpolated at ``SEPARATION_RATE_HZ`` for every pair over
-  the time both fly: the smallest distance, the pair and the time.
+- **separation flown**: each vehicle's reported positions from its hold at the start (waiting for the fleet,
+  then its ``start_s``) through its trajectory and final hold, on fleet time, interpolated at
+  ``SEPARATION_RATE_HZ`` for every pair over the time both were reported: the smallest distance, the pair
+  and the time. (The plan's separation, gcs.fleet.separation, also holds each vehicle at its last point
+  forever after; a flown vehicle lands instead, and its landing is not part of this.)
 
 Bundled vehicles start where the fleet puts them: each on the ground below its mission's first waypoint
 (its home is the fleet origin moved there), and every flight places its mission about the fleet origin

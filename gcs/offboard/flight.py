@@ -428,7 +428,7 @@ class Flight:
         d_pos = pos - ref[0]
         err = float(np.linalg.norm(d_pos))
         self.judge.add(err)
-        if self.fleet is not None and self.judge.active in ("trajectory", "hold"):
+        if self.fleet is not None and self.judge.active in ("fleet-start", "trajectory", "hold"):
             self.fleet.track(t_v, vec_from_ned(pos, self.traj.frame))
         if self.judge.active == "trajectory" and err > self.o.max_error_m:
             # the reported position itself, whatever the setpoint loop managed to send meanwhile; raised
@@ -541,8 +541,9 @@ class Flight:
         tv0 = self.vehicle_time_s() + self.lead_s
         t_last = 0.0
         k = 0
-        if phase is not None:
-            self.judge.begin(phase, gen.traj, tv0, final=isinstance(gen, _Final))
+        if phase is not None:  # a frozen start is judged against the start (its reference time never comes)
+            start = math.inf if isinstance(gen, _Frozen) else tv0
+            self.judge.begin(phase, gen.traj, start, final=isinstance(gen, _Final))
         try:
             self._stream_loop(gen, duration_s, require_offboard, track, until, period, t0, tv0, t_last, k)
         finally:
@@ -778,7 +779,8 @@ class Flight:
         if self.fleet is not None:
             with self.phase("fleet-start", "the fleet's start, then this vehicle's offset"):
                 self.fleet.wait_start(lambda s: self._stream(_Frozen(self._generator(self.traj)), s,
-                                                             require_offboard=True, track=False),
+                                                             require_offboard=True, track=False,
+                                                             phase="fleet-start"),
                                       self.vehicle_time_s)  # fmt: skip
         self.errors.clear()
         self.ticks.clear()

@@ -23,6 +23,14 @@ from rig.ports import free_instance
 from tests.scene_checks import assert_tree, records
 
 
+def _free_pair(start: int) -> int:
+    """An instance i with i and i + 1 free (two bundled vehicles side by side)."""
+    i = free_instance(start, span=40)
+    while free_instance(i + 1, span=40) != i + 1:
+        i = free_instance(i + 1, span=40)
+    return i
+
+
 def _line(name: str, a: tuple[float, float], b: tuple[float, float], z: float = 1.5) -> gcs.Plan:
     return gcs.plan(
         parse_mission(f"""name: {name}
@@ -50,7 +58,7 @@ def _planned_separation(
 
 
 def test_two_crossing_vehicles_fly_their_plans_and_the_separation_they_were_planned(tmp_path: Path) -> None:
-    base = free_instance(220, span=30)
+    base = _free_pair(150)
     east = _line("east", (0.0, 0.0), (4.0, 0.0))
     north = _line("north", (0.0, -2.0), (0.0, 2.0), z=2.0)  # flown 2 m east: crosses east's line 0.5 m above
     members = [FleetMember("v1", east, 0.0, instance=base),
@@ -78,7 +86,7 @@ def test_two_crossing_vehicles_fly_their_plans_and_the_separation_they_were_plan
 
 @pytest.mark.parametrize("policy", ["continue", "hold-all", "land-all"])
 def test_one_vehicle_s_fault_stops_the_others_as_the_policy_says(policy: str, tmp_path: Path) -> None:
-    base = free_instance(250, span=30)
+    base = _free_pair(170)
     ok = _line("ok", (0.0, 0.0), (4.0, 0.0))
     bad = _line("bad", (0.0, 3.0), (4.0, 3.0))
     members = [FleetMember("v1", ok, 0.0, instance=base),
@@ -100,3 +108,65 @@ def test_one_vehicle_s_fault_stops_the_others_as_the_policy_says(policy: str, tm
         assert v1["phases"].get("trajectory", {"samples": 0})["samples"] < 20, v1["phases"]
         landed = not np.isnan(v1["landing_error_m"]) or "AUTO.LAND" in v1["modes"]
         assert landed == (policy == "land-all"), v1["modes"]
+
+
+def _fleet_file(tmp_path: Path, sysid0: int, *, start_b: float, separation_m: float = 1.0) -> Path:
+    (tmp_path / "east.yaml").write_text("""name: east
+frame: enu
+planner: {method: min_snap, speed: 1.5, limits: {velocity: 3, acceleration: 3}}
+waypoints:
+  - {x: 0, y: 0, z: 1.5, yaw_deg: 0}
+  - {x: 4, y: 0, z: 1.5}
+""")
+    path = tmp_path / "pair.yaml"
+    path.write_text(f"""name: pair
+separation_m: {separation_m}
+frame: enu
+vehicles:
+  - {{id: a, sysid: {sysid0}, mission: east.yaml}}
+  - id: b
+    sysid: {sysid0 + 1}
+    start_s: {start_b}
+    offset: [2, 0, 0]
+    planner: {{method: min_snap, speed: 1.5, limits: {{velocity: 3, acceleration: 3}}}}
+    waypoints:
+      - {{x: 0, y: -2, z: 2.0, yaw_deg: 90}}
+      - {{x: 0, y: 2, z: 2.0}}
+""")
+    return path
+
+
+def test_gcs_fly_flies_a_fleet_file_and_reports_each_vehicle_and_the_separation(tmp_path: Path) -> None:
+    import json
+    import subprocess
+    import sys
+
+    instance = _free_pair(190)
+    fleet = _fleet_file(tmp_path, instance + 1, start_b=0.8, separation_m=0.5)
+    plan = subprocess.run([sys.executable, "-m", "gcs.cli.main", "plan", str(fleet), "--json"],
+                          capture_output=True, text=True, timeout=120, check=False)  # fmt: skip
+    assert plan.returncode == 0, plan.stderr
+    planned = json.loads(plan.stdout)["min_separation_m"]
+    cmd = [sys.executable, "-m", "gcs.cli.main", "fly", str(fleet), "--sim-speed", "max", "--json",
+           "--log", str(tmp_path / "pair.mcap"), "--quiet"]  # fmt: skip
+    fly = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+    assert fly.returncode == 0, fly.stderr[-2000:]
+    s = json.loads(fly.stdout)
+    assert [v["id"] for v in s["vehicles"]] == ["a", "b"]
+    assert all(v["result"] == "completed" for v in s["vehicles"]), [v["result"] for v in s["vehicles"]]
+    assert abs(s["min_separation_flown_m"] - planned) < 0.05, (s["min_separation_flown_m"], planned)
+    assert (tmp_path / "pair.mcap").stat().st_size > 0
+
+
+def test_gcs_fly_refuses_a_fleet_whose_plans_conflict_before_anything_flies(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    fleet = _fleet_file(tmp_path, 101, start_b=0.8, separation_m=2.0)  # they pass 0.97 m apart
+    fly = subprocess.run([sys.executable, "-m", "gcs.cli.main", "fly", str(fleet), "--sim-speed", "max",
+                          "--log", str(tmp_path / "never.mcap")],
+                         capture_output=True, text=True, timeout=120, check=False)  # fmt: skip
+    assert fly.returncode == ExitCode.UNPLANNABLE, fly.stderr
+    assert "vehicles a and b come 0.971 m apart" in fly.stderr
+    assert "nothing flies" in fly.stderr
+    assert not (tmp_path / "never.mcap").exists()
