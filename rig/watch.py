@@ -84,6 +84,7 @@ class GroundLink:
         self.hor_m = 0.0
         self.max_hor_m = 0.0
         self.landed_state = 0
+        self.lat_lon_deg: tuple[float, float] | None = None  # its last GLOBAL_POSITION_INT
         self.report: dict[str, int] = {}
         self._text_hor_m: list[tuple[str, float]] = []
         self._next_heartbeat = -math.inf
@@ -187,6 +188,8 @@ class GroundLink:
             self.alt_m = -float(msg.z)
             self.hor_m = math.hypot(msg.x, msg.y)
             self.max_hor_m = max(self.max_hor_m, self.hor_m)
+        elif kind == "GLOBAL_POSITION_INT":
+            self.lat_lon_deg = (msg.lat * 1e-7, msg.lon * 1e-7)
         elif kind == "EXTENDED_SYS_STATE":
             self.landed_state = int(msg.landed_state)
         elif kind == "STATUSTEXT":
