@@ -124,6 +124,7 @@ class FleetCoordinator:
         self.start_v: dict[str, float] = {}  # each vehicle's vehicle time at fleet time 0
         self.start_s: dict[str, float] = {}
         self.fleet_t: dict[str, float] = {}  # the fleet time of each vehicle streaming (lockstep pace)
+        self.started = False  # the start barrier opened: fleet time 0 has come
 
     def hooks(self, vehicle_id: str, start_s: float, *, lockstep: bool,
               offset_m: tuple[float, float] = (0.0, 0.0)) -> VehicleHooks:  # fmt: skip
@@ -167,8 +168,12 @@ class FleetCoordinator:
             self._cv.notify_all()
 
     def all_at_start(self) -> bool:
+        """Whether every vehicle still flying is at the start (then the fleet has started, for good)."""
         with self._cv:
-            return set(self.ids) <= (self.at_start | self.out)
+            ready = set(self.ids) <= (self.at_start | self.out)
+            if ready and (self.fault is None or self.on_fault == "continue"):
+                self.started = True  # a fault before this: the fleet never started (its vehicles land)
+            return ready
 
     def separation(self) -> tuple[float, list[str], float]:
         """The smallest distance flown between any two vehicles, the pair, and the fleet time."""
@@ -209,10 +214,13 @@ class VehicleHooks:
         self.lockstep = lockstep
         self.offset_m = np.array([offset_m[0], offset_m[1], 0.0])
         self._stopped = False
+        self._land = fleet.on_fault == "land-all"
 
     @property
     def land_on_fault(self) -> bool:
-        return self.fleet.on_fault == "land-all"
+        """``land-all``; and whatever the policy, a vehicle stopped before the fleet started (a fleet that
+        cannot start is not held in the air)."""
+        return self._land
 
     def tick(self, vehicle_time_s: float) -> None:
         self.check()
@@ -230,9 +238,12 @@ class VehicleHooks:
         if self._stopped or fault is None or fault[0] == self.id or f.on_fault == "continue":
             return
         self._stopped = True
-        then = "landing" if self.land_on_fault else "holding"
-        raise FlightAborted(f"fleet: {fault[0]} failed ({ExitCode(fault[2]).label}: {fault[1]}); {then} "
-                            f"(--on-fault {f.on_fault})", ExitCode.FLEET)  # fmt: skip
+        if not f.started:
+            self._land = True
+        then = "landing" if self._land else "holding"
+        before = "" if f.started else ", before the fleet's start"
+        raise FlightAborted(f"fleet: {fault[0]} failed ({ExitCode(fault[2]).label}: {fault[1]}){before}; "
+                            f"{then} (--on-fault {f.on_fault})", ExitCode.FLEET)  # fmt: skip
 
     def wait_start(self, stream_for: Callable[[float], None], now: Callable[[], float]) -> None:
         f = self.fleet

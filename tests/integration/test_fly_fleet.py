@@ -170,3 +170,19 @@ def test_gcs_fly_refuses_a_fleet_whose_plans_conflict_before_anything_flies(tmp_
     assert "vehicles a and b come 0.971 m apart" in fly.stderr
     assert "nothing flies" in fly.stderr
     assert not (tmp_path / "never.mcap").exists()
+
+
+def test_a_fault_before_the_fleet_starts_lands_the_others_whatever_the_policy(tmp_path: Path) -> None:
+    """A fleet that cannot start is not held in the air: v2 is refused in its preflight (a rate too slow
+    for PX4's offboard-loss timeout), v1 — hold-all — stops before the start and lands."""
+    base = _free_pair(210)
+    ok = _line("ok", (0.0, 0.0), (4.0, 0.0))
+    members = [FleetMember("v1", ok, 0.0, instance=base),
+               FleetMember("v2", _line("b", (0.0, 3.0), (4.0, 3.0)), 0.0, instance=base + 1,
+                           changes={"rate_hz": 1.0})]  # fmt: skip
+    s = fly_fleet(members, FleetFlightOptions(speed=float("inf"), on_fault="hold-all"))
+    v1, v2 = s.vehicles
+    assert v2["exit_code"] == ExitCode.PREFLIGHT, v2["result"]
+    assert v1["exit_code"] == ExitCode.FLEET, v1["result"]
+    assert "before the fleet's start; landing" in v1["result"]
+    assert "trajectory" not in v1["phases"]
