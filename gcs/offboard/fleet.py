@@ -365,7 +365,9 @@ def fly_fleet(
         opts = gcs.default_options(v.plan, link=v.link, sim=sim, **changes)
         say = (lambda line: progress(f"[{v.id}] {line}")) if progress is not None else None
         try:
-            s = gcs.fly(v.plan, link=v.link, sim=sim, sysid=v.sysid, options=opts,
+            # real time: each vehicle's loop thread asks SCHED_FIFO, as one gcs fly does (lockstep: never)
+            realtime = not (bundled and options.lockstep) and options.speed == 1.0
+            s = gcs.fly(v.plan, link=v.link, sim=sim, sysid=v.sysid, options=opts, realtime=realtime,
                         recorder=namespaced(rec, v.id) if rec is not None else None, fleet=hooks,
                         on_abort=lambda r: coord.report(v.id, r), progress=say)  # fmt: skip
             results[v.id] = {"id": v.id, "exit_code": 0, **s.as_dict(), "log": log_path}
