@@ -132,7 +132,7 @@ def test_a_vehicle_needs_a_sysid_or_a_connection_and_a_mission(tmp_path: Path) -
 
 
 def test_problems_in_a_mission_file_are_located_there(tmp_path: Path) -> None:
-    bad = LINE.replace("{x: 10, y: 0, z: 2}", "{x: 10, y: 0, z: 2, speed: 3}")
+    bad = LINE.replace("{x: 10, y: 0, z: 2}", "{x: 10, y: 0, z: 2, speed: -3}")  # no negative speed
     issues = _issues(_write(tmp_path, FLEET, **{"line.yaml": bad}))
     assert any(i.location.file == str(tmp_path / "line.yaml") and i.location.line == 5 for i in issues)
 
