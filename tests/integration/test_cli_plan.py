@@ -251,7 +251,7 @@ def test_figures_of_plans_only_fly_nothing(tmp_path: Path) -> None:
 EXAMPLES = sorted(
     p
     for p in {*(REPO / "missions").rglob("*.yaml"), *(REPO / "missions" / "paper").glob("*.yaml")}
-    if not is_fleet_file(p)
+    if not is_fleet_file(p) and "campaigns" not in p.parts  # campaigns: tests/unit/test_campaign_model.py
 )
 
 

@@ -214,7 +214,8 @@ def test_message_format_names_file_line_column_and_field(tmp_path: Path) -> None
 def test_example_missions_all_load(repo: Path) -> None:
     # missions/paper links to the shipped figure missions (gcs/data/paper): rglob does not follow links
     paths = sorted({*(repo / "missions").rglob("*.yaml"), *(repo / "missions" / "paper").glob("*.yaml")})
-    missions = [p for p in paths if not is_fleet_file(p)]  # fleets: tests/unit/test_fleet_cli.py
+    # fleets: tests/unit/test_fleet_cli.py; campaigns (missions/campaigns): tests/unit/test_campaign_model.py
+    missions = [p for p in paths if not is_fleet_file(p) and "campaigns" not in p.parts]
     assert len(missions) >= 10
     assert len(missions) < len(paths)  # the fleet examples were seen, and told apart
     for path in missions:

@@ -179,7 +179,7 @@ def test_scene_has_the_path_waypoints_and_corridors() -> None:
     traj = plan_mission(mission)
     scene = m.plan_scene(0, traj, mission)
     ids = [e["id"] for e in scene["entities"]]
-    assert ids == ["plan/path", "plan/waypoints", "plan/corridors"]
+    assert ids == ["plan/path", "plan/waypoints", "plan/corridors", "plan/fence"]  # the hall's walls
     cubes = scene["entities"][2]["cubes"]
     assert len(cubes) == 5
     # The tube of the first (8 m, x-aligned) segment: 8 + 2·0.3 long, 0.6 wide, centred on the segment.
