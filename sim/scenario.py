@@ -33,20 +33,21 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
-import numpy as np
 import yaml
 
-from sim.dynamics import BatterySag
-from sim.params import load_params
-from sim.wind import FT_PER_M, OneCosineGusts, ScenarioWind
+if TYPE_CHECKING:  # numpy, sim.dynamics and sim.wind (scipy) are imported where used: the options stay light
+    import numpy as np
+
+    from sim.dynamics import BatterySag
+    from sim.wind import ScenarioWind
 
 TURBULENCE_STREAM = 0
 """Index of the turbulence's Generator among the children of ``SeedSequence(seed)``."""
 GUST_STREAM = 1
 """Index of the gusts' Generator."""
-MAX_TURBULENCE_HEIGHT_M = 1000.0 / FT_PER_M  # the low-altitude Dryden form: h <= 1000 ft
+MAX_TURBULENCE_HEIGHT_M = 1000.0 * 0.3048  # the low-altitude Dryden form: h <= 1000 ft (sim.wind.FT_PER_M)
 
 
 class ScenarioError(ValueError):
@@ -100,10 +101,14 @@ class Scenario:
     @property
     def battery(self) -> BatterySag | None:
         """The physics' battery model, None without sag."""
+        from sim.dynamics import BatterySag
+
         return BatterySag(self.battery_sag, self.battery_sag_over_s) if self.battery_sag > 0 else None
 
     def make_wind(self, seed: int) -> ScenarioWind | None:
         """The air the vehicle flies in (None: calm), its random parts seeded from ``seed``."""
+        from sim.wind import OneCosineGusts, ScenarioWind
+
         w = self.wind
         if w.calm:
             return None
@@ -144,6 +149,8 @@ class Scenario:
 
 def scenario_rng(seed: int, stream: int) -> np.random.Generator:
     """Child ``stream`` of ``SeedSequence(seed)`` (= ``SeedSequence(seed).spawn(n)[stream]``)."""
+    import numpy as np
+
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(stream,))))
 
 
@@ -335,6 +342,8 @@ def _resolve_vehicle(value: Any, base_dir: Path, locate: Locator) -> Any:
 
 def check_vehicle_file(path: str, where: str) -> None:
     """Refuse a vehicle file that is missing or invalid (``where`` prefixes the message)."""
+    from sim.params import load_params
+
     try:
         load_params(path)
     except FileNotFoundError:

@@ -38,7 +38,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm, solve_continuous_lyapunov
 
 FT_PER_M = 1.0 / 0.3048
 CALM_AIRSPEED_FLOOR_MPS = 1.0
@@ -100,6 +99,8 @@ class ShapingFilter:
     """y = C·x of dx = A·x·dt + B·dW (intensity ``NOISE_INTENSITY``), sampled exactly every ``h`` s."""
 
     def __init__(self, A: np.ndarray, B: np.ndarray, C: np.ndarray, h: float) -> None:
+        from scipy.linalg import expm, solve_continuous_lyapunov  # ~300 ms: only when there is turbulence
+
         self.n = A.shape[0]
         BQB = NOISE_INTENSITY * (B @ B.T)
         P = solve_continuous_lyapunov(A, -BQB)
