@@ -14,8 +14,6 @@ from pathlib import Path
 
 from gcs.cli.output import write_atomic
 from gcs.exitcode import ExitCode
-from gcs.recorder import check, inspect, repair
-from gcs.recorder.reader import export_topic, readable_scan
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -73,10 +71,14 @@ def _when(t_ns: int | None) -> str:
 
 def _exists(path: Path) -> None:
     """The check every action shares: the file exists, is MCAP, and something in it can be read."""
+    from gcs.recorder.reader import readable_scan
+
     readable_scan(path)
 
 
 def run_info(args: argparse.Namespace) -> int:
+    from gcs.recorder.reader import inspect
+
     info = inspect(args.file)
     state = {
         "finished": "finished",
@@ -114,6 +116,8 @@ def run_info(args: argparse.Namespace) -> int:
 
 
 def run_check(args: argparse.Namespace) -> int:
+    from gcs.recorder.reader import check
+
     result = check(args.file)
     if result.ok:
         sys.stdout.write(f"{args.file}: ok ({result.messages} messages valid)\n")
@@ -127,6 +131,8 @@ def run_check(args: argparse.Namespace) -> int:
 
 
 def run_repair(args: argparse.Namespace) -> int:
+    from gcs.recorder.reader import repair
+
     out = args.out or args.file.with_suffix(".repaired.mcap")
     result = repair(args.file, out)
     notes = [f"reading stopped: {result.stopped}"] if result.stopped else []
@@ -166,6 +172,8 @@ def run_layout(args: argparse.Namespace) -> int:
 
 
 def run_export(args: argparse.Namespace) -> int:
+    from gcs.recorder.reader import export_topic
+
     result = export_topic(args.file, args.topic, args.csv)
     note = (
         f" (the file is unfinished: rows up to where reading stopped, {result.stopped})"

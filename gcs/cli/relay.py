@@ -16,10 +16,12 @@ import sys
 import threading
 import time
 from types import FrameType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs.exitcode import ExitCode
-from gcs.relay import Faults, FaultSpecError, Relay, parse_address, parse_faults
+
+if TYPE_CHECKING:
+    from gcs.relay import Faults
 
 API_PORT = 14540
 GCS_OFFSET = 10000  # gcs's default port behind the relay: 24540 + i
@@ -57,6 +59,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _faults(args: argparse.Namespace) -> tuple[Faults, Faults]:
+    from gcs.relay import Faults, FaultSpecError, parse_faults  # numpy: not for --help
+
     both = Faults(
         loss=args.loss,
         delay_s=args.delay_ms * 1e-3,
@@ -74,6 +78,8 @@ def _faults(args: argparse.Namespace) -> tuple[Faults, Faults]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gcs.relay import FaultSpecError, Relay, parse_address
+
     up, down = _faults(args)
     listen = parse_address(args.listen) if args.listen else ("127.0.0.1", API_PORT + args.instance)
     gcs = parse_address(args.gcs) if args.gcs else ("127.0.0.1", API_PORT + GCS_OFFSET + args.instance)

@@ -13,7 +13,6 @@ from typing import Any
 
 from gcs.cli import live
 from gcs.exitcode import ExitCode
-from gcs.link.keys import read_signing_key
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -193,6 +192,7 @@ def run_many(args: argparse.Namespace) -> int:
 
 
 def run_one(args: argparse.Namespace) -> int:
+    from gcs.link.keys import read_signing_key
     from sim.runner import SimConfig
     from sim.runner import run as run_sim
     from sim.scenario import ScenarioError, scenario_from_args

@@ -1,18 +1,35 @@
-"""Mission files (YAML, QGroundControl .plan, .waypoints): validated into frozen, SI-unit dataclasses."""
+"""Mission files (YAML, QGroundControl .plan, .waypoints): validated into frozen, SI-unit dataclasses.
 
-from gcs.mission.files import load_mission
-from gcs.mission.loader import parse_mission
-from gcs.mission.model import (
-    METHODS,
-    Corridor,
-    Fence,
-    Guide,
-    Home,
-    Limits,
-    Method,
-    Mission,
-    PlannerConfig,
-    Waypoint,
+The names are imported on first use (as in :mod:`gcs`): ``gcs.mission.METHODS`` (what ``gcs --help``
+needs) does not import the loader and numpy.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from gcs.mission.files import load_mission
+    from gcs.mission.loader import parse_mission
+    from gcs.mission.model import (
+        METHODS,
+        Corridor,
+        Fence,
+        Guide,
+        Home,
+        Limits,
+        Method,
+        Mission,
+        PlannerConfig,
+        Waypoint,
+    )
+
+_MODEL = ("METHODS", "Corridor", "Fence", "Guide", "Home", "Limits", "Method", "Mission", "PlannerConfig",
+          "Waypoint")  # fmt: skip
+# name -> the module defining it
+_API = {"load_mission": "gcs.mission.files", "parse_mission": "gcs.mission.loader"} | dict.fromkeys(
+    _MODEL, "gcs.mission.model"
 )
 
 __all__ = [
@@ -29,3 +46,16 @@ __all__ = [
     "load_mission",
     "parse_mission",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'gcs.mission' has no attribute {name!r}")
+    value = getattr(import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_API})

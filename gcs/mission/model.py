@@ -10,8 +10,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
-from gcs.mission.polygon import edge_label, signed_distance_m
-
 Frame = Literal["enu", "ned"]
 Method = Literal[
     "linear",
@@ -149,6 +147,8 @@ class Fence:
             if amount > worst:
                 worst, face = amount, f"radius {self.radius_m:g}"
         if self.polygon is not None:
+            from gcs.mission.polygon import edge_label, signed_distance_m  # numpy, only for a polygon
+
             inside_m, edge = signed_distance_m(self.polygon, (pos_m[0], pos_m[1]))
             if m - inside_m > worst:
                 worst, face = m - inside_m, edge_label(self.polygon, edge)
