@@ -275,14 +275,16 @@ def scale_to_limits(
     allow_speedup: bool,
     min_stretch: float = 0.0,
     tolerance: float = SCALE_TOLERANCE,
+    first: tuple[Trajectory, FeasibilityReport] | None = None,
 ) -> tuple[Trajectory, FeasibilityReport]:
     """The shortest uniform stretch ``k · durations`` whose plan passes ``check``.
 
     ``plan(durations)`` builds the trajectory; with ``allow_speedup`` False, ``k >= 1``, else
     ``k >= min_stretch`` (the speed-up that keeps every segment at its floor, ``min_segment_time``).
+    ``first``: ``plan(durations)`` and its check, when the caller has them (k = 1 is not planned again).
     Raises :class:`InfeasibleTrajectory` when no stretch helps (a limit that even hovering breaks).
     """
-    cache: dict[float, tuple[Trajectory, FeasibilityReport]] = {}
+    cache: dict[float, tuple[Trajectory, FeasibilityReport]] = {} if first is None else {1.0: first}
 
     def attempt(k: float) -> tuple[Trajectory, FeasibilityReport]:
         if k not in cache:
@@ -411,12 +413,13 @@ def plan_feasible(
 
     first = plan(durations)
     _refuse_jumps(first)
+    first_report = check(first)
     if not scale:
-        return first, check(first)
+        return first, first_report
     # Sped up (untimed), no segment may get shorter than the floor its allocation respected.
     min_stretch = cfg.min_segment_time_s / float(np.min(durations[~holds]))
     traj, report = scale_to_limits(plan, durations, check, allow_speedup=not mission.timed,
-                                   min_stretch=min_stretch)  # fmt: skip
+                                   min_stretch=min_stretch, first=(first, first_report))  # fmt: skip
     if traj.duration > MAX_FLIGHT_S:
         # A plan this long is no flight (and sampling it for --csv would never end): scaling that far only
         # happens for plans whose derivatives are absurd for their times.
