@@ -16,6 +16,7 @@ Timed missions are only ever slowed down (their times are the user's); untimed o
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -371,18 +372,43 @@ def scale_to_limits(
     return done(hi)
 
 
+@dataclass
+class PlanTimings:
+    """Where the planning time went, ms of wall clock (``gcs plan --json``: ``solve_ms`` ...).
+
+    ``solve_ms``: planning the mission at its own (or allocated) times; ``feasibility_ms``: every check
+    against the limits (of the first plan and of each time-scaling candidate), the jump check and the
+    fence check; ``scaling_ms``: the time-scaling search less its checks (its re-solves, mostly).
+    """
+
+    solve_ms: float = 0.0
+    feasibility_ms: float = 0.0
+    scaling_ms: float = 0.0
+
+
+def _ms_since(started: float) -> float:
+    return (time.perf_counter() - started) * 1e3
+
+
 def plan_feasible(
-    mission: Mission, vehicle: Vehicle, *, scale: bool = True, method: str | None = None
+    mission: Mission,
+    vehicle: Vehicle,
+    *,
+    scale: bool = True,
+    method: str | None = None,
+    timings: PlanTimings | None = None,
 ) -> tuple[Trajectory, FeasibilityReport]:
     """Plan ``mission`` and make it feasible for ``vehicle`` by time scaling (unless ``scale`` is False).
 
     Untimed missions treat their fastest segment speed (``planner.speed`` and the waypoints' ``speed``) as
     their top speed (with ``limits.velocity``), and may be sped up as well as slowed down to the shortest
     time within the limits; timed ones are only slowed down. Holds keep their length: scaling stretches
-    the moving segments only.
+    the moving segments only. ``timings``, when given, gets the time of each part added to it.
     """
     from gcs.planning.planner import Waypoints, mission_waypoints, plan_waypoints, segment_specs
 
+    spent = timings if timings is not None else PlanTimings()
+    started = time.perf_counter()
     cfg = mission.planner
     chosen = method or cfg.method
     wp = mission_waypoints(mission, chosen)  # untimed: allocated, optimised with time_allocation: optimize
@@ -409,17 +435,26 @@ def plan_feasible(
         )
 
     def check(tr: Trajectory) -> FeasibilityReport:
-        return check_feasibility(tr, vehicle, limits)
+        check_started = time.perf_counter()
+        try:
+            return check_feasibility(tr, vehicle, limits)
+        finally:
+            spent.feasibility_ms += _ms_since(check_started)
 
     first = plan(durations)
+    spent.solve_ms += _ms_since(started)
+    started = time.perf_counter()
     _refuse_jumps(first)
+    spent.feasibility_ms += _ms_since(started)
     first_report = check(first)
     if not scale:
         return first, first_report
     # Sped up (untimed), no segment may get shorter than the floor its allocation respected.
     min_stretch = cfg.min_segment_time_s / float(np.min(durations[~holds]))
+    started, checks_before = time.perf_counter(), spent.feasibility_ms
     traj, report = scale_to_limits(plan, durations, check, allow_speedup=not mission.timed,
                                    min_stretch=min_stretch, first=(first, first_report))  # fmt: skip
+    spent.scaling_ms += max(0.0, _ms_since(started) - (spent.feasibility_ms - checks_before))
     if traj.duration > MAX_FLIGHT_S:
         # A plan this long is no flight (and sampling it for --csv would never end): scaling that far only
         # happens for plans whose derivatives are absurd for their times.

@@ -27,7 +27,9 @@ class Plan:
     time scaling did: the factor every segment time was multiplied by (1: none; above 1 slowed down to meet
     a limit; below 1, for an untimed mission, sped up to its limits). ``vehicle`` is the vehicle planned
     for, from ``vehicle_file`` (the one given, else the mission's ``vehicle:``) or the packaged default
-    (``vehicle_file`` None). ``solve_ms``: the planning time, wall clock.
+    (``vehicle_file`` None). Wall-clock times, ms (:class:`gcs.feasibility.PlanTimings`): ``solve_ms``
+    planning the mission at its own times, ``feasibility_ms`` checking the limits and the fence (0 without
+    feasibility), ``scaling_ms`` the time-scaling search less its checks (0 without scaling).
     """
 
     mission: Mission
@@ -36,6 +38,8 @@ class Plan:
     vehicle: Vehicle
     vehicle_file: Path | None
     solve_ms: float
+    feasibility_ms: float = 0.0
+    scaling_ms: float = 0.0
 
     @property
     def feasible(self) -> bool | None:
@@ -78,6 +82,8 @@ class Plan:
             "durations_s": traj.durations.tolist(),
             "total_time_s": traj.duration,
             "solve_ms": self.solve_ms,
+            "feasibility_ms": self.feasibility_ms,
+            "scaling_ms": self.scaling_ms,
             "cost": trajectory_cost(traj),
             "cost_derivative": {"position": COST_ORDER[traj.method], "yaw": COST_ORDER[traj.yaw_method]},
             "feasible": self.feasible,
@@ -152,6 +158,7 @@ def plan(
     plans without limits (any method plans, ``report`` is None). A trajectory leaving the mission's fence is
     refused (``PlanningError``), as is a method whose velocity or acceleration jumps (with feasibility).
     """
+    from gcs.feasibility import PlanTimings, plan_feasible
     from gcs.planning import plan_mission
     from gcs.planning.fence import check_fence
     from gcs.vehicle import default_vehicle, load_vehicle
@@ -159,13 +166,14 @@ def plan(
     m = as_mission(mission)
     vehicle_file = Path(vehicle) if vehicle is not None else Path(m.vehicle_path) if m.vehicle_path else None
     v = load_vehicle(vehicle_file) if vehicle_file is not None else default_vehicle()
+    spent = PlanTimings()
     started = time.perf_counter()
     if not feasibility:
-        traj, report = plan_mission(m, method=method), None
+        traj, report = plan_mission(m, method=method), None  # its fence check counts as the solve's
+        spent.solve_ms = (time.perf_counter() - started) * 1e3
     else:
-        from gcs.feasibility import plan_feasible
-
-        traj, report = plan_feasible(m, v, scale=scale, method=method)
+        traj, report = plan_feasible(m, v, scale=scale, method=method, timings=spent)
+        started = time.perf_counter()
         check_fence(traj, m.fence)  # the trajectory as finally timed (exit 3 when it leaves)
-    solve_ms = (time.perf_counter() - started) * 1e3
-    return Plan(m, traj, report, v, vehicle_file, solve_ms)
+        spent.feasibility_ms += (time.perf_counter() - started) * 1e3
+    return Plan(m, traj, report, v, vehicle_file, spent.solve_ms, spent.feasibility_ms, spent.scaling_ms)

@@ -104,7 +104,8 @@ def print_summary(info: dict[str, Any], out: TextIO, bad: Collection[str] = ()) 
     lines.append(f"feasible  {info['feasible']}" if info["feasible"] is not None else "feasible  not checked")
     for v in info["violations"]:
         lines.append(f"violation {v}")
-    lines.append(f"solved in {info['solve_ms']:.3f} ms")
+    lines.append(f"solved in {info['solve_ms']:.3f} ms  (feasibility checks {info['feasibility_ms']:.3f} ms, "
+                 f"time scaling {info['scaling_ms']:.3f} ms)")  # fmt: skip
     out.write("\n".join(lines) + "\n")
 
 

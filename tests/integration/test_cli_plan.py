@@ -40,6 +40,8 @@ def test_plan_prints_a_readable_summary() -> None:
         "limits",
         "tilt",
         "solved in",
+        "ms  (feasibility checks",
+        "time scaling",
     ):
         assert word in res.stdout
 
@@ -55,6 +57,8 @@ def test_plan_json_has_the_promised_fields() -> None:
         "durations_s",
         "total_time_s",
         "solve_ms",
+        "feasibility_ms",
+        "scaling_ms",
         "cost",
         "peaks",
     ):
@@ -65,6 +69,17 @@ def test_plan_json_has_the_promised_fields() -> None:
     assert set(info["cost"]) == {"x", "y", "z", "yaw"}
     assert info["peaks"]["speed_mps"] > 4.0 / 3.0  # at least the mean speed of a 4 m, 3 s side
     assert info["solve_ms"] > 0
+    assert info["feasibility_ms"] > 0  # the limits were checked
+    assert info["scaling_ms"] >= 0  # timed and within its limits: the search stops at once
+
+
+def test_plan_without_feasibility_reports_no_check_time() -> None:
+    res = gcs("plan", SQUARE, "--no-feasibility", "--json")
+    assert res.returncode == 0, res.stderr
+    info = json.loads(res.stdout)
+    assert info["solve_ms"] > 0
+    assert info["feasibility_ms"] == 0.0
+    assert info["scaling_ms"] == 0.0
 
 
 def test_plan_writes_trajectory_csv_and_plot(tmp_path: Path) -> None:

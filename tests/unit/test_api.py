@@ -32,10 +32,13 @@ def cli_plan(*args: str | Path) -> dict[str, Any]:
     return info
 
 
+TIMES = ("solve_ms", "feasibility_ms", "scaling_ms")
+
+
 def same(api: dict[str, Any], cli: dict[str, Any]) -> None:
-    """Equal but for the solve time, compared as JSON (exact floats, NaN equal to NaN)."""
-    a = {k: v for k, v in api.items() if k != "solve_ms"}
-    c = {k: v for k, v in cli.items() if k != "solve_ms"}
+    """Equal but for the planning times, compared as JSON (exact floats, NaN equal to NaN)."""
+    a = {k: v for k, v in api.items() if k not in TIMES}
+    c = {k: v for k, v in cli.items() if k not in TIMES}
     assert json.dumps(a, sort_keys=True) == json.dumps(c, sort_keys=True)
 
 
@@ -62,7 +65,24 @@ def test_gcs_plan_is_what_the_command_reports(
 ) -> None:
     plan = gcs.plan(mission, **kwargs)
     assert plan.summary()["solve_ms"] == plan.solve_ms > 0
+    assert plan.summary()["feasibility_ms"] == plan.feasibility_ms >= 0
+    assert plan.summary()["scaling_ms"] == plan.scaling_ms >= 0
     same(plan.summary(), cli_plan(mission, *flags))
+
+
+def test_the_planning_time_is_split_into_solve_feasibility_and_scaling(tmp_path: Path) -> None:
+    scaled = gcs.plan(_limited(tmp_path))
+    assert scaled.time_scale > 1.0  # re-solved at other segment times: the search took time
+    assert scaled.solve_ms > 0
+    assert scaled.feasibility_ms > 0
+    assert scaled.scaling_ms > 0
+    unscaled = gcs.plan(_limited(tmp_path), scale=False)
+    assert unscaled.feasibility_ms > 0
+    assert unscaled.scaling_ms == 0.0  # no search
+    unchecked = gcs.plan(SQUARE, feasibility=False)
+    assert unchecked.solve_ms > 0
+    assert unchecked.feasibility_ms == 0.0  # nothing checked
+    assert unchecked.scaling_ms == 0.0  # nothing scaled
 
 
 def test_time_scaling_is_reported_as_the_command_does(tmp_path: Path) -> None:
@@ -89,7 +109,8 @@ def test_a_mission_object_plans_like_its_file() -> None:
     from_file = gcs.plan(SQUARE)
     inline = gcs.plan(parse_mission(SQUARE.read_text(), source=str(SQUARE)))
     loaded = gcs.plan(load_mission(SQUARE))
-    assert from_file.summary() | {"solve_ms": 0} == inline.summary() | {"solve_ms": 0}
+    untimed = dict.fromkeys(TIMES, 0)
+    assert from_file.summary() | untimed == inline.summary() | untimed
     assert loaded.trajectory.to_json() == from_file.trajectory.to_json()
     assert from_file.vehicle.name == "default"
     assert from_file.vehicle_file is None
