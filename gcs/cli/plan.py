@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import sys
 from collections.abc import Collection
@@ -18,6 +17,7 @@ from gcs.mission import METHODS
 if TYPE_CHECKING:
     from gcs.mission import Mission
     from gcs.planning import Trajectory
+    from gcs.planning.polynomial import FloatArray
     from gcs.vehicle import Vehicle
 
 # Flatness columns of --csv: attitude quaternion (w, x, y, z; body → mission frame), collective thrust (N),
@@ -118,25 +118,60 @@ def _speed_and_hold_lines(info: dict[str, Any]) -> list[str]:
     return lines
 
 
-def write_csv(path: Path, traj: Trajectory, dt_s: float, vehicle: Vehicle | None) -> None:
-    """Samples on a ``dt_s`` grid with every waypoint time; with a vehicle, the flatness columns too."""
+def csv_block(traj: Trajectory, t_s: FloatArray, vehicle: Vehicle | None) -> FloatArray:
+    """The CSV's rows at times ``t_s``: :data:`CSV_COLUMNS`, then with a vehicle :data:`FLATNESS_COLUMNS`."""
     import numpy as np
 
     from gcs.flatness import trajectory_state
-    from gcs.planning.analysis import CSV_COLUMNS, sample_table, sample_times
+    from gcs.planning.analysis import sample_table
 
-    t = sample_times(traj, dt_s)
-    table = sample_table(traj, t)
-    columns = list(CSV_COLUMNS)
-    if vehicle is not None:
-        state = trajectory_state(traj, t, vehicle)
-        table = np.hstack([table, state.quaternion, state.thrust_n[:, None], state.body_rate_radps])
-        columns += list(FLATNESS_COLUMNS)
+    table = sample_table(traj, t_s)
+    if vehicle is None:
+        return table
+    state = trajectory_state(traj, t_s, vehicle)
+    return np.hstack([table, state.quaternion, state.thrust_n[:, None], state.body_rate_radps])
+
+
+def format_rows(table: FloatArray) -> str:
+    """Rows as ``np.savetxt(fmt="%.17g", delimiter=",")`` writes them, byte for byte, only faster."""
+    if table.shape[0] == 0:
+        return ""
+    row_fmt = ",".join(["%.17g"] * table.shape[1]) + "\n"
+    return "".join([row_fmt % tuple(row) for row in table.tolist()])
+
+
+def _continue_hemisphere(block: FloatArray, quat: slice, last_quat: FloatArray | None) -> FloatArray:
+    """Flip a block's quaternion columns ``quat`` to stay in the previous block's hemisphere, as one
+    whole-trajectory ``quaternion_wxyz(continuous=True)`` would (each block starts with w >= 0)."""
+    q = block[:, quat]
+    if last_quat is not None and q.shape[0] and float(q[0] @ last_quat) < 0.0:
+        block[:, quat] = -q
+    return block
+
+
+def write_csv(
+    path: Path, traj: Trajectory, dt_s: float, vehicle: Vehicle | None, *, chunk_rows: int | None = None
+) -> None:
+    """Samples on a ``dt_s`` grid with every waypoint time; with a vehicle, the flatness columns too.
+
+    Streamed: ``chunk_rows`` grid points (default :data:`CSV_CHUNK_ROWS`) are evaluated and written at
+    a time, so memory stays bounded however long the trajectory; the file is the same for any chunk size.
+    """
+    from gcs.planning.analysis import CSV_CHUNK_ROWS, CSV_COLUMNS, sample_time_chunks
+
+    columns = list(CSV_COLUMNS) + (list(FLATNESS_COLUMNS) if vehicle is not None else [])
+    quat = slice(len(CSV_COLUMNS), len(CSV_COLUMNS) + 4)
 
     def write(tmp: Path) -> None:
-        buf = io.StringIO()
-        np.savetxt(buf, table, delimiter=",", header=",".join(columns), comments="", fmt="%.17g")
-        tmp.write_text(buf.getvalue(), encoding="utf-8")
+        last_quat: FloatArray | None = None
+        with tmp.open("w", encoding="utf-8", newline="") as fh:
+            fh.write(",".join(columns) + "\n")
+            for t_s in sample_time_chunks(traj, dt_s, chunk_rows or CSV_CHUNK_ROWS):
+                block = csv_block(traj, t_s, vehicle)
+                if vehicle is not None and t_s.size:
+                    block = _continue_hemisphere(block, quat, last_quat)
+                    last_quat = block[-1, quat].copy()
+                fh.write(format_rows(block))
 
     write_atomic(path, write)
 

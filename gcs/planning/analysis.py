@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,15 +118,61 @@ def peaks(traj: Trajectory) -> Peaks:
     return Peaks(speed, speed_t, accel, accel_t, yaw_rate)
 
 
-def sample_times(traj: Trajectory, dt_s: float) -> FloatArray:
-    """A grid of step ``dt_s`` from start to end that contains every waypoint time exactly."""
+CSV_CHUNK_ROWS = 100_000  # samples evaluated and written at a time by a streaming writer
+
+
+def _grid_size(traj: Trajectory, dt_s: float) -> int:
+    """How many points the ``dt_s`` grid from start to end has (the end included when it falls on it)."""
     if not dt_s > 0:
         raise ValueError("dt must be > 0")
-    grid = traj.start_time + dt_s * np.arange(int(np.floor(traj.duration / dt_s)) + 1)
-    wt = traj.waypoint_times
-    # Drop grid points that would sit within a hair of a waypoint time, so rows stay distinct.
-    near = np.min(np.abs(grid[:, None] - wt[None, :]), axis=1) < 1e-9 * max(1.0, traj.end_time)
-    return np.unique(np.concatenate([grid[~near], wt]))
+    return int(np.floor(traj.duration / dt_s)) + 1
+
+
+def _merge_tol_s(traj: Trajectory) -> float:
+    """Grid points this close to a waypoint time are dropped, so rows stay distinct."""
+    return 1e-9 * max(1.0, traj.end_time)
+
+
+def _far_from(grid_s: FloatArray, sorted_s: FloatArray, tol_s: float) -> np.ndarray:
+    """Mask of ``grid_s`` at least ``tol_s`` from every time of ``sorted_s`` (ascending, non-empty)."""
+    if sorted_s.size == 0:
+        return np.ones(grid_s.shape, dtype=bool)
+    j = np.searchsorted(sorted_s, grid_s)
+    above = sorted_s[np.minimum(j, sorted_s.size - 1)]
+    below = sorted_s[np.maximum(j - 1, 0)]
+    nearest = np.minimum(np.abs(above - grid_s), np.abs(grid_s - below))
+    return np.asarray(nearest >= tol_s)
+
+
+def sample_time_chunks(
+    traj: Trajectory, dt_s: float, chunk_rows: int = CSV_CHUNK_ROWS
+) -> Iterator[FloatArray]:
+    """:func:`sample_times` in pieces of about ``chunk_rows`` grid points, in order: never all at once.
+
+    Chunk ``c`` covers the grid points ``[a, b)`` and the waypoint times in ``[grid[a], grid[b])`` (the
+    first from −∞, the last to +∞), so the chunks partition the times by value and concatenate to
+    exactly :func:`sample_times`.
+    """
+    if chunk_rows < 1:
+        raise ValueError(f"chunk_rows must be >= 1, got {chunk_rows}")
+    n_grid = _grid_size(traj, dt_s)
+    wt = np.unique(traj.waypoint_times)
+    tol_s = _merge_tol_s(traj)
+    for a in range(0, n_grid, chunk_rows):
+        b = min(a + chunk_rows, n_grid)
+        grid = traj.start_time + dt_s * np.arange(a, b, dtype=float)
+        lo = 0 if a == 0 else int(np.searchsorted(wt, grid[0], side="left"))
+        hi = wt.size if b == n_grid else int(np.searchsorted(wt, traj.start_time + dt_s * b, side="left"))
+        yield np.union1d(grid[_far_from(grid, wt, tol_s)], wt[lo:hi])
+
+
+def sample_times(traj: Trajectory, dt_s: float) -> FloatArray:
+    """A grid of step ``dt_s`` from start to end that contains every waypoint time exactly.
+
+    Grid points within a hair (:func:`_merge_tol_s`) of a waypoint time are dropped, so rows stay
+    distinct. Sorted searches, linear in the number of samples plus waypoints.
+    """
+    return np.concatenate(list(sample_time_chunks(traj, dt_s, max(_grid_size(traj, dt_s), 1))))
 
 
 def sample_table(traj: Trajectory, t: FloatArray) -> FloatArray:
