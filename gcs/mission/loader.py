@@ -120,18 +120,16 @@ def load_yaml_mission(path: str | Path) -> Mission:
     return parse_mission(read_source(path), source=str(path))
 
 
-class _DepthLimitedLoader(yaml.SafeLoader):
-    """PyYAML's safe composer with a nesting limit: its recursion would otherwise end in RecursionError."""
+class _DepthLimit(yaml.composer.Composer):
+    """PyYAML's composer with a nesting limit: its recursion would otherwise end in RecursionError."""
 
-    def __init__(self, stream: str) -> None:
-        super().__init__(stream)
-        self._depth = 0
+    _depth = 0
 
     def compose_node(self, parent: yaml.Node | None, index: int) -> yaml.Node | None:
         self._depth += 1
         try:
             if self._depth > MAX_DEPTH:
-                mark = self.peek_event().start_mark
+                mark = self.peek_event().start_mark  # type: ignore[attr-defined]  # the parser's
                 raise yaml.composer.ComposerError(
                     None, None, f"nesting deeper than {MAX_DEPTH} levels (a mission needs 6)", mark
                 )
@@ -140,8 +138,43 @@ class _DepthLimitedLoader(yaml.SafeLoader):
             self._depth -= 1
 
 
+class _DepthLimitedLoader(_DepthLimit, yaml.SafeLoader):
+    """PyYAML's safe loader, all in Python, with the nesting limit: the one that words every error."""
+
+
+def _compose_fast(text: str) -> yaml.Node | None:
+    """The node tree through libyaml's scanner and parser (C, iterative) under PyYAML's composer with the
+    nesting limit: the same tree as :class:`_DepthLimitedLoader`, several times faster on a long mission.
+    Raises a YAMLError on anything wrong, for the Python loader to word."""
+    from yaml._yaml import CParser
+
+    class _FastDepthLimitedLoader(_DepthLimit, CParser, yaml.resolver.Resolver):
+        def __init__(self, stream: str) -> None:
+            CParser.__init__(self, stream)
+            yaml.composer.Composer.__init__(self)
+            yaml.resolver.Resolver.__init__(self)
+
+        def compose_scalar_node(self, anchor: Any) -> yaml.ScalarNode:
+            node = super().compose_scalar_node(anchor)
+            if node.style == "":  # libyaml's plain style; PyYAML's is None
+                node.style = None
+            return node
+
+    yaml.reader.Reader(text)  # the characters PyYAML refuses (ReaderError), before libyaml sees them
+    loader = _FastDepthLimitedLoader(text)
+    try:
+        return loader.get_single_node()
+    finally:
+        loader.dispose()
+
+
 def compose_located(text: str, source: str) -> yaml.Node | None:
     """YAML node tree of ``text`` (nodes keep line and column); a syntax error is a located MissionError."""
+    if yaml.__with_libyaml__:
+        try:
+            return _compose_fast(text)
+        except yaml.YAMLError:
+            pass  # the pure-Python loader below finds it again and says where and what, as it always has
     loader: _DepthLimitedLoader | None = None
     try:
         loader = _DepthLimitedLoader(text)  # checks every character first
