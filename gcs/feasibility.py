@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from gcs.errors import InfeasibleTrajectory
-from gcs.flatness import FlatState, trajectory_state
+from gcs.flatness import FlatnessSingularity, FlatState, trajectory_state
 from gcs.mission import Limits, Mission
 from gcs.mission.loader import MAX_TIME_S
 from gcs.planning.analysis import all_breaks, dense_times, peak_norm
@@ -174,45 +174,177 @@ def _interval_error(rate: FloatArray, t: FloatArray) -> FloatArray:
     return out
 
 
-def _flatness_samples(traj: Trajectory, vehicle: Vehicle, t: FloatArray) -> tuple[FloatArray, FlatState]:
-    """The samples for the flatness limits: ``t``, refined in every piece where the attitude turns more
-    between two of them than the heading construction can be trusted to change smoothly.
+FLATNESS_CHUNK_SAMPLES = 50_000  # samples whose flat state is held at once (the check streams through them)
+_HALO = 2  # neighbours each side a sample's error bound reads (its rate's gradient, then the intervals)
 
-    The error bounds between samples come from rates at the samples, which only hold where the samples are
-    dense against the attitude's own motion. Thrust nearly horizontal (tilt 88°, at speed against drag) and
-    a heading sweeping past the thrust's azimuth make the body spin about the thrust axis for a moment
-    (r ∝ 1/|b_z × b_n|, down to 1/cos tilt): on a 9000 s piece with 64 samples those spikes fell between
-    samples, and a plan with negative rotor speeds was accepted (scripts/planner_robustness.py). So each
-    piece gets at least one sample per ``δ`` of turn (yaw rate + body rate, sampled), with ``δ`` half the
-    smallest cos(tilt) on the piece, within [``MIN_SAMPLE_TURN_RAD``, ``MAX_SAMPLE_TURN_RAD``]; at most
-    ``MAX_FLATNESS_SAMPLES`` in all.
-    """
-    state = trajectory_state(traj, t, vehicle)
-    br = all_breaks(traj)
-    piece = np.clip(np.searchsorted(br, t, side="right") - 1, 0, br.size - 2)
+
+@dataclass(frozen=True)
+class _Extreme:
+    """A candidate for one limit: the value, its sample's time, and the error bound there."""
+
+    value: float
+    t_s: float
+    error: float = 0.0
+
+
+@dataclass(frozen=True)
+class _FlatExtremes:
+    """The flatness limits' extremes over some samples (the first sample wins ties, as ``argmax`` does)."""
+
+    tilt_deg: _Extreme
+    thrust_max: _Extreme
+    thrust_min: _Extreme
+    body_rate_dps: _Extreme
+    rotor_sq_max: _Extreme
+    rotor_sq_min: _Extreme
+
+    def merged(self, later: _FlatExtremes) -> _FlatExtremes:
+        """These and ``later`` (samples after these): the larger (smaller) value, the earlier on ties."""
+
+        def hi(a: _Extreme, b: _Extreme) -> _Extreme:
+            return b if b.value > a.value else a
+
+        def hi_with_error(a: _Extreme, b: _Extreme) -> _Extreme:
+            return b if b.value + b.error > a.value + a.error else a
+
+        def lo_with_error(a: _Extreme, b: _Extreme) -> _Extreme:
+            return b if b.value - b.error < a.value - a.error else a
+
+        def lo(a: _Extreme, b: _Extreme) -> _Extreme:
+            return b if b.value < a.value else a
+
+        return _FlatExtremes(
+            hi(self.tilt_deg, later.tilt_deg),
+            hi(self.thrust_max, later.thrust_max),
+            lo(self.thrust_min, later.thrust_min),
+            hi(self.body_rate_dps, later.body_rate_dps),
+            hi_with_error(self.rotor_sq_max, later.rotor_sq_max),
+            lo_with_error(self.rotor_sq_min, later.rotor_sq_min),
+        )
+
+
+def _state(traj: Trajectory, vehicle: Vehicle, t: FloatArray, first_index: int) -> FlatState:
+    """:func:`trajectory_state` at ``t``, a slice starting at sample ``first_index`` of the whole; a
+    singularity names its sample in the whole."""
+    try:
+        return trajectory_state(traj, t, vehicle)
+    except FlatnessSingularity as exc:
+        raise FlatnessSingularity(
+            str(exc), index=exc.index + first_index, time_s=exc.time_s, kind=exc.kind
+        ) from None
+
+
+def _chunk_extremes(state: FlatState, t: FloatArray, inner: slice, vehicle: Vehicle) -> _FlatExtremes:
+    """The extremes over the samples ``inner`` of ``t``; ``t`` also holds their ``_HALO`` neighbours."""
+    omega = np.linalg.norm(state.body_rate_radps, axis=1)[inner]
+    omega_dot = np.linalg.norm(state.body_accel_radps2, axis=1)
+    tilt_err = _interval_error(np.linalg.norm(state.body_rate_radps[:, :2], axis=1), t)[inner]  # |(p, q)|
+    tilt_deg = np.degrees(state.tilt_rad)[inner]
+    frac = state.thrust_n[inner] / vehicle.max_thrust_n
+    frac_err = _interval_error(state.thrust_rate_nps / vehicle.max_thrust_n, t)[inner]
+    rate_err = _interval_error(omega_dot, t)[inner]
+    # Rotor speeds: bound Ω² (smooth: linear in thrust and torque) between samples, then take roots.
+    sq_rate = np.gradient(state.rotor_speed_sq, t, axis=0)
+    sq_err = np.stack([_interval_error(sq_rate[:, m], t) for m in range(4)], axis=1)[inner]
+    speed_sq = state.rotor_speed_sq[inner]
+    ti = t[inner]
+    hi = np.unravel_index(int(np.argmax(speed_sq + sq_err)), speed_sq.shape)
+    lo = np.unravel_index(int(np.argmin(speed_sq - sq_err)), speed_sq.shape)
+    i, j, k, r = int(np.argmax(tilt_deg)), int(np.argmax(frac)), int(np.argmin(frac)), int(np.argmax(omega))
+    return _FlatExtremes(
+        _Extreme(float(tilt_deg[i]), float(ti[i]), float(np.degrees(tilt_err[i]))),
+        _Extreme(float(frac[j]), float(ti[j]), float(frac_err[j])),
+        _Extreme(float(frac[k]), float(ti[k]), float(frac_err[k])),
+        _Extreme(math.degrees(omega[r]), float(ti[r]), math.degrees(rate_err[r])),
+        _Extreme(float(speed_sq[hi]), float(ti[hi[0]]), float(sq_err[hi])),
+        _Extreme(float(speed_sq[lo]), float(ti[lo[0]]), float(sq_err[lo])),
+    )
+
+
+def _turn_and_tilt(state: FlatState, traj: Trajectory, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Per sample: how fast the attitude turns (body rate + yaw rate, rad/s) and the tilt (rad)."""
+    return np.linalg.norm(state.body_rate_radps, axis=1) + np.abs(traj.yaw(t, 1)), state.tilt_rad
+
+
+def _sweep(
+    traj: Trajectory, vehicle: Vehicle, t: FloatArray, br: FloatArray, chunk: int
+) -> tuple[_FlatExtremes, FloatArray, FloatArray]:
+    """One pass over ``t`` in chunks of ``chunk`` samples (each with ``_HALO`` neighbours): the extremes,
+    and per piece of ``br`` the fastest turn and the largest tilt."""
     n_pieces = br.size - 1
-    rate = np.linalg.norm(state.body_rate_radps, axis=1) + np.abs(traj.yaw(t, 1))
-    top_rate = np.zeros(n_pieces)
-    np.maximum.at(top_rate, piece, rate)
-    top_tilt = np.zeros(n_pieces)
-    np.maximum.at(top_tilt, piece, state.tilt_rad)
+    top_rate, top_tilt = np.zeros(n_pieces), np.zeros(n_pieces)
+    found: _FlatExtremes | None = None
+    for a in range(0, t.size, chunk):
+        b = min(a + chunk, t.size)
+        lo, hi = max(a - _HALO, 0), min(b + _HALO, t.size)
+        tc = t[lo:hi]
+        state = _state(traj, vehicle, tc, lo)
+        inner = slice(a - lo, b - lo)
+        rate, tilt = _turn_and_tilt(state, traj, tc)
+        piece = np.clip(np.searchsorted(br, tc[inner], side="right") - 1, 0, n_pieces - 1)
+        np.maximum.at(top_rate, piece, rate[inner])
+        np.maximum.at(top_tilt, piece, tilt[inner])
+        here = _chunk_extremes(state, tc, inner, vehicle)
+        found = here if found is None else found.merged(here)
+    assert found is not None  # t is never empty: it holds every break
+    return found, top_rate, top_tilt
+
+
+def _refined_times(
+    t: FloatArray, br: FloatArray, top_rate: FloatArray, top_tilt: FloatArray
+) -> FloatArray | None:
+    """``t`` with more samples in every piece where the attitude turns more between two of them than the
+    heading construction can be trusted to change smoothly; None when no piece needs more.
+
+    Thrust nearly horizontal (tilt 88°, at speed against drag) and a heading sweeping past the thrust's
+    azimuth make the body spin about the thrust axis for a moment (r ∝ 1/|b_z × b_n|, down to 1/cos tilt):
+    on a 9000 s piece with 64 samples those spikes fell between samples, and a plan with negative rotor
+    speeds was accepted (scripts/planner_robustness.py). So each piece gets at least one sample per ``δ``
+    of turn (yaw rate + body rate, sampled), with ``δ`` half the smallest cos(tilt) on the piece, within
+    [``MIN_SAMPLE_TURN_RAD``, ``MAX_SAMPLE_TURN_RAD``]; at most ``MAX_FLATNESS_SAMPLES`` in all.
+    """
+    n_pieces = br.size - 1
+    piece = np.clip(np.searchsorted(br, t, side="right") - 1, 0, n_pieces - 1)
     step = np.clip(0.5 * np.cos(np.minimum(top_tilt, math.pi / 2)), MIN_SAMPLE_TURN_RAD, MAX_SAMPLE_TURN_RAD)
     counts = np.bincount(piece, minlength=n_pieces)
     want = np.ceil(np.diff(br) * top_rate / step)
     if not np.any(want > counts):
-        return t, state
+        return None
     want = np.maximum(want, counts)
     if want.sum() > MAX_FLATNESS_SAMPLES:  # share the budget in proportion, never below the base density
         want = np.maximum(counts, np.floor(want * MAX_FLATNESS_SAMPLES / want.sum()))
     fine = [br[i] + np.diff(br)[i] * np.arange(int(want[i])) / want[i] for i in range(n_pieces)]
-    t_fine = np.unique(np.concatenate([*fine, t]))
-    return t_fine, trajectory_state(traj, t_fine, vehicle)
+    return np.unique(np.concatenate([*fine, t]))
+
+
+def _flatness_extremes(
+    traj: Trajectory, vehicle: Vehicle, t: FloatArray, chunk: int = FLATNESS_CHUNK_SAMPLES
+) -> _FlatExtremes:
+    """The flatness limits' extremes on ``t``, refined where the attitude turns fast
+    (:func:`_refined_times`), never holding more than ``chunk`` samples' flat state at once.
+
+    The error bounds between samples come from rates at the samples, which only hold where the samples are
+    dense against the attitude's own motion: hence the refinement.
+    """
+    br = all_breaks(traj)
+    found, top_rate, top_tilt = _sweep(traj, vehicle, t, br, chunk)
+    t_fine = _refined_times(t, br, top_rate, top_tilt)
+    return found if t_fine is None else _sweep(traj, vehicle, t_fine, br, chunk)[0]
 
 
 def check_feasibility(
-    traj: Trajectory, vehicle: Vehicle, limits: Limits, *, samples_per_piece: int = SAMPLES_PER_PIECE
+    traj: Trajectory,
+    vehicle: Vehicle,
+    limits: Limits,
+    *,
+    samples_per_piece: int = SAMPLES_PER_PIECE,
+    chunk_samples: int = FLATNESS_CHUNK_SAMPLES,
 ) -> FeasibilityReport:
-    """Check every limit of ``limits`` (and the vehicle's own) on the whole of ``traj``."""
+    """Check every limit of ``limits`` (and the vehicle's own) on the whole of ``traj``.
+
+    The flatness limits stream through the samples ``chunk_samples`` at a time: the same report for any
+    chunk size, in memory bounded by it.
+    """
     bounds = bounds_for(limits, vehicle)
     t = dense_times(traj, samples_per_piece)
     checks: list[LimitCheck] = []
@@ -222,48 +354,24 @@ def check_feasibility(
     yaw_rate, yaw_t = _yaw_rate_peak(traj.yaw)
     checks.append(LimitCheck("yaw_rate_dps", math.degrees(yaw_rate), yaw_t, bounds["yaw_rate_dps"]))
 
-    t, state = _flatness_samples(traj, vehicle, t)
-    omega = np.linalg.norm(state.body_rate_radps, axis=1)
-    omega_dot = np.linalg.norm(state.body_accel_radps2, axis=1)
-    tilt_err = _interval_error(
-        np.linalg.norm(state.body_rate_radps[:, :2], axis=1), t
-    )  # |d tilt/dt| ≤ |(p, q)|
-    tilt_deg = np.degrees(state.tilt_rad)
-    i = int(np.argmax(tilt_deg))
-    checks.append(LimitCheck("tilt_deg", float(tilt_deg[i]), float(t[i]), bounds["tilt_deg"],
-                             float(np.degrees(tilt_err[i]))))  # fmt: skip
-    frac = state.thrust_n / vehicle.max_thrust_n
-    frac_err = _interval_error(state.thrust_rate_nps / vehicle.max_thrust_n, t)
-    i, j = int(np.argmax(frac)), int(np.argmin(frac))
-    checks.append(
-        LimitCheck("thrust_frac", float(frac[i]), float(t[i]), bounds["thrust_frac"], float(frac_err[i]))
-    )
-    checks.append(
-        LimitCheck(
-            "thrust_frac_min", float(frac[j]), float(t[j]), bounds["thrust_frac_min"], float(frac_err[j])
-        )
-    )
-    rate_err = _interval_error(omega_dot, t)
-    i = int(np.argmax(omega))
-    checks.append(LimitCheck("body_rate_dps", math.degrees(omega[i]), float(t[i]), bounds["body_rate_dps"],
-                             math.degrees(rate_err[i])))  # fmt: skip
-    # Rotor speeds: bound Ω² (smooth: linear in thrust and torque) between samples, then take roots.
-    speed_sq = state.rotor_speed_sq
-    sq_rate = np.gradient(speed_sq, t, axis=0)
-    sq_err = np.stack([_interval_error(sq_rate[:, m], t) for m in range(4)], axis=1)
-    hi_idx = np.unravel_index(int(np.argmax(speed_sq + sq_err)), speed_sq.shape)
-    lo_idx = np.unravel_index(int(np.argmin(speed_sq - sq_err)), speed_sq.shape)
-    top, top_err = float(speed_sq[hi_idx]), float(sq_err[hi_idx])
-    bottom, bottom_err = float(speed_sq[lo_idx]), float(sq_err[lo_idx])
+    ex = _flatness_extremes(traj, vehicle, t, chunk_samples)
+    for name, e in (
+        ("tilt_deg", ex.tilt_deg),
+        ("thrust_frac", ex.thrust_max),
+        ("thrust_frac_min", ex.thrust_min),
+        ("body_rate_dps", ex.body_rate_dps),
+    ):
+        checks.append(LimitCheck(name, e.value, e.t_s, bounds[name], e.error))
 
     def root(v: float) -> float:  # a negative Ω² needs a negative speed: below any minimum
         return math.copysign(math.sqrt(abs(v)), v)
 
-    checks.append(LimitCheck("rotor_speed_radps", root(top), float(t[hi_idx[0]]), bounds["rotor_speed_radps"],
-                             root(top + top_err) - root(top)))  # fmt: skip
-    bottom_bound = root(bottom) - root(bottom - bottom_err)
-    checks.append(LimitCheck("rotor_speed_min_radps", root(bottom), float(t[lo_idx[0]]),
-                             bounds["rotor_speed_min_radps"], bottom_bound))  # fmt: skip
+    top, bottom = ex.rotor_sq_max, ex.rotor_sq_min
+    checks.append(LimitCheck("rotor_speed_radps", root(top.value), top.t_s, bounds["rotor_speed_radps"],
+                             root(top.value + top.error) - root(top.value)))  # fmt: skip
+    checks.append(LimitCheck("rotor_speed_min_radps", root(bottom.value), bottom.t_s,
+                             bounds["rotor_speed_min_radps"],
+                             root(bottom.value) - root(bottom.value - bottom.error)))  # fmt: skip
     return FeasibilityReport(tuple(checks))
 
 

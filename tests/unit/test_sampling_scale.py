@@ -122,3 +122,15 @@ def test_streamed_quaternions_keep_one_hemisphere_across_chunks(tmp_path: Path) 
     write_csv(out, traj, 0.05, vehicle, chunk_rows=5)
     q = np.loadtxt(out, delimiter=",", skiprows=1)[:, len(CSV_COLUMNS) : len(CSV_COLUMNS) + 4]
     assert np.all(np.sum(q[1:] * q[:-1], axis=1) >= 0.0)
+
+
+@pytest.mark.parametrize("chunk_samples", [1, 2, 7, 1000])
+def test_feasibility_report_is_the_same_for_any_chunk_size(chunk_samples: int) -> None:
+    from gcs.feasibility import check_feasibility
+
+    mission = load_mission(REPO / "missions" / "warehouse.yaml")
+    vehicle = default_vehicle()
+    traj, _ = plan_feasible(mission, vehicle)
+    whole = check_feasibility(traj, vehicle, mission.planner.limits, chunk_samples=10**9)
+    chunked = check_feasibility(traj, vehicle, mission.planner.limits, chunk_samples=chunk_samples)
+    assert chunked.checks == whole.checks  # exactly: every extreme, its time and its error bound
