@@ -6,7 +6,6 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from gcs.planning.extrema import max_on_unit_interval, product_rows
 from gcs.planning.polynomial import FloatArray, falling_factorials
@@ -92,6 +91,8 @@ def peak_norm(traj: Trajectory, derivative: int, t: FloatArray | None = None) ->
         vmax, s_at = max_on_unit_interval(sq, overall=True)  # only the largest is needed exactly
         i = int(np.argmax(vmax))
         return float(np.sqrt(max(vmax[i], 0.0))), float(traj.x.breaks[i] + s_at[i] * dur[i])
+    from scipy.optimize import minimize_scalar  # only here: scipy.optimize costs a second to import
+
     t = dense_times(traj) if t is None else t
     values = np.linalg.norm(traj.position(t, derivative), axis=1)
     i = int(np.argmax(values))
