@@ -61,8 +61,19 @@ def is_fleet_file(path: str | Path) -> bool:
         return False
 
 
+def _cannot_name_vehicles(text: str) -> bool:
+    """True when no YAML scalar in ``text`` can be ``vehicles``: it is not written out and there are no
+    escapes (only double-quoted scalars spell characters indirectly, and only with a backslash)."""
+    return "vehicles" not in text and "\\" not in text
+
+
 def is_fleet_text(text: str, source: str = "<string>") -> bool:
-    """Whether YAML ``text`` is a fleet document (see :func:`is_fleet_file`); invalid YAML is not."""
+    """Whether YAML ``text`` is a fleet document (see :func:`is_fleet_file`); invalid YAML is not.
+
+    A text that cannot name ``vehicles`` is not composed at all (a 20,000-waypoint mission took seconds).
+    """
+    if _cannot_name_vehicles(text):
+        return False
     try:
         root = compose_located(text, source)
     except MissionError:

@@ -208,3 +208,23 @@ def test_the_error_is_a_fleet_error(tmp_path: Path) -> None:
         load_fleet(_write(tmp_path, "vehicles: [\n"))
     with pytest.raises(FleetError, match="file not found"):
         load_fleet(tmp_path / "none.yaml")
+
+
+def test_is_fleet_text_sees_vehicles_however_spelled() -> None:
+    from gcs.fleet.loader import is_fleet_text
+
+    assert is_fleet_text("vehicles: []\n")
+    assert is_fleet_text('"\\x76ehicles": []\n')  # an escape spells it: composed, found
+    assert is_fleet_text("'vehicles': []\n")
+    assert not is_fleet_text("name: a\nwaypoints: [{x: 0, y: 0, z: 1}]\n")
+    assert not is_fleet_text("name: vehicles\n")  # a value, not a top-level key
+
+
+def test_a_mission_that_cannot_name_vehicles_is_not_composed(monkeypatch: pytest.MonkeyPatch) -> None:
+    import gcs.fleet.loader as fleet_loader
+
+    def refuse(text: str, source: str) -> None:
+        raise AssertionError("composed")
+
+    monkeypatch.setattr(fleet_loader, "compose_located", refuse)
+    assert not fleet_loader.is_fleet_text("name: a\nwaypoints: [{x: 0, y: 0, z: 1}]\n")
