@@ -9,6 +9,7 @@ ever waited for, so each run gets its own parent).
 
     python benchmarks/scale.py                       # N = 200, 2000, 20000; every variant; markdown table
     python benchmarks/scale.py --sizes 200 2000      # fewer sizes
+    python benchmarks/scale.py --variants feasibility "no feasibility"   # no CSV (the slow part)
     python benchmarks/scale.py --write M.yaml --n 20000   # only write a mission
 """
 
@@ -98,6 +99,8 @@ def main() -> int:
     ap.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
     ap.add_argument("--write", type=Path, help="only write the mission of --n waypoints here")
     ap.add_argument("--n", type=int, default=20000)
+    names = [name for name, _ in VARIANTS]
+    ap.add_argument("--variants", nargs="+", choices=names, default=names, metavar="V", help=f"of {names}")
     args = ap.parse_args()
     if args.write:
         write_mission(args.write, args.n)
@@ -109,6 +112,8 @@ def main() -> int:
             mission = Path(tmp) / f"scale_{n}.yaml"
             write_mission(mission, n)
             for name, extra in VARIANTS:
+                if name not in args.variants:
+                    continue
                 csv = Path(tmp) / "s.csv"
                 r = measure(plan_command(mission, extra, csv))
                 cells = f"{r['rc']} | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | {r['rss_mb']:.0f}"
