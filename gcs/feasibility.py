@@ -313,8 +313,16 @@ def _refined_times(
     want = np.maximum(want, counts)
     if want.sum() > MAX_FLATNESS_SAMPLES:  # share the budget in proportion, never below the base density
         want = np.maximum(counts, np.floor(want * MAX_FLATNESS_SAMPLES / want.sum()))
-    fine = [br[i] + np.diff(br)[i] * np.arange(int(want[i])) / want[i] for i in range(n_pieces)]
-    return np.unique(np.concatenate([*fine, t]))
+    return np.unique(np.concatenate([_even_in_pieces(br, want.astype(np.int64)), t]))
+
+
+def _even_in_pieces(br: FloatArray, count: np.ndarray) -> FloatArray:
+    """``count[i]`` evenly spaced times in each piece ``[br[i], br[i+1])``, its start included, all pieces
+    at once: ``br[i] + Δ_i · k / count[i]`` for k = 0 … count[i] − 1."""
+    piece = np.repeat(np.arange(count.size), count)
+    k = np.arange(piece.size) - np.repeat(np.cumsum(count) - count, count)
+    n = count[piece].astype(float)
+    return np.asarray(br[piece] + np.diff(br)[piece] * k.astype(float) / n)
 
 
 def _flatness_extremes(

@@ -134,3 +134,15 @@ def test_feasibility_report_is_the_same_for_any_chunk_size(chunk_samples: int) -
     whole = check_feasibility(traj, vehicle, mission.planner.limits, chunk_samples=10**9)
     chunked = check_feasibility(traj, vehicle, mission.planner.limits, chunk_samples=chunk_samples)
     assert chunked.checks == whole.checks  # exactly: every extreme, its time and its error bound
+
+
+def test_even_in_pieces_is_the_per_piece_loop() -> None:
+    from gcs.feasibility import _even_in_pieces
+
+    rng = np.random.default_rng(5)
+    for _ in range(100):
+        n = int(rng.integers(1, 30))
+        br = np.cumsum(np.r_[rng.uniform(-100, 100), rng.uniform(1e-3, 1e4, n)])
+        count = rng.integers(0, 50, n)
+        loop = [br[i] + np.diff(br)[i] * np.arange(count[i]) / float(count[i]) for i in range(n)]
+        np.testing.assert_array_equal(_even_in_pieces(br, count), np.concatenate(loop))
