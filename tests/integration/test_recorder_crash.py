@@ -136,7 +136,8 @@ def test_gcs_plan_log_writes_the_plan_for_foxglove(tmp_path: Path) -> None:
     }
     assert check(path).ok
     scene = next(r for r in iter_records(path) if r.topic == "/plan/scene").decoded()
-    assert [e["id"] for e in scene["entities"]] == ["plan/path", "plan/waypoints", "plan/corridors"]
+    ids = [e["id"] for e in scene["entities"]]
+    assert ids == ["plan/path", "plan/waypoints", "plan/corridors", "plan/fence"]  # the warehouse's walls
     res = gcs("log", "plot", path, "-o", tmp_path / "plan.png")
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "plan.png").read_bytes()[:4] == b"\x89PNG"
