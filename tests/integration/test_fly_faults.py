@@ -99,6 +99,9 @@ def test_ctrl_c_lands_the_bundled_vehicle_before_stopping_it(tmp_path: Path) -> 
         [sys.executable, "-m", "gcs.cli.main", "fly", str(REPO / "missions" / "square.yaml"), "--instance",
          str(instance), "--log", str(log), "--json"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        # as from a terminal: a runner started in the background (bash '&') ignores SIGINT, and its
+        # children would inherit that (Python then installs no KeyboardInterrupt)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
     try:
         assert watcher.wait(lambda: watcher.mode == "OFFBOARD", 60), watcher.history
