@@ -36,6 +36,8 @@ def test_count_starts_every_vehicle_on_its_instance_spaced_east_and_one_sigterm_
             assert abs(_east_m(lat0, lon0, g.lat_lon_deg[1]) - 5.0 * k) < 0.2, (k, g.lat_lon_deg)
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=20) == 0, proc.stderr.read() if proc.stderr else ""
+        for g in links:  # what they sent before they stopped may still wait in the sockets: read it first
+            g.wait(lambda: False, 0.5)
         for g in links:
             g.lat_lon_deg = None
             assert not g.wait(lambda g=g: g.lat_lon_deg is not None, 2.0), (
