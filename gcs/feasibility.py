@@ -18,11 +18,12 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from gcs.errors import InfeasibleTrajectory
+from gcs.flat_bounds import FlatEnclosure, bounds_apply, flat_enclosures, flat_inputs
 from gcs.flatness import FlatnessSingularity, FlatState, trajectory_state
 from gcs.mission import Limits, Mission
 from gcs.mission.loader import MAX_TIME_S
@@ -235,8 +236,13 @@ def _state(traj: Trajectory, vehicle: Vehicle, t: FloatArray, first_index: int) 
         ) from None
 
 
-def _chunk_extremes(state: FlatState, t: FloatArray, inner: slice, vehicle: Vehicle) -> _FlatExtremes:
-    """The extremes over the samples ``inner`` of ``t``; ``t`` also holds their ``_HALO`` neighbours."""
+def _chunk_extremes(
+    state: FlatState, t: FloatArray, inner: np.ndarray, vehicle: Vehicle
+) -> _FlatExtremes | None:
+    """The extremes over the samples ``inner`` (a mask) of ``t``; ``t`` also holds their ``_HALO``
+    neighbours. None when no sample is inner."""
+    if not inner.any():
+        return None
     omega = np.linalg.norm(state.body_rate_radps, axis=1)[inner]
     omega_dot = np.linalg.norm(state.body_accel_radps2, axis=1)
     tilt_err = _interval_error(np.linalg.norm(state.body_rate_radps[:, :2], axis=1), t)[inner]  # |(p, q)|
@@ -268,26 +274,36 @@ def _turn_and_tilt(state: FlatState, traj: Trajectory, t: FloatArray) -> tuple[F
 
 
 def _sweep(
-    traj: Trajectory, vehicle: Vehicle, t: FloatArray, br: FloatArray, chunk: int
+    traj: Trajectory, vehicle: Vehicle, t: FloatArray, live: np.ndarray, br: FloatArray, chunk: int
 ) -> tuple[_FlatExtremes, FloatArray, FloatArray]:
-    """One pass over ``t`` in chunks of ``chunk`` samples (each with ``_HALO`` neighbours): the extremes,
-    and per piece of ``br`` the fastest turn and the largest tilt."""
+    """One pass over the samples ``t`` where ``live`` (a mask of ``t``), each with ``_HALO`` neighbours, in
+    chunks of ``chunk`` evaluated samples: the extremes over the live samples, and per piece of ``br`` the
+    fastest turn and the largest tilt among them."""
     n_pieces = br.size - 1
     top_rate, top_tilt = np.zeros(n_pieces), np.zeros(n_pieces)
+    keep = live.copy()  # the live samples and the neighbours they read (consecutive in t)
+    for k in range(1, _HALO + 1):
+        keep[:-k] |= live[k:]
+        keep[k:] |= live[:-k]
+    te, inner_all = t[keep], live[keep]
     found: _FlatExtremes | None = None
-    for a in range(0, t.size, chunk):
-        b = min(a + chunk, t.size)
-        lo, hi = max(a - _HALO, 0), min(b + _HALO, t.size)
-        tc = t[lo:hi]
+    for a in range(0, te.size, chunk):
+        b = min(a + chunk, te.size)
+        lo, hi = max(a - _HALO, 0), min(b + _HALO, te.size)
+        tc = te[lo:hi]
+        inner = np.zeros(tc.size, dtype=bool)
+        inner[a - lo : b - lo] = inner_all[a:b]
+        if not inner.any():
+            continue
         state = _state(traj, vehicle, tc, lo)
-        inner = slice(a - lo, b - lo)
         rate, tilt = _turn_and_tilt(state, traj, tc)
         piece = np.clip(np.searchsorted(br, tc[inner], side="right") - 1, 0, n_pieces - 1)
         np.maximum.at(top_rate, piece, rate[inner])
         np.maximum.at(top_tilt, piece, tilt[inner])
         here = _chunk_extremes(state, tc, inner, vehicle)
-        found = here if found is None else found.merged(here)
-    assert found is not None  # t is never empty: it holds every break
+        if here is not None:
+            found = here if found is None else found.merged(here)
+    assert found is not None  # some sample is always live (the one the coarse pass found highest)
     return found, top_rate, top_tilt
 
 
@@ -326,19 +342,130 @@ def _even_in_pieces(br: FloatArray, count: np.ndarray) -> FloatArray:
     return np.asarray(br[piece] + np.diff(br)[piece] * k.astype(float) / n)
 
 
+INTERVALS_PER_PIECE = 8  # the coarse pass: a centre sample and certified bounds per eighth of a piece
+_PRUNE_MARGIN = 1e-9
+
+
+@dataclass
+class _Coarse:
+    """The coarse pass: per interval (piece-major, ``INTERVALS_PER_PIECE`` per piece) the certified ranges,
+    and the extremes found at the interval centres (attained values)."""
+
+    enclosure: FlatEnclosure
+    tilt_rad: float
+    thrust_max_n: float
+    thrust_min_n: float
+    body_rate_radps: float
+    rotor_sq_max: float
+    rotor_sq_min: float
+
+    def live(self) -> np.ndarray:
+        """Intervals where some limit's peak may be: its certified range reaches what a centre attained (or
+        the range proves nothing). Everywhere else the dense samples could not change any extreme."""
+        e = self.enclosure
+
+        def above(bound: FloatArray, found: float) -> np.ndarray:
+            return np.asarray(bound >= found - _PRUNE_MARGIN * abs(found))
+
+        def below(bound: FloatArray, found: float) -> np.ndarray:
+            return np.asarray(bound <= found + _PRUNE_MARGIN * abs(found))
+
+        return np.asarray(
+            ~e.valid
+            | above(e.tilt_hi_rad, self.tilt_rad)
+            | above(e.thrust_hi_n, self.thrust_max_n)
+            | below(e.thrust_lo_n, self.thrust_min_n)
+            | above(e.body_rate_hi_radps, self.body_rate_radps)
+            | above(e.rotor_sq_hi, self.rotor_sq_max)
+            | below(e.rotor_sq_lo, self.rotor_sq_min)
+        )
+
+
+def _coarse_pass(traj: Trajectory, vehicle: Vehicle, br: FloatArray, chunk: int) -> _Coarse:
+    """Certified ranges of every flatness quantity on each interval, with the flat state at its centre.
+
+    The centres are samples of the dense grid (``dense_times``: 64 per piece, the centre of interval j is
+    sample 8j + 4), so what they attain, the dense pass attains too.
+    """
+    k = INTERVALS_PER_PIECE
+    dur = np.diff(br)
+    frac = (np.arange(k) + 0.5) / k
+    t_mid = (br[:-1, None] + dur[:, None] * frac[None, :]).reshape(-1)
+    half = np.repeat(dur * (0.5 / k) * (1.0 + 1e-9), k)  # a hair wider: the intervals overlap, no gaps
+    parts: list[FlatEnclosure] = []
+    ext = {"tilt": -np.inf, "tmax": -np.inf, "tmin": np.inf, "rate": -np.inf, "rmax": -np.inf, "rmin": np.inf}
+    for a in range(0, t_mid.size, chunk):
+        b = min(a + chunk, t_mid.size)
+        state = _state(traj, vehicle, t_mid[a:b], 0)
+        rate = np.linalg.norm(state.body_rate_radps, axis=1)
+        parts.append(
+            flat_enclosures(
+                flat_inputs(traj, t_mid[a:b], half[a:b]),
+                traj.frame,
+                vehicle,
+                body_rate_centre_radps=rate,
+                tilt_centre_rad=state.tilt_rad,
+                rotor_sq_centre=state.rotor_speed_sq,
+                body_accel_centre_radps2=np.linalg.norm(state.body_accel_radps2, axis=1),
+            )
+        )
+        ext["tilt"] = max(ext["tilt"], float(np.max(state.tilt_rad)))
+        ext["tmax"] = max(ext["tmax"], float(np.max(state.thrust_n)))
+        ext["tmin"] = min(ext["tmin"], float(np.min(state.thrust_n)))
+        ext["rate"] = max(ext["rate"], float(np.max(rate)))
+        ext["rmax"] = max(ext["rmax"], float(np.max(state.rotor_speed_sq)))
+        ext["rmin"] = min(ext["rmin"], float(np.min(state.rotor_speed_sq)))
+    enclosure = FlatEnclosure(
+        *(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(FlatEnclosure))
+    )
+    return _Coarse(enclosure, ext["tilt"], ext["tmax"], ext["tmin"], ext["rate"], ext["rmax"], ext["rmin"])
+
+
+def _interval_of(t: FloatArray, br: FloatArray) -> np.ndarray:
+    """The coarse interval (piece-major) holding each time of ``t``."""
+    k = INTERVALS_PER_PIECE
+    piece = np.clip(np.searchsorted(br, t, side="right") - 1, 0, br.size - 2)
+    sub = np.clip(np.floor((t - br[piece]) / (br[piece + 1] - br[piece]) * k), 0, k - 1).astype(np.int64)
+    return np.asarray(piece * k + sub)
+
+
 def _flatness_extremes(
     traj: Trajectory, vehicle: Vehicle, t: FloatArray, chunk: int = FLATNESS_CHUNK_SAMPLES
 ) -> _FlatExtremes:
     """The flatness limits' extremes on ``t``, refined where the attitude turns fast
     (:func:`_refined_times`), never holding more than ``chunk`` samples' flat state at once.
 
+    Only the samples that can matter are evaluated: a coarse pass (:func:`_coarse_pass`) bounds every
+    quantity on each eighth of a piece with certified ranges (:mod:`gcs.flat_bounds`), and an interval whose
+    ranges all stay below what the coarse centres already attained cannot hold any extreme of the dense
+    samples — those are skipped. The extremes are therefore those of every sample of ``t`` (the same values,
+    times and error bounds), found from a fraction of them.
+
     The error bounds between samples come from rates at the samples, which only hold where the samples are
     dense against the attitude's own motion: hence the refinement.
     """
     br = all_breaks(traj)
-    found, top_rate, top_tilt = _sweep(traj, vehicle, t, br, chunk)
-    t_fine = _refined_times(t, br, top_rate, top_tilt)
-    return found if t_fine is None else _sweep(traj, vehicle, t_fine, br, chunk)[0]
+    if bounds_apply(traj):
+        coarse = _coarse_pass(traj, vehicle, br, chunk)
+        live_intervals = coarse.live()
+        enc = coarse.enclosure
+        k = INTERVALS_PER_PIECE
+        # Pieces' fastest turn and largest tilt where not sampled: their certified bounds.
+        skipped = ~live_intervals
+        bound_rate = np.where(skipped, enc.turn_hi_radps, 0.0).reshape(-1, k).max(axis=1)
+        bound_tilt = np.where(skipped, enc.tilt_hi_rad, 0.0).reshape(-1, k).max(axis=1)
+    else:
+        live_intervals = None
+        bound_rate = bound_tilt = np.zeros(br.size - 1)
+
+    def live_samples(times: FloatArray) -> np.ndarray:
+        if live_intervals is None:
+            return np.ones(times.size, dtype=bool)
+        return np.asarray(live_intervals[_interval_of(times, br)])
+
+    found, top_rate, top_tilt = _sweep(traj, vehicle, t, live_samples(t), br, chunk)
+    t_fine = _refined_times(t, br, np.maximum(top_rate, bound_rate), np.maximum(top_tilt, bound_tilt))
+    return found if t_fine is None else _sweep(traj, vehicle, t_fine, live_samples(t_fine), br, chunk)[0]
 
 
 def check_feasibility(

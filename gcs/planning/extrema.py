@@ -16,6 +16,8 @@ the truth, so refining only the best sample misses the maximum by more than the 
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 
 from gcs.planning.polynomial import FloatArray
@@ -40,7 +42,8 @@ def derivative_rows(coeffs: FloatArray) -> FloatArray:
 
 
 def refine_max(coeffs: FloatArray, s_start: FloatArray) -> FloatArray:
-    """Newton on ``p' = 0`` from ``s_start`` (N,) for each row, kept within one grid step and [0, 1]."""
+    """Newton on ``p' = 0`` from ``s_start`` (N,) or (N, K) for each row, kept within one grid step and
+    [0, 1]."""
     if coeffs.shape[1] < 3:
         return s_start.copy()
     d1 = derivative_rows(coeffs)
@@ -146,16 +149,31 @@ def max_on_unit_interval(
     n = coeffs.shape[0]
     if n == 0:
         return np.zeros(0), np.zeros(0)
+    if overall and n > 1 and coeffs.shape[1] - 1 <= MAX_BERNSTEIN_DEGREE:
+        # Rows whose Bernstein bound stays below a value some row attains at an end cannot hold the largest:
+        # they keep their larger end value (a lower bound, as ``overall`` allows) and skip the search.
+        ends = np.maximum(coeffs[:, 0], np.sum(coeffs, axis=1))
+        best_end = float(np.max(ends))
+        upper = bernstein_upper(coeffs)
+        maybe = upper >= best_end - 1e-12 * abs(best_end)
+        if not maybe.all():
+            rows = np.flatnonzero(maybe)
+            at_start = ends == coeffs[:, 0]
+            vmax, s = ends.copy(), np.where(at_start, 0.0, 1.0)
+            sub_v, sub_s = max_on_unit_interval(coeffs[rows], only_above=only_above, overall=True)
+            vmax[rows], s[rows] = sub_v, sub_s
+            return vmax, s
     grid = unit_grid()
     values = polyval_rows(coeffs, np.broadcast_to(grid, (n, grid.size)))
     best = np.argmax(values, axis=1)
     s = grid[best]
     vmax = values[np.arange(n), best]
-    for start in grid_local_maxima(values, max_humps(coeffs)).T:
-        x = refine_max(coeffs, grid[start])
-        refined = polyval_rows(coeffs, x)
-        better = refined > vmax
-        vmax, s = np.where(better, refined, vmax), np.where(better, x, s)
+    x = refine_max(coeffs, grid[grid_local_maxima(values, max_humps(coeffs))])  # (N, humps), best first
+    refined = polyval_rows(coeffs, x)
+    first = np.argmax(refined, axis=1)  # the first of equals, as refining the humps one by one would keep
+    top, at = refined[np.arange(n), first], x[np.arange(n), first]
+    better = top > vmax
+    vmax, s = np.where(better, top, vmax), np.where(better, at, s)
     upper = values[np.arange(n), best] + sampling_slack(coeffs)
     need = upper > vmax
     if only_above is not None:
@@ -172,6 +190,31 @@ def max_on_unit_interval(
         better = v_c > vmax[rows]
         vmax[rows], s[rows] = np.where(better, v_c, vmax[rows]), np.where(better, s_c, s[rows])
     return vmax, s
+
+
+MAX_BERNSTEIN_DEGREE = 24  # beyond this the change of basis loses too much to be a bound
+
+
+def bernstein_upper(coeffs: FloatArray) -> FloatArray:
+    """(N,) an upper bound of each row's polynomial (ascending powers) on [0, 1]: its largest Bernstein
+    coefficient, b_k = Σ_{i≤k} C(k, i)/C(n, i)·a_i, widened by the rounding of the sum."""
+    n = coeffs.shape[1] - 1
+    basis = _bernstein_basis(n)
+    b = coeffs @ basis
+    rounding = 4.0 * (n + 1) * np.finfo(float).eps * (np.abs(coeffs) @ np.abs(basis))
+    return np.asarray(np.max(b + rounding, axis=1))
+
+
+@cache
+def _bernstein_basis(n: int) -> FloatArray:
+    """(n+1, n+1) the monomial-to-Bernstein matrix: row i, column k holds C(k, i)/C(n, i) for i ≤ k."""
+    from math import comb
+
+    m = np.zeros((n + 1, n + 1))
+    for i in range(n + 1):
+        for k in range(i, n + 1):
+            m[i, k] = comb(k, i) / comb(n, i)
+    return m
 
 
 def product_rows(a: FloatArray, b: FloatArray) -> FloatArray:
