@@ -27,8 +27,8 @@ from gcs.flat_bounds import FlatEnclosure, bounds_apply, flat_enclosures, flat_i
 from gcs.flatness import FlatnessSingularity, FlatState, trajectory_state
 from gcs.mission import Limits, Mission
 from gcs.mission.loader import MAX_TIME_S
-from gcs.planning.analysis import all_breaks, dense_times, peak_norm
-from gcs.planning.extrema import max_on_unit_interval
+from gcs.planning.analysis import all_breaks, dense_times, norm_sq_rows, peak_norm
+from gcs.planning.extrema import max_of_groups, max_on_unit_interval, product_rows
 from gcs.planning.polynomial import FloatArray, PiecewisePolynomial
 from gcs.planning.trajectory import Trajectory
 from gcs.vehicle import Vehicle, default_vehicle, load_vehicle
@@ -159,6 +159,39 @@ def _yaw_rate_peak(yaw: PiecewisePolynomial) -> tuple[float, float]:
     return float(vals[i]), float(yaw.breaks[i] + s * yaw.durations[i])
 
 
+def _polynomial_checks(traj: Trajectory, t: FloatArray, bounds: dict[str, float | None]) -> list[LimitCheck]:
+    """Speed, acceleration, jerk and yaw rate: exact maxima of |d^k pos|² and yaw'² per piece, every piece
+    that may hold one searched in one pass (:func:`max_of_groups`)."""
+    names = (("speed_mps", 1), ("accel_mps2", 2), ("jerk_mps3", 3))
+    rows = [norm_sq_rows(traj, k) for _, k in names]
+    yaw = traj.yaw
+    yaw_sq = None
+    if yaw.degree >= 1:
+        j = np.arange(1, yaw.degree + 1)
+        dc = yaw.coeffs[:, 1:] * j / yaw.durations[:, None]
+        yaw_sq = product_rows(dc, dc)
+    if any(r is None for r in rows) or yaw_sq is None:  # axes on different pieces: as before
+        checks = []
+        for name, k in names:
+            value, at = peak_norm(traj, k, t)
+            checks.append(LimitCheck(name, value, at, bounds[name]))
+        yaw_rate, yaw_t = _yaw_rate_peak(traj.yaw)
+        checks.append(LimitCheck("yaw_rate_dps", math.degrees(yaw_rate), yaw_t, bounds["yaw_rate_dps"]))
+        return checks
+    groups = [r for r in rows if r is not None] + [yaw_sq]
+    found = max_of_groups(groups)
+    checks = []
+    for (name, _), (value, row, s) in zip(names, found[:3], strict=True):
+        at = float(traj.x.breaks[row] + s * traj.x.durations[row])
+        checks.append(LimitCheck(name, math.sqrt(max(value, 0.0)), at, bounds[name]))
+    value, row, s = found[3]
+    at = float(yaw.breaks[row] + s * yaw.durations[row])
+    checks.append(
+        LimitCheck("yaw_rate_dps", math.degrees(math.sqrt(max(value, 0.0))), at, bounds["yaw_rate_dps"])
+    )
+    return checks
+
+
 def _interval_error(rate: FloatArray, t: FloatArray) -> FloatArray:
     """Bound on how far a quantity can exceed its samples between them, from its rate at the samples.
 
@@ -223,6 +256,10 @@ class _FlatExtremes:
             hi_with_error(self.rotor_sq_max, later.rotor_sq_max),
             lo_with_error(self.rotor_sq_min, later.rotor_sq_min),
         )
+
+
+_NONE = _Extreme(math.nan, math.nan, math.nan)
+_NO_EXTREMES = _FlatExtremes(_NONE, _NONE, _NONE, _NONE, _NONE, _NONE)
 
 
 def _state(traj: Trajectory, vehicle: Vehicle, t: FloatArray, first_index: int) -> FlatState:
@@ -303,7 +340,8 @@ def _sweep(
         here = _chunk_extremes(state, tc, inner, vehicle)
         if here is not None:
             found = here if found is None else found.merged(here)
-    assert found is not None  # some sample is always live (the one the coarse pass found highest)
+    if found is None:  # only the pass over the unproven pieces can find nothing live: its extremes are unused
+        found = _NO_EXTREMES
     return found, top_rate, top_tilt
 
 
@@ -445,27 +483,38 @@ def _flatness_extremes(
     dense against the attitude's own motion: hence the refinement.
     """
     br = all_breaks(traj)
-    if bounds_apply(traj):
-        coarse = _coarse_pass(traj, vehicle, br, chunk)
-        live_intervals = coarse.live()
-        enc = coarse.enclosure
-        k = INTERVALS_PER_PIECE
-        # Pieces' fastest turn and largest tilt where not sampled: their certified bounds.
-        skipped = ~live_intervals
-        bound_rate = np.where(skipped, enc.turn_hi_radps, 0.0).reshape(-1, k).max(axis=1)
-        bound_tilt = np.where(skipped, enc.tilt_hi_rad, 0.0).reshape(-1, k).max(axis=1)
-    else:
-        live_intervals = None
-        bound_rate = bound_tilt = np.zeros(br.size - 1)
+    if not bounds_apply(traj):
+        everything = np.ones(t.size, dtype=bool)
+        found, top_rate, top_tilt = _sweep(traj, vehicle, t, everything, br, chunk)
+        t_fine = _refined_times(t, br, top_rate, top_tilt)
+        return (
+            found
+            if t_fine is None
+            else _sweep(traj, vehicle, t_fine, np.ones(t_fine.size, bool), br, chunk)[0]
+        )
+    coarse = _coarse_pass(traj, vehicle, br, chunk)
+    live_intervals = coarse.live()
+    enc = coarse.enclosure
+    k = INTERVALS_PER_PIECE
+    # Where the bounds hold, they give each piece's fastest turn and largest tilt for the refinement at once
+    # (certified: at least what the samples would show); pieces with an interval they do not cover are
+    # sampled first, as before.
+    valid = enc.valid.reshape(-1, k)
+    top_rate = np.where(valid, enc.turn_hi_radps.reshape(-1, k), 0.0).max(axis=1)
+    top_tilt = np.where(valid, enc.tilt_hi_rad.reshape(-1, k), 0.0).max(axis=1)
+    unproven = ~valid.all(axis=1)
 
-    def live_samples(times: FloatArray) -> np.ndarray:
-        if live_intervals is None:
-            return np.ones(times.size, dtype=bool)
-        return np.asarray(live_intervals[_interval_of(times, br)])
+    def live_samples(times: FloatArray, pieces: np.ndarray | None = None) -> np.ndarray:
+        at = _interval_of(times, br)
+        mask = live_intervals[at]
+        return np.asarray(mask if pieces is None else mask & pieces[at // k])
 
-    found, top_rate, top_tilt = _sweep(traj, vehicle, t, live_samples(t), br, chunk)
-    t_fine = _refined_times(t, br, np.maximum(top_rate, bound_rate), np.maximum(top_tilt, bound_tilt))
-    return found if t_fine is None else _sweep(traj, vehicle, t_fine, live_samples(t_fine), br, chunk)[0]
+    if unproven.any():
+        _, rate, tilt = _sweep(traj, vehicle, t, live_samples(t, unproven), br, chunk)
+        top_rate, top_tilt = np.maximum(top_rate, rate), np.maximum(top_tilt, tilt)
+    t_fine = _refined_times(t, br, top_rate, top_tilt)
+    times = t if t_fine is None else t_fine
+    return _sweep(traj, vehicle, times, live_samples(times), br, chunk)[0]
 
 
 def check_feasibility(
@@ -483,12 +532,7 @@ def check_feasibility(
     """
     bounds = bounds_for(limits, vehicle)
     t = dense_times(traj, samples_per_piece)
-    checks: list[LimitCheck] = []
-    for name, k in (("speed_mps", 1), ("accel_mps2", 2), ("jerk_mps3", 3)):
-        value, at = peak_norm(traj, k, t)
-        checks.append(LimitCheck(name, value, at, bounds[name]))
-    yaw_rate, yaw_t = _yaw_rate_peak(traj.yaw)
-    checks.append(LimitCheck("yaw_rate_dps", math.degrees(yaw_rate), yaw_t, bounds["yaw_rate_dps"]))
+    checks = _polynomial_checks(traj, t, bounds)
 
     ex = _flatness_extremes(traj, vehicle, t, chunk_samples)
     for name, e in (

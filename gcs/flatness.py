@@ -126,15 +126,18 @@ class FlatOutputs:
         if traj.frame not in ("enu", "ned"):
             raise ValueError(f"trajectory frame must be 'enu' or 'ned', got {traj.frame!r}")
         frame: Frame = "ned" if traj.frame == "ned" else "enu"
+        per_axis = [a.eval_derivatives(times, range(5)) for a in (traj.x, traj.y, traj.z)]
+        pos = [np.stack([per_axis[i][k] for i in range(3)], axis=-1) for k in range(5)]
+        yaw = traj.yaw.eval_derivatives(times, range(3))
         return cls(
-            pos_m=traj.position(times, 0),
-            vel_mps=traj.position(times, 1),
-            acc_mps2=traj.position(times, 2),
-            jerk_mps3=traj.position(times, 3),
-            snap_mps4=traj.position(times, 4),
-            yaw_rad=traj.yaw(times, 0),
-            yaw_rate_radps=traj.yaw(times, 1),
-            yaw_acc_radps2=traj.yaw(times, 2),
+            pos_m=pos[0],
+            vel_mps=pos[1],
+            acc_mps2=pos[2],
+            jerk_mps3=pos[3],
+            snap_mps4=pos[4],
+            yaw_rad=yaw[0],
+            yaw_rate_radps=yaw[1],
+            yaw_acc_radps2=yaw[2],
             frame=frame,
             t_s=times,
         )

@@ -62,6 +62,30 @@ def dense_times(traj: Trajectory, per_piece: int = SAMPLES_PER_PIECE) -> FloatAr
     return np.unique(np.concatenate([t, br[-1:]]))
 
 
+def norm_sq_rows(traj: Trajectory, derivative: int) -> FloatArray | None:
+    """Per piece, ``Σ_axis (q_axis^(k)(s))²`` — |d^k pos/dt^k|² as a polynomial in the piece's s — when the
+    three position axes share their pieces (every planner here), else None."""
+    axes = (traj.x, traj.y, traj.z)
+    if not all(np.array_equal(a.breaks, traj.x.breaks) for a in axes[1:]):
+        return None
+    dur = traj.x.durations
+    sq: FloatArray | None = None
+    for a in axes:
+        d = a.degree
+        if derivative > d:
+            continue
+        dc = a.coeffs[:, derivative:] * falling_factorials(d, derivative) / dur[:, None] ** derivative
+        term = product_rows(dc, dc)
+        if sq is None:
+            sq = term
+        else:
+            width = max(sq.shape[1], term.shape[1])
+            sq = np.pad(sq, ((0, 0), (0, width - sq.shape[1]))) + np.pad(
+                term, ((0, 0), (0, width - term.shape[1]))
+            )
+    return sq if sq is not None else np.zeros((dur.size, 1))
+
+
 def peak_norm(traj: Trajectory, derivative: int, t: FloatArray | None = None) -> tuple[float, float]:
     """Max over time of |d^k pos / dt^k| (and when), exactly: per piece, the squared norm is a polynomial.
 

@@ -192,6 +192,39 @@ def max_on_unit_interval(
     return vmax, s
 
 
+def max_of_groups(groups: list[FloatArray]) -> list[tuple[float, int, float]]:
+    """The largest value over all rows of each group of polynomial rows (each (N_g, m_g+1), ascending
+    powers, on [0, 1]), exactly: (value, row, s) per group, in one search for all groups.
+
+    Per group, rows whose Bernstein bound (:func:`bernstein_upper`) stays below the best end value any of
+    its rows attains cannot hold the maximum; the others, of every group at once (padded to one degree),
+    go through :func:`max_on_unit_interval`.
+    """
+    width = max(g.shape[1] for g in groups)
+    kept: list[FloatArray] = []
+    origin: list[tuple[int, np.ndarray]] = []
+    for gi, g in enumerate(groups):
+        if g.shape[0] == 0:
+            continue
+        rows = np.arange(g.shape[0])
+        if g.shape[0] > 1 and g.shape[1] - 1 <= MAX_BERNSTEIN_DEGREE:
+            best_end = float(np.max(np.maximum(g[:, 0], np.sum(g, axis=1))))
+            rows = np.flatnonzero(bernstein_upper(g) >= best_end - 1e-12 * abs(best_end))
+        kept.append(np.pad(g[rows], ((0, 0), (0, width - g.shape[1]))))
+        origin.append((gi, rows))
+    out: list[tuple[float, int, float]] = [(-np.inf, 0, 0.0)] * len(groups)
+    if not kept:
+        return out
+    values, at = max_on_unit_interval(np.concatenate(kept))
+    start = 0
+    for gi, rows in origin:
+        v, s_at = values[start : start + rows.size], at[start : start + rows.size]
+        i = int(np.argmax(v))
+        out[gi] = (float(v[i]), int(rows[i]), float(s_at[i]))
+        start += rows.size
+    return out
+
+
 MAX_BERNSTEIN_DEGREE = 24  # beyond this the change of basis loses too much to be a bound
 
 

@@ -102,6 +102,30 @@ class PiecewisePolynomial:
             out = np.where(inside, out, 0.0)
         return out.reshape(t_arr.shape)
 
+    def eval_derivatives(self, t: FloatArray, derivatives: range) -> list[FloatArray]:
+        """:meth:`eval` of each of ``derivatives`` at the 1-D times ``t``, the pieces found once (the same
+        values, bit for bit)."""
+        t0, t1 = self.breaks[0], self.breaks[-1]
+        inside = (t >= t0) & (t <= t1)
+        tc = np.clip(t, t0, t1)
+        idx = np.clip(np.searchsorted(self.breaks, tc, side="right") - 1, 0, self.coeffs.shape[0] - 1)
+        dur = self.breaks[idx + 1] - self.breaks[idx]
+        s = (tc - self.breaks[idx]) / dur
+        d = self.degree
+        rows = self.coeffs[idx]
+        out = []
+        for k in derivatives:
+            if k > d:
+                out.append(np.zeros_like(tc))
+                continue
+            dc = rows[:, k:] * falling_factorials(d, k)
+            acc = dc[:, -1].copy()
+            for j in range(dc.shape[1] - 2, -1, -1):
+                acc = acc * s + dc[:, j]
+            value = acc / dur**k
+            out.append(np.where(inside, value, 0.0) if k > 0 else value)
+        return out
+
     def boundary_values(self, derivative: int = 0) -> tuple[FloatArray, FloatArray]:
         """Each piece's ``derivative`` at its own start and end, from its own coefficients.
 
