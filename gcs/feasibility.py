@@ -468,7 +468,12 @@ def _interval_of(t: FloatArray, br: FloatArray) -> np.ndarray:
 
 
 def _flatness_extremes(
-    traj: Trajectory, vehicle: Vehicle, t: FloatArray, chunk: int = FLATNESS_CHUNK_SAMPLES
+    traj: Trajectory,
+    vehicle: Vehicle,
+    t: FloatArray,
+    chunk: int = FLATNESS_CHUNK_SAMPLES,
+    *,
+    prune: bool = True,
 ) -> _FlatExtremes:
     """The flatness limits' extremes on ``t``, refined where the attitude turns fast
     (:func:`_refined_times`), never holding more than ``chunk`` samples' flat state at once.
@@ -480,7 +485,8 @@ def _flatness_extremes(
     times and error bounds), found from a fraction of them.
 
     The error bounds between samples come from rates at the samples, which only hold where the samples are
-    dense against the attitude's own motion: hence the refinement.
+    dense against the attitude's own motion: hence the refinement. ``prune`` False evaluates every sample
+    (the same refinement): the reference the pruned check is tested against.
     """
     br = all_breaks(traj)
     if not bounds_apply(traj):
@@ -493,7 +499,7 @@ def _flatness_extremes(
             else _sweep(traj, vehicle, t_fine, np.ones(t_fine.size, bool), br, chunk)[0]
         )
     coarse = _coarse_pass(traj, vehicle, br, chunk)
-    live_intervals = coarse.live()
+    live_intervals = coarse.live() if prune else np.ones(coarse.enclosure.valid.size, dtype=bool)
     enc = coarse.enclosure
     k = INTERVALS_PER_PIECE
     # Where the bounds hold, they give each piece's fastest turn and largest tilt for the refinement at once
@@ -502,7 +508,7 @@ def _flatness_extremes(
     valid = enc.valid.reshape(-1, k)
     top_rate = np.where(valid, enc.turn_hi_radps.reshape(-1, k), 0.0).max(axis=1)
     top_tilt = np.where(valid, enc.tilt_hi_rad.reshape(-1, k), 0.0).max(axis=1)
-    unproven = ~valid.all(axis=1)
+    unproven = np.asarray(~valid.all(axis=1))
 
     def live_samples(times: FloatArray, pieces: np.ndarray | None = None) -> np.ndarray:
         at = _interval_of(times, br)
@@ -524,17 +530,20 @@ def check_feasibility(
     *,
     samples_per_piece: int = SAMPLES_PER_PIECE,
     chunk_samples: int = FLATNESS_CHUNK_SAMPLES,
+    prune: bool = True,
 ) -> FeasibilityReport:
     """Check every limit of ``limits`` (and the vehicle's own) on the whole of ``traj``.
 
-    The flatness limits stream through the samples ``chunk_samples`` at a time: the same report for any
-    chunk size, in memory bounded by it.
+    The flatness limits are those of ``samples_per_piece`` samples per piece (refined where the attitude
+    turns fast), of which only those that certified interval bounds cannot rule out are evaluated
+    (``prune`` False evaluates them all: the same extremes, slower). They stream through the samples
+    ``chunk_samples`` at a time: the same report for any chunk size, in memory bounded by it.
     """
     bounds = bounds_for(limits, vehicle)
     t = dense_times(traj, samples_per_piece)
     checks = _polynomial_checks(traj, t, bounds)
 
-    ex = _flatness_extremes(traj, vehicle, t, chunk_samples)
+    ex = _flatness_extremes(traj, vehicle, t, chunk_samples, prune=prune)
     for name, e in (
         ("tilt_deg", ex.tilt_deg),
         ("thrust_frac", ex.thrust_max),
