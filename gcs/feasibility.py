@@ -23,8 +23,8 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from gcs.errors import InfeasibleTrajectory
-from gcs.flat_bounds import FlatEnclosure, bounds_apply, flat_enclosures, flat_inputs
-from gcs.flatness import FlatnessSingularity, FlatState, trajectory_state
+from gcs.flat_bounds import FlatEnclosure, bounds_apply, flat_enclosures, flat_inputs, flat_inputs_regular
+from gcs.flatness import FlatnessSingularity, FlatOutputs, LimitState, limit_state
 from gcs.mission import Limits, Mission
 from gcs.mission.loader import MAX_TIME_S
 from gcs.planning.analysis import all_breaks, dense_times, norm_sq_rows, peak_norm
@@ -262,11 +262,11 @@ _NONE = _Extreme(math.nan, math.nan, math.nan)
 _NO_EXTREMES = _FlatExtremes(_NONE, _NONE, _NONE, _NONE, _NONE, _NONE)
 
 
-def _state(traj: Trajectory, vehicle: Vehicle, t: FloatArray, first_index: int) -> FlatState:
-    """:func:`trajectory_state` at ``t``, a slice starting at sample ``first_index`` of the whole; a
+def _state(traj: Trajectory, vehicle: Vehicle, t: FloatArray, first_index: int) -> LimitState:
+    """:func:`gcs.flatness.limit_state` at ``t``, a slice starting at sample ``first_index`` of the whole; a
     singularity names its sample in the whole."""
     try:
-        return trajectory_state(traj, t, vehicle)
+        return limit_state(FlatOutputs.from_trajectory(traj, t), vehicle)
     except FlatnessSingularity as exc:
         raise FlatnessSingularity(
             str(exc), index=exc.index + first_index, time_s=exc.time_s, kind=exc.kind
@@ -274,7 +274,7 @@ def _state(traj: Trajectory, vehicle: Vehicle, t: FloatArray, first_index: int) 
 
 
 def _chunk_extremes(
-    state: FlatState, t: FloatArray, inner: np.ndarray, vehicle: Vehicle
+    state: LimitState, t: FloatArray, inner: np.ndarray, vehicle: Vehicle
 ) -> _FlatExtremes | None:
     """The extremes over the samples ``inner`` (a mask) of ``t``; ``t`` also holds their ``_HALO``
     neighbours. None when no sample is inner."""
@@ -305,7 +305,7 @@ def _chunk_extremes(
     )
 
 
-def _turn_and_tilt(state: FlatState, traj: Trajectory, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+def _turn_and_tilt(state: LimitState, traj: Trajectory, t: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Per sample: how fast the attitude turns (body rate + yaw rate, rad/s) and the tilt (rad)."""
     return np.linalg.norm(state.body_rate_radps, axis=1) + np.abs(traj.yaw(t, 1)), state.tilt_rad
 
@@ -423,22 +423,39 @@ def _coarse_pass(traj: Trajectory, vehicle: Vehicle, br: FloatArray, chunk: int)
     """Certified ranges of every flatness quantity on each interval, with the flat state at its centre.
 
     The centres are samples of the dense grid (``dense_times``: 64 per piece, the centre of interval j is
-    sample 8j + 4), so what they attain, the dense pass attains too.
+    sample 8j + 4), so what they attain, the dense pass attains too (to rounding: the centre values come
+    from the re-expanded coefficients, within a hair of the dense evaluation, which the pruning margin
+    covers).
     """
     k = INTERVALS_PER_PIECE
     dur = np.diff(br)
     frac = (np.arange(k) + 0.5) / k
-    t_mid = (br[:-1, None] + dur[:, None] * frac[None, :]).reshape(-1)
-    half = np.repeat(dur * (0.5 / k) * (1.0 + 1e-9), k)  # a hair wider: the intervals overlap, no gaps
+    t_all = (br[:-1, None] + dur[:, None] * frac[None, :]).reshape(-1)
+    half_all = np.repeat(dur * (0.5 / k) * (1.0 + 1e-9), k)  # a hair wider: the intervals overlap, no gaps
     parts: list[FlatEnclosure] = []
     ext = {"tilt": -np.inf, "tmax": -np.inf, "tmin": np.inf, "rate": -np.inf, "rmax": -np.inf, "rmin": np.inf}
-    for a in range(0, t_mid.size, chunk):
-        b = min(a + chunk, t_mid.size)
-        state = _state(traj, vehicle, t_mid[a:b], 0)
+    per_chunk = max(1, chunk // k)  # pieces per chunk
+    for a in range(0, dur.size, per_chunk):
+        b = min(a + per_chunk, dur.size)
+        inputs = flat_inputs_regular(traj, br, k, slice(a, b))
+        if inputs is None:
+            inputs = flat_inputs(traj, t_all[a * k : b * k], half_all[a * k : b * k])
+        pc, yc = inputs.pos.centre, inputs.yaw.centre
+        flat = FlatOutputs(
+            pos_m=pc[:, :, 0], vel_mps=pc[:, :, 1], acc_mps2=pc[:, :, 2], jerk_mps3=pc[:, :, 3],
+            snap_mps4=pc[:, :, 4], yaw_rad=yc[:, 0], yaw_rate_radps=yc[:, 1], yaw_acc_radps2=yc[:, 2],
+            frame="ned" if traj.frame == "ned" else "enu", t_s=inputs.t_mid_s,
+        )  # fmt: skip
+        try:
+            state = limit_state(flat, vehicle)
+        except FlatnessSingularity as exc:
+            raise FlatnessSingularity(
+                str(exc), index=exc.index + a * k, time_s=exc.time_s, kind=exc.kind
+            ) from None
         rate = np.linalg.norm(state.body_rate_radps, axis=1)
         parts.append(
             flat_enclosures(
-                flat_inputs(traj, t_mid[a:b], half[a:b]),
+                inputs,
                 traj.frame,
                 vehicle,
                 body_rate_centre_radps=rate,

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
@@ -85,13 +86,50 @@ def axis_enclosures(
     dur = breaks[idx + 1] - breaks[idx]
     centre_s = (t_mid - breaks[idx]) / dur
     half = np.broadcast_to(np.asarray(half_s, dtype=float), t_mid.shape)
-    e = centred_rows(coeffs[idx], centre_s, half / dur)
-    cs, rs = [], []
+    return _enclosure_from_centred(centred_rows(coeffs[idx], centre_s, half / dur), half, up_to)
+
+
+def axis_enclosures_regular(
+    coeffs: FloatArray, durations: FloatArray, per_piece: int, up_to: int
+) -> AxisEnclosure:
+    """:func:`axis_enclosures` about the centres of ``per_piece`` equal intervals of each piece (piece-major),
+    each a hair wider than its share (1e-9): one fixed change of basis per interval position."""
+    d = coeffs.shape[1] - 1
+    shifts = _regular_shifts(d, per_piece)  # (K, d+1, d+1)
+    e = np.einsum("pi,kij->pkj", coeffs, shifts).reshape(-1, d + 1)
+    half = np.repeat(durations * (0.5 / per_piece) * (1.0 + 1e-9), per_piece)
+    return _enclosure_from_centred(e, half, up_to)
+
+
+@cache
+def _regular_shifts(degree: int, per_piece: int) -> FloatArray:
+    """M[k] with p(c_k + h·σ) = Σ_j σ^j (a @ M[k])_j, c_k = (k + ½)/K, h = (1 + 1e-9)/(2K)."""
+    from math import comb
+
+    h = (0.5 / per_piece) * (1.0 + 1e-9)
+    out = np.zeros((per_piece, degree + 1, degree + 1))
+    for k in range(per_piece):
+        c = (k + 0.5) / per_piece
+        for i in range(degree + 1):
+            for j in range(i + 1):
+                out[k, i, j] = comb(i, j) * c ** (i - j) * h**j
+    return out
+
+
+def _enclosure_from_centred(e: FloatArray, half_s: FloatArray, up_to: int) -> AxisEnclosure:
+    """Centre values and radii of derivatives 0..``up_to`` from centred coefficients ``e`` (R, d+1)."""
+    d = e.shape[1] - 1
+    i = np.arange(d + 1)
+    weights = np.zeros((d + 1, up_to + 1))  # i!/(i−k)! for i > k: the radius of the k-th derivative
+    factor = np.zeros(up_to + 1)  # k!: the centre value
     for k in range(up_to + 1):
-        c, r = derivative_centre_and_radius(e, half, k)
-        cs.append(c)
-        rs.append(r)
-    return AxisEnclosure(np.stack(cs, axis=1), np.stack(rs, axis=1))
+        if k <= d:
+            falling = np.array([np.prod(np.arange(n - k + 1, n + 1, dtype=float)) for n in i])
+            weights[k + 1 :, k] = falling[k + 1 :]
+            factor[k] = falling[k]
+    scale = half_s[:, None] ** np.arange(up_to + 1)
+    padded = e[:, : up_to + 1] if d >= up_to else np.pad(e, ((0, 0), (0, up_to - d)))
+    return AxisEnclosure(padded * factor / scale, (np.abs(e) @ weights) / scale)
 
 
 @dataclass(frozen=True)
@@ -110,6 +148,23 @@ def flat_inputs(traj: Trajectory, t_mid: FloatArray, half_s: FloatArray) -> Flat
     pos = AxisEnclosure(np.stack([a.centre for a in axes], 1), np.stack([a.radius for a in axes], 1))
     yaw = axis_enclosures(traj.yaw.breaks, traj.yaw.coeffs, t_mid, half_s, 3)
     return FlatInputs(t_mid, np.broadcast_to(half_s, t_mid.shape), pos, yaw)
+
+
+def flat_inputs_regular(
+    traj: Trajectory, breaks: FloatArray, per_piece: int, pieces: slice
+) -> FlatInputs | None:
+    """:func:`flat_inputs` about the centres of ``per_piece`` equal intervals of each of the pieces
+    ``pieces`` of ``breaks``, when every axis has exactly these breaks (else None)."""
+    if not all(np.array_equal(a.breaks, breaks) for a in traj.axes()):
+        return None
+    dur = np.diff(breaks)[pieces]
+    axes = [axis_enclosures_regular(a.coeffs[pieces], dur, per_piece, 5) for a in (traj.x, traj.y, traj.z)]
+    pos = AxisEnclosure(np.stack([a.centre for a in axes], 1), np.stack([a.radius for a in axes], 1))
+    yaw = axis_enclosures_regular(traj.yaw.coeffs[pieces], dur, per_piece, 3)
+    frac = (np.arange(per_piece) + 0.5) / per_piece
+    t_mid = (breaks[:-1][pieces][:, None] + dur[:, None] * frac[None, :]).reshape(-1)
+    half = np.repeat(dur * (0.5 / per_piece) * (1.0 + 1e-9), per_piece)
+    return FlatInputs(t_mid, half, pos, yaw)
 
 
 def bounds_apply(traj: Trajectory) -> bool:

@@ -200,32 +200,15 @@ class FlatState:
         return np.all(self.rotor_feasible, axis=1)
 
 
-def flat_state(
+def _dynamics(
     flat: FlatOutputs,
     vehicle: Vehicle,
-    *,
-    heading: Heading = "auto",
-    heading_tol: float = HEADING_TOL,
-    gyroscopic: bool = True,
-    free_fall_tol: float = FREE_FALL_TOL,
-) -> FlatState:
-    """The state and inputs of ``vehicle`` flying ``flat`` exactly.
-
-    heading : how R is built from the thrust axis b_z and the heading b_n = (cos ψ, sin ψ, 0):
-        ``"paper"`` eq. 24, b_y = b_z × b_n / ‖…‖, b_x = b_y × b_z (singular when b_z ∥ b_n: thrust
-        horizontal along the heading, 90° pitch); ``"alternate"`` b_x = b_n⊥ × b_z / ‖…‖, b_y = b_z × b_x
-        with b_n⊥ = (−sin ψ, cos ψ, 0) (Z-Y-X yaw = ψ; singular at 90° roll); ``"auto"`` (default) the
-        paper's construction, the alternate one where ‖b_z × b_n‖ < ``heading_tol`` (<= 0.5; there
-        ‖b_z × b_n⊥‖ > 0.86, so "auto" is never singular). Pitching up to b_z ∥ b_n without roll, the
-        two give the same R and the switch is seamless; approached with roll, eq. 24 itself turns fast
-        (r ∝ 1/‖b_z × b_n‖) and the switch is a jump. No construction is continuous everywhere.
-    gyroscopic : include the rotors' gyroscopic torque ω × h_r (eq. 9's I_r·Ω_r terms), solved together
-        with the mixer by fixed-point iteration (it converges in a few steps: h_r is small).
-    free_fall_tol : thrust below ``free_fall_tol`` · m·g raises :class:`FlatnessSingularity`.
-
-    Raises :class:`FlatnessSingularity` naming the first sample (and its time, if ``flat.t_s`` is given)
-    where the thrust vanishes, or where a forced heading construction is singular.
-    """
+    heading: Heading,
+    heading_tol: float,
+    gyroscopic: bool,
+    free_fall_tol: float,
+) -> _Dynamics:
+    """Attitude, thrust, rates, torque and rotor speeds squared: the body of :func:`flat_state`."""
     if not 0.0 <= heading_tol <= 0.5:
         raise ValueError(f"heading_tol must be in [0, 0.5], got {heading_tol}")
     s = 1.0 if flat.frame == "enu" else -1.0  # world up is s·e_z; the body thrust axis is s·e_z too
@@ -318,31 +301,96 @@ def flat_state(
     alpha = np.stack([alpha_x, alpha_y, alpha_z], axis=1)
 
     torque, rotor_sq = _torque_and_rotors(thrust, omega, alpha, vehicle, s, gyroscopic)
+    return _Dynamics(rotation, thrust, thrust_rate, omega, alpha, torque, rotor_sq, alternate)
+
+
+def flat_state(
+    flat: FlatOutputs,
+    vehicle: Vehicle,
+    *,
+    heading: Heading = "auto",
+    heading_tol: float = HEADING_TOL,
+    gyroscopic: bool = True,
+    free_fall_tol: float = FREE_FALL_TOL,
+) -> FlatState:
+    """The state and inputs of ``vehicle`` flying ``flat`` exactly.
+
+    heading : how R is built from the thrust axis b_z and the heading b_n = (cos ψ, sin ψ, 0):
+        ``"paper"`` eq. 24, b_y = b_z × b_n / ‖…‖, b_x = b_y × b_z (singular when b_z ∥ b_n: thrust
+        horizontal along the heading, 90° pitch); ``"alternate"`` b_x = b_n⊥ × b_z / ‖…‖, b_y = b_z × b_x
+        with b_n⊥ = (−sin ψ, cos ψ, 0) (Z-Y-X yaw = ψ; singular at 90° roll); ``"auto"`` (default) the
+        paper's construction, the alternate one where ‖b_z × b_n‖ < ``heading_tol`` (<= 0.5; there
+        ‖b_z × b_n⊥‖ > 0.86, so "auto" is never singular). Pitching up to b_z ∥ b_n without roll, the
+        two give the same R and the switch is seamless; approached with roll, eq. 24 itself turns fast
+        (r ∝ 1/‖b_z × b_n‖) and the switch is a jump. No construction is continuous everywhere.
+    gyroscopic : include the rotors' gyroscopic torque ω × h_r (eq. 9's I_r·Ω_r terms), solved together
+        with the mixer by fixed-point iteration (it converges in a few steps: h_r is small).
+    free_fall_tol : thrust below ``free_fall_tol`` · m·g raises :class:`FlatnessSingularity`.
+
+    Raises :class:`FlatnessSingularity` naming the first sample (and its time, if ``flat.t_s`` is given)
+    where the thrust vanishes, or where a forced heading construction is singular.
+    """
+    dyn = _dynamics(flat, vehicle, heading, heading_tol, gyroscopic, free_fall_tol)
+    rotation, rotor_sq = dyn.rotation, dyn.rotor_sq
     rotor_speed = np.where(rotor_sq >= 0.0, np.sqrt(np.maximum(rotor_sq, 0.0)), np.nan)
     lo, hi = vehicle.rotor_speed_min_radps**2, vehicle.rotor_speed_max_radps**2
     feasible = (rotor_sq >= lo) & (rotor_sq <= hi)
 
     roll, pitch, yaw = _euler_zyx(rotation)
-    tilt = np.arctan2(np.hypot(rotation[:, 0, 2], rotation[:, 1, 2]), rotation[:, 2, 2])
     return FlatState(
         rotation=_frozen(rotation),
         quaternion=_frozen(quaternion_wxyz(rotation, continuous=True)),
-        thrust_n=_frozen(thrust),
-        thrust_rate_nps=_frozen(thrust_rate),
-        body_rate_radps=_frozen(omega),
-        body_accel_radps2=_frozen(alpha),
-        torque_nm=_frozen(torque),
+        thrust_n=_frozen(dyn.thrust),
+        thrust_rate_nps=_frozen(dyn.thrust_rate),
+        body_rate_radps=_frozen(dyn.omega),
+        body_accel_radps2=_frozen(dyn.alpha),
+        torque_nm=_frozen(dyn.torque),
         rotor_speed_sq=_frozen(rotor_sq),
         rotor_speed_radps=_frozen(rotor_speed),
         rotor_feasible=_frozen_bool(feasible),
-        tilt_rad=_frozen(tilt),
+        tilt_rad=_frozen(_tilt(rotation)),
         roll_rad=_frozen(roll),
         pitch_rad=_frozen(pitch),
         yaw_rad=_frozen(yaw),
-        heading_alternate=_frozen_bool(alternate),
+        heading_alternate=_frozen_bool(dyn.alternate),
         frame=flat.frame,
         t_s=flat.t_s,
     )
+
+
+@dataclass(frozen=True, eq=False)
+class LimitState:
+    """What the limits of a feasibility check read, at N samples (fields as in :class:`FlatState`)."""
+
+    thrust_n: FloatArray
+    thrust_rate_nps: FloatArray
+    tilt_rad: FloatArray
+    body_rate_radps: FloatArray
+    body_accel_radps2: FloatArray
+    rotor_speed_sq: FloatArray
+
+
+def limit_state(flat: FlatOutputs, vehicle: Vehicle) -> LimitState:
+    """The part of :func:`flat_state` (default options) that feasibility limits read, without the attitude
+    representations (quaternion, Euler angles) it does not: the same values, bit for bit."""
+    dyn = _dynamics(flat, vehicle, "auto", HEADING_TOL, True, FREE_FALL_TOL)
+    return LimitState(dyn.thrust, dyn.thrust_rate, _tilt(dyn.rotation), dyn.omega, dyn.alpha, dyn.rotor_sq)
+
+
+def _tilt(rotation: FloatArray) -> FloatArray:
+    return np.asarray(np.arctan2(np.hypot(rotation[:, 0, 2], rotation[:, 1, 2]), rotation[:, 2, 2]))
+
+
+@dataclass(frozen=True, eq=False)
+class _Dynamics:
+    rotation: FloatArray
+    thrust: FloatArray
+    thrust_rate: FloatArray
+    omega: FloatArray
+    alpha: FloatArray
+    torque: FloatArray
+    rotor_sq: FloatArray
+    alternate: BoolArray
 
 
 def trajectory_state(

@@ -164,3 +164,17 @@ def test_pruned_check_finds_the_extremes_of_every_sample(traj: Trajectory) -> No
     top, bottom = pruned["rotor_speed_radps"], pruned["rotor_speed_min_radps"]
     assert top.peak + top.error_bound >= every["rotor_speed_radps"].peak
     assert bottom.peak - bottom.error_bound <= every["rotor_speed_min_radps"].peak
+
+
+def test_regular_intervals_give_the_same_enclosures_as_the_general_path() -> None:
+    from gcs.flat_bounds import flat_inputs_regular
+
+    traj = _random_trajectory(9)
+    br = all_breaks(traj)
+    k = 8
+    regular = flat_inputs_regular(traj, br, k, slice(0, br.size - 1))
+    assert regular is not None
+    general = flat_inputs(traj, regular.t_mid_s, regular.half_s)
+    for a, b in ((regular.pos, general.pos), (regular.yaw, general.yaw)):
+        np.testing.assert_allclose(a.centre, b.centre, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(a.radius, b.radius, rtol=1e-9, atol=1e-9)
