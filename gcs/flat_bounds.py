@@ -119,17 +119,22 @@ def _regular_shifts(degree: int, per_piece: int) -> FloatArray:
 def _enclosure_from_centred(e: FloatArray, half_s: FloatArray, up_to: int) -> AxisEnclosure:
     """Centre values and radii of derivatives 0..``up_to`` from centred coefficients ``e`` (R, d+1)."""
     d = e.shape[1] - 1
-    i = np.arange(d + 1)
-    weights = np.zeros((d + 1, up_to + 1))  # i!/(i−k)! for i > k: the radius of the k-th derivative
-    factor = np.zeros(up_to + 1)  # k!: the centre value
-    for k in range(up_to + 1):
-        if k <= d:
-            falling = np.array([np.prod(np.arange(n - k + 1, n + 1, dtype=float)) for n in i])
-            weights[k + 1 :, k] = falling[k + 1 :]
-            factor[k] = falling[k]
+    weights, factor = _derivative_weights(d, up_to)
     scale = half_s[:, None] ** np.arange(up_to + 1)
     padded = e[:, : up_to + 1] if d >= up_to else np.pad(e, ((0, 0), (0, up_to - d)))
     return AxisEnclosure(padded * factor / scale, (np.abs(e) @ weights) / scale)
+
+
+@cache
+def _derivative_weights(degree: int, up_to: int) -> tuple[FloatArray, FloatArray]:
+    """W[i, k] = i!/(i−k)! for i > k (the k-th derivative's radius reads |e_i|·W[i, k]), and k!."""
+    weights = np.zeros((degree + 1, up_to + 1))
+    factor = np.zeros(up_to + 1)
+    for k in range(min(up_to, degree) + 1):
+        falling = falling_factorials(degree, k)  # for i = k..degree
+        factor[k] = falling[0]
+        weights[k + 1 :, k] = falling[1:]
+    return weights, factor
 
 
 @dataclass(frozen=True)
