@@ -215,21 +215,26 @@ _HALO = 2  # neighbours each side a sample's error bound reads (its rate's gradi
 
 @dataclass(frozen=True)
 class _Extreme:
-    """A candidate for one limit: the value, its sample's time, and the error bound there."""
+    """One limit over some samples: the extreme sampled value and its time, and ``reach``, how far the
+    quantity can go between the samples (the largest value + error bound of any of them; the smallest
+    value − error bound for a minimum)."""
 
     value: float
     t_s: float
-    error: float = 0.0
+    reach: float
+
+    def error(self) -> float:
+        return abs(self.reach - self.value)
 
 
 @dataclass(frozen=True)
 class _FlatExtremes:
     """The flatness limits' extremes over some samples (the first sample wins ties, as ``argmax`` does)."""
 
-    tilt_deg: _Extreme
+    tilt_rad: _Extreme
     thrust_max: _Extreme
     thrust_min: _Extreme
-    body_rate_dps: _Extreme
+    body_rate_radps: _Extreme
     rotor_sq_max: _Extreme
     rotor_sq_min: _Extreme
 
@@ -237,24 +242,20 @@ class _FlatExtremes:
         """These and ``later`` (samples after these): the larger (smaller) value, the earlier on ties."""
 
         def hi(a: _Extreme, b: _Extreme) -> _Extreme:
-            return b if b.value > a.value else a
-
-        def hi_with_error(a: _Extreme, b: _Extreme) -> _Extreme:
-            return b if b.value + b.error > a.value + a.error else a
-
-        def lo_with_error(a: _Extreme, b: _Extreme) -> _Extreme:
-            return b if b.value - b.error < a.value - a.error else a
+            best = b if b.value > a.value else a
+            return _Extreme(best.value, best.t_s, max(a.reach, b.reach))
 
         def lo(a: _Extreme, b: _Extreme) -> _Extreme:
-            return b if b.value < a.value else a
+            best = b if b.value < a.value else a
+            return _Extreme(best.value, best.t_s, min(a.reach, b.reach))
 
         return _FlatExtremes(
-            hi(self.tilt_deg, later.tilt_deg),
+            hi(self.tilt_rad, later.tilt_rad),
             hi(self.thrust_max, later.thrust_max),
             lo(self.thrust_min, later.thrust_min),
-            hi(self.body_rate_dps, later.body_rate_dps),
-            hi_with_error(self.rotor_sq_max, later.rotor_sq_max),
-            lo_with_error(self.rotor_sq_min, later.rotor_sq_min),
+            hi(self.body_rate_radps, later.body_rate_radps),
+            hi(self.rotor_sq_max, later.rotor_sq_max),
+            lo(self.rotor_sq_min, later.rotor_sq_min),
         )
 
 
@@ -273,35 +274,86 @@ def _state(traj: Trajectory, vehicle: Vehicle, t: FloatArray, first_index: int) 
         ) from None
 
 
+@dataclass(frozen=True)
+class _SampleRates:
+    """Per evaluated sample: certified bounds on the rates of the limits' quantities around it (the largest
+    over the coarse intervals of it and its two neighbours; NaN where no bound holds: the sampled rates are
+    used there), and the larger spacing to its neighbours in the full grid."""
+
+    tilt: FloatArray
+    thrust: FloatArray
+    body_rate: FloatArray
+    rotor_sq: FloatArray
+    spacing_s: FloatArray
+
+
+def _extreme(values: FloatArray, times: FloatArray, errors: FloatArray, kind: str) -> _Extreme:
+    """The extreme of ``values`` (first on ties) and the reach of ``values ± errors``."""
+    if kind == "max":
+        i = int(np.argmax(values))
+        return _Extreme(float(values[i]), float(times[i]), float(np.max(values + errors)))
+    i = int(np.argmin(values))
+    return _Extreme(float(values[i]), float(times[i]), float(np.min(values - errors)))
+
+
 def _chunk_extremes(
-    state: LimitState, t: FloatArray, inner: np.ndarray, vehicle: Vehicle
+    state: LimitState, t: FloatArray, inner: np.ndarray, vehicle: Vehicle, rates: _SampleRates
 ) -> _FlatExtremes | None:
     """The extremes over the samples ``inner`` (a mask) of ``t``; ``t`` also holds their ``_HALO``
-    neighbours. None when no sample is inner."""
+    neighbours where the sampled rates are needed. None when no sample is inner.
+
+    A sample's error bound comes from certified bounds (``rates``): within half the spacing s of a sample
+    whose rate is r (tilt: |(p, q)|, thrust: |Ṫ|, body rate: ‖ω̇‖, all exact at the sample) the rate is at
+    most r + 1.5·A·s (A bounds how fast it changes; the neighbour is s away), so the quantity moves at most
+    s/2·(r + 1.5·A·s); Ω² moves at most s/2 times its rate bound. Where no certified bound holds, the rates
+    at the samples give it (:func:`_interval_error`), as with dense sampling alone.
+    """
     if not inner.any():
         return None
-    omega = np.linalg.norm(state.body_rate_radps, axis=1)[inner]
-    omega_dot = np.linalg.norm(state.body_accel_radps2, axis=1)
-    tilt_err = _interval_error(np.linalg.norm(state.body_rate_radps[:, :2], axis=1), t)[inner]  # |(p, q)|
-    tilt_deg = np.degrees(state.tilt_rad)[inner]
-    frac = state.thrust_n[inner] / vehicle.max_thrust_n
-    frac_err = _interval_error(state.thrust_rate_nps / vehicle.max_thrust_n, t)[inner]
-    rate_err = _interval_error(omega_dot, t)[inner]
-    # Rotor speeds: bound Ω² (smooth: linear in thrust and torque) between samples, then take roots.
-    sq_rate = np.gradient(state.rotor_speed_sq, t, axis=0)
-    sq_err = np.stack([_interval_error(sq_rate[:, m], t) for m in range(4)], axis=1)[inner]
-    speed_sq = state.rotor_speed_sq[inner]
+    spacing = rates.spacing_s
+
+    def err(rate: FloatArray, rate_change: FloatArray, sampled: FloatArray) -> FloatArray:
+        rigorous = (spacing / 2.0 * (np.abs(rate) + 1.5 * rate_change * spacing))[inner]
+        return np.where(np.isnan(rigorous), sampled[inner], rigorous)
+
     ti = t[inner]
-    hi = np.unravel_index(int(np.argmax(speed_sq + sq_err)), speed_sq.shape)
-    lo = np.unravel_index(int(np.argmin(speed_sq - sq_err)), speed_sq.shape)
-    i, j, k, r = int(np.argmax(tilt_deg)), int(np.argmax(frac)), int(np.argmin(frac)), int(np.argmax(omega))
+    omega = np.linalg.norm(state.body_rate_radps, axis=1)
+    pq = np.linalg.norm(state.body_rate_radps[:, :2], axis=1)
+    omega_dot = np.linalg.norm(state.body_accel_radps2, axis=1)
+    tilt = state.tilt_rad[inner]
+    tilt_err = err(pq, rates.tilt, _interval_error(pq, t))
+    thrust = state.thrust_n[inner]
+    thrust_err = err(state.thrust_rate_nps, rates.thrust, _interval_error(state.thrust_rate_nps, t))
+    rate_err = err(omega_dot, rates.body_rate, _interval_error(omega_dot, t))
+    # Rotor speeds: bound Ω² (smooth: linear in thrust and torque) between samples, then take roots.
+    sq_rate = (
+        np.gradient(state.rotor_speed_sq, t, axis=0) if t.size > 1 else np.zeros_like(state.rotor_speed_sq)
+    )
+    sq_sampled = np.stack([_interval_error(sq_rate[:, m], t) for m in range(4)], axis=1)
+    sq_err = np.where(
+        np.isnan(rates.rotor_sq)[inner, None],
+        sq_sampled[inner],
+        (rates.rotor_sq * rates.spacing_s / 2.0)[inner, None],
+    )
+    speed_sq = state.rotor_speed_sq[inner]
+    top = np.argmax(speed_sq, axis=1)
+    bottom = np.argmin(speed_sq, axis=1)
+    rows = np.arange(speed_sq.shape[0])
     return _FlatExtremes(
-        _Extreme(float(tilt_deg[i]), float(ti[i]), float(np.degrees(tilt_err[i]))),
-        _Extreme(float(frac[j]), float(ti[j]), float(frac_err[j])),
-        _Extreme(float(frac[k]), float(ti[k]), float(frac_err[k])),
-        _Extreme(math.degrees(omega[r]), float(ti[r]), math.degrees(rate_err[r])),
-        _Extreme(float(speed_sq[hi]), float(ti[hi[0]]), float(sq_err[hi])),
-        _Extreme(float(speed_sq[lo]), float(ti[lo[0]]), float(sq_err[lo])),
+        _extreme(tilt, ti, tilt_err, "max"),
+        _extreme(thrust, ti, thrust_err, "max"),
+        _extreme(thrust, ti, thrust_err, "min"),
+        _extreme(omega[inner], ti, rate_err, "max"),
+        _Extreme(
+            float(np.max(speed_sq)),
+            float(ti[int(np.argmax(speed_sq[rows, top]))]),
+            float(np.max(speed_sq + sq_err)),
+        ),
+        _Extreme(
+            float(np.min(speed_sq)),
+            float(ti[int(np.argmin(speed_sq[rows, bottom]))]),
+            float(np.min(speed_sq - sq_err)),
+        ),
     )
 
 
@@ -311,18 +363,30 @@ def _turn_and_tilt(state: LimitState, traj: Trajectory, t: FloatArray) -> tuple[
 
 
 def _sweep(
-    traj: Trajectory, vehicle: Vehicle, t: FloatArray, live: np.ndarray, br: FloatArray, chunk: int
+    traj: Trajectory,
+    vehicle: Vehicle,
+    t: FloatArray,
+    live: np.ndarray,
+    br: FloatArray,
+    chunk: int,
+    rates: _SampleRates,
 ) -> tuple[_FlatExtremes, FloatArray, FloatArray]:
-    """One pass over the samples ``t`` where ``live`` (a mask of ``t``), each with ``_HALO`` neighbours, in
-    chunks of ``chunk`` evaluated samples: the extremes over the live samples, and per piece of ``br`` the
-    fastest turn and the largest tilt among them."""
+    """One pass over the samples ``t`` where ``live`` (a mask of ``t``), in chunks of ``chunk`` evaluated
+    samples: the extremes over the live samples, and per piece of ``br`` the fastest turn and the largest
+    tilt among them. ``rates`` (for every sample of ``t``) holds certified rate bounds; a live sample
+    without them (NaN) is evaluated with ``_HALO`` neighbours each side, whose sampled rates bound its
+    error instead."""
     n_pieces = br.size - 1
     top_rate, top_tilt = np.zeros(n_pieces), np.zeros(n_pieces)
-    keep = live.copy()  # the live samples and the neighbours they read (consecutive in t)
+    sampled = live & (
+        np.isnan(rates.tilt) | np.isnan(rates.thrust) | np.isnan(rates.body_rate) | np.isnan(rates.rotor_sq)
+    )
+    keep = live.copy()  # the live samples and the neighbours those without certified rates read
     for k in range(1, _HALO + 1):
-        keep[:-k] |= live[k:]
-        keep[k:] |= live[:-k]
-    te, inner_all = t[keep], live[keep]
+        keep[:-k] |= sampled[k:]
+        keep[k:] |= sampled[:-k]
+    index = np.flatnonzero(keep)
+    te, inner_all = t[index], live[index]
     found: _FlatExtremes | None = None
     for a in range(0, te.size, chunk):
         b = min(a + chunk, te.size)
@@ -333,11 +397,13 @@ def _sweep(
         if not inner.any():
             continue
         state = _state(traj, vehicle, tc, lo)
-        rate, tilt = _turn_and_tilt(state, traj, tc)
+        turn, tilt = _turn_and_tilt(state, traj, tc)
         piece = np.clip(np.searchsorted(br, tc[inner], side="right") - 1, 0, n_pieces - 1)
-        np.maximum.at(top_rate, piece, rate[inner])
+        np.maximum.at(top_rate, piece, turn[inner])
         np.maximum.at(top_tilt, piece, tilt[inner])
-        here = _chunk_extremes(state, tc, inner, vehicle)
+        at = index[lo:hi]
+        here_rates = _SampleRates(*(getattr(rates, f.name)[at] for f in fields(_SampleRates)))
+        here = _chunk_extremes(state, tc, inner, vehicle, here_rates)
         if here is not None:
             found = here if found is None else found.merged(here)
     if found is None:  # only the pass over the unproven pieces can find nothing live: its extremes are unused
@@ -484,6 +550,41 @@ def _interval_of(t: FloatArray, br: FloatArray) -> np.ndarray:
     return np.asarray(piece * k + sub)
 
 
+def _no_rates(t: FloatArray) -> _SampleRates:
+    nan = np.full(t.size, np.nan)
+    return _SampleRates(nan, nan, nan, nan, _spacing(t))
+
+
+def _spacing(t: FloatArray) -> FloatArray:
+    """The larger distance from each time of ``t`` to its neighbours."""
+    gaps = np.diff(t)
+    out = np.zeros(t.size)
+    if t.size > 1:
+        out[:-1] = gaps
+        out[1:] = np.maximum(out[1:], gaps)
+    return out
+
+
+def _sample_rates(t: FloatArray, br: FloatArray, enc: FlatEnclosure) -> _SampleRates:
+    """:class:`_SampleRates` of the times ``t`` from the coarse intervals' certified rate bounds."""
+    at = _interval_of(t, br)
+
+    def around(per_interval: FloatArray) -> FloatArray:
+        v = per_interval[at]  # NaN stays NaN: a neighbour without a bound leaves the sample without one
+        out = v.copy()
+        out[1:] = np.maximum(out[1:], v[:-1])
+        out[:-1] = np.maximum(out[:-1], v[1:])
+        return out
+
+    return _SampleRates(
+        around(enc.pq_rate_hi_radps2),
+        around(enc.thrust_accel_hi_nps2),
+        around(enc.body_jerk_hi_radps3),
+        around(enc.rotor_sq_rate_hi),
+        _spacing(t),
+    )
+
+
 def _flatness_extremes(
     traj: Trajectory,
     vehicle: Vehicle,
@@ -492,52 +593,45 @@ def _flatness_extremes(
     *,
     prune: bool = True,
 ) -> _FlatExtremes:
-    """The flatness limits' extremes on ``t``, refined where the attitude turns fast
-    (:func:`_refined_times`), never holding more than ``chunk`` samples' flat state at once.
+    """The flatness limits' extremes on ``t``, never holding more than ``chunk`` samples' flat state at once.
 
-    Only the samples that can matter are evaluated: a coarse pass (:func:`_coarse_pass`) bounds every
-    quantity on each eighth of a piece with certified ranges (:mod:`gcs.flat_bounds`), and an interval whose
-    ranges all stay below what the coarse centres already attained cannot hold any extreme of the dense
-    samples — those are skipped. The extremes are therefore those of every sample of ``t`` (the same values,
-    times and error bounds), found from a fraction of them.
+    A coarse pass (:func:`_coarse_pass`) bounds every quantity and its rate on each eighth of a piece with
+    certified ranges (:mod:`gcs.flat_bounds`). Only the samples of intervals whose ranges reach what the
+    coarse centres attained are evaluated (``prune`` False evaluates every one: the same extremes), and
+    their error bounds come from the certified rates: half the spacing times the rate bound.
 
-    The error bounds between samples come from rates at the samples, which only hold where the samples are
-    dense against the attitude's own motion: hence the refinement. ``prune`` False evaluates every sample
-    (the same refinement): the reference the pruned check is tested against.
+    Where the bounds prove nothing (tilt beyond 60°, thrust near zero, degrees the bounds do not take), the
+    samples are as before: refined where the attitude turns fast (:func:`_refined_times`) and error bounds
+    from rates at the samples, which only hold where the samples are dense against the attitude's motion.
     """
     br = all_breaks(traj)
     if not bounds_apply(traj):
-        everything = np.ones(t.size, dtype=bool)
-        found, top_rate, top_tilt = _sweep(traj, vehicle, t, everything, br, chunk)
+        every = np.ones(t.size, dtype=bool)
+        found, top_rate, top_tilt = _sweep(traj, vehicle, t, every, br, chunk, _no_rates(t))
         t_fine = _refined_times(t, br, top_rate, top_tilt)
-        return (
-            found
-            if t_fine is None
-            else _sweep(traj, vehicle, t_fine, np.ones(t_fine.size, bool), br, chunk)[0]
-        )
+        if t_fine is None:
+            return found
+        return _sweep(traj, vehicle, t_fine, np.ones(t_fine.size, dtype=bool), br, chunk, _no_rates(t_fine))[
+            0
+        ]
     coarse = _coarse_pass(traj, vehicle, br, chunk)
-    live_intervals = coarse.live() if prune else np.ones(coarse.enclosure.valid.size, dtype=bool)
     enc = coarse.enclosure
+    live_intervals = coarse.live() if prune else np.ones(enc.valid.size, dtype=bool)
     k = INTERVALS_PER_PIECE
-    # Where the bounds hold, they give each piece's fastest turn and largest tilt for the refinement at once
-    # (certified: at least what the samples would show); pieces with an interval they do not cover are
-    # sampled first, as before.
-    valid = enc.valid.reshape(-1, k)
-    top_rate = np.where(valid, enc.turn_hi_radps.reshape(-1, k), 0.0).max(axis=1)
-    top_tilt = np.where(valid, enc.tilt_hi_rad.reshape(-1, k), 0.0).max(axis=1)
-    unproven = np.asarray(~valid.all(axis=1))
+    # Pieces the bounds cover need no refinement: their error bounds do not depend on the spacing being
+    # fine against the attitude's motion. The others are sampled first, as before.
+    unproven = np.asarray(~enc.valid.reshape(-1, k).all(axis=1))
 
-    def live_samples(times: FloatArray, pieces: np.ndarray | None = None) -> np.ndarray:
-        at = _interval_of(times, br)
-        mask = live_intervals[at]
-        return np.asarray(mask if pieces is None else mask & pieces[at // k])
+    def live_samples(times: FloatArray) -> np.ndarray:
+        return np.asarray(live_intervals[_interval_of(times, br)])
 
-    if unproven.any():
-        _, rate, tilt = _sweep(traj, vehicle, t, live_samples(t, unproven), br, chunk)
-        top_rate, top_tilt = np.maximum(top_rate, rate), np.maximum(top_tilt, tilt)
-    t_fine = _refined_times(t, br, top_rate, top_tilt)
-    times = t if t_fine is None else t_fine
-    return _sweep(traj, vehicle, times, live_samples(times), br, chunk)[0]
+    times = t
+    if unproven.any():  # their turn rates from every sample, as the refinement was made for
+        in_unproven = unproven[_interval_of(t, br) // k]
+        _, top_rate, top_tilt = _sweep(traj, vehicle, t, in_unproven, br, chunk, _no_rates(t))
+        t_fine = _refined_times(t, br, np.where(unproven, top_rate, 0.0), np.where(unproven, top_tilt, 0.0))
+        times = t if t_fine is None else t_fine
+    return _sweep(traj, vehicle, times, live_samples(times), br, chunk, _sample_rates(times, br, enc))[0]
 
 
 def check_feasibility(
@@ -561,23 +655,24 @@ def check_feasibility(
     checks = _polynomial_checks(traj, t, bounds)
 
     ex = _flatness_extremes(traj, vehicle, t, chunk_samples, prune=prune)
-    for name, e in (
-        ("tilt_deg", ex.tilt_deg),
-        ("thrust_frac", ex.thrust_max),
-        ("thrust_frac_min", ex.thrust_min),
-        ("body_rate_dps", ex.body_rate_dps),
+    max_thrust = vehicle.max_thrust_n
+    for name, e, scale in (
+        ("tilt_deg", ex.tilt_rad, 180.0 / math.pi),
+        ("thrust_frac", ex.thrust_max, 1.0 / max_thrust),
+        ("thrust_frac_min", ex.thrust_min, 1.0 / max_thrust),
+        ("body_rate_dps", ex.body_rate_radps, 180.0 / math.pi),
     ):
-        checks.append(LimitCheck(name, e.value, e.t_s, bounds[name], e.error))
+        checks.append(LimitCheck(name, e.value * scale, e.t_s, bounds[name], e.error() * scale))
 
     def root(v: float) -> float:  # a negative Ω² needs a negative speed: below any minimum
         return math.copysign(math.sqrt(abs(v)), v)
 
     top, bottom = ex.rotor_sq_max, ex.rotor_sq_min
     checks.append(LimitCheck("rotor_speed_radps", root(top.value), top.t_s, bounds["rotor_speed_radps"],
-                             root(top.value + top.error) - root(top.value)))  # fmt: skip
-    checks.append(LimitCheck("rotor_speed_min_radps", root(bottom.value), bottom.t_s,
-                             bounds["rotor_speed_min_radps"],
-                             root(bottom.value) - root(bottom.value - bottom.error)))  # fmt: skip
+                             root(top.reach) - root(top.value)))  # fmt: skip
+    low = bounds["rotor_speed_min_radps"]
+    checks.append(LimitCheck("rotor_speed_min_radps", root(bottom.value), bottom.t_s, low,
+                             root(bottom.value) - root(bottom.reach)))  # fmt: skip
     return FeasibilityReport(tuple(checks))
 
 

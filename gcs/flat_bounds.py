@@ -212,6 +212,9 @@ class FlatEnclosure:
 
     thrust_lo_n, thrust_hi_n : collective thrust; tilt_hi_rad : largest tilt; body_rate_hi_radps : ‖ω‖;
     rotor_sq_lo, rotor_sq_hi : smallest and largest Ω_i² of any rotor; turn_hi_radps : ‖ω‖ + |ψ̇|.
+    For error bounds between samples (NaN where not ``valid``), how fast the rates can change:
+    pq_rate_hi_radps2 ≥ |d|(p, q)|/dt| (the tilt changes at most at |(p, q)|), thrust_accel_hi_nps2 ≥ |T̈|,
+    body_jerk_hi_radps3 ≥ ‖ω̈‖ (‖ω‖ changes at most at ‖ω̇‖); and rotor_sq_rate_hi ≥ |dΩ_i²/dt| itself.
     """
 
     valid: np.ndarray
@@ -222,6 +225,10 @@ class FlatEnclosure:
     rotor_sq_lo: FloatArray
     rotor_sq_hi: FloatArray
     turn_hi_radps: FloatArray
+    pq_rate_hi_radps2: FloatArray
+    thrust_accel_hi_nps2: FloatArray
+    body_jerk_hi_radps3: FloatArray
+    rotor_sq_rate_hi: FloatArray
 
 
 def flat_enclosures(
@@ -362,4 +369,8 @@ def flat_enclosures(
         rotor_sq_lo=np.where(valid, rotor_lo - _ROUNDING * np.abs(rotor_hi), -inf),
         rotor_sq_hi=np.where(valid, rotor_hi * widen, inf),
         turn_hi_radps=np.where(valid, (body_rate_hi + psi1) * widen, inf),
+        pq_rate_hi_radps2=np.where(valid, acc_xy * widen, np.nan),  # d(p, q)/dt = (ω̇_x, ω̇_y)
+        thrust_accel_hi_nps2=np.where(valid, t_dd * widen, np.nan),
+        body_jerk_hi_radps3=np.where(valid, acc_d * widen, np.nan),
+        rotor_sq_rate_hi=np.where(valid & np.isfinite(rate), rate * widen, np.nan),
     )

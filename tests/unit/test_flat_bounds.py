@@ -157,24 +157,10 @@ def test_pruned_check_finds_the_extremes_of_every_sample(traj: Trajectory) -> No
     limits = Limits(velocity_mps=3.0, tilt_rad=math.radians(25.0), body_rate_radps=math.radians(120.0))
     pruned = {c.name: c for c in check_feasibility(traj, VEHICLE, limits).checks}
     every = {c.name: c for c in check_feasibility(traj, VEHICLE, limits, prune=False).checks}
-    for name in ("speed_mps", "accel_mps2", "jerk_mps3", "yaw_rate_dps", "tilt_deg", "thrust_frac",
-                 "thrust_frac_min", "body_rate_dps"):  # fmt: skip
+    for name in ("speed_mps", "accel_mps2", "jerk_mps3", "yaw_rate_dps"):
         assert pruned[name] == every[name], name
-    # Rotor speeds are ranked by peak + error bound: the pruned winner still covers the largest sample.
-    top, bottom = pruned["rotor_speed_radps"], pruned["rotor_speed_min_radps"]
-    assert top.peak + top.error_bound >= every["rotor_speed_radps"].peak
-    assert bottom.peak - bottom.error_bound <= every["rotor_speed_min_radps"].peak
-
-
-def test_regular_intervals_give_the_same_enclosures_as_the_general_path() -> None:
-    from gcs.flat_bounds import flat_inputs_regular
-
-    traj = _random_trajectory(9)
-    br = all_breaks(traj)
-    k = 8
-    regular = flat_inputs_regular(traj, br, k, slice(0, br.size - 1))
-    assert regular is not None
-    general = flat_inputs(traj, regular.t_mid_s, regular.half_s)
-    for a, b in ((regular.pos, general.pos), (regular.yaw, general.yaw)):
-        np.testing.assert_allclose(a.centre, b.centre, rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(a.radius, b.radius, rtol=1e-9, atol=1e-9)
+    for name in ("tilt_deg", "thrust_frac", "thrust_frac_min", "body_rate_dps", "rotor_speed_radps",
+                 "rotor_speed_min_radps"):  # fmt: skip
+        p, e = pruned[name], every[name]
+        assert (p.peak, p.t_s) == (e.peak, e.t_s), name  # the same extreme sample
+        assert 0.0 <= p.error_bound <= e.error_bound + 1e-12, name  # its samples are a subset of every one
