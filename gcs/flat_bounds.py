@@ -65,7 +65,7 @@ def derivative_centre_and_radius(e: FloatArray, half_s: FloatArray, k: int) -> t
     w = falling_factorials(d, k)  # i!/(i−k)! for i = k..d
     scale = half_s**k
     centre = e[:, k] * w[0] / scale
-    radius = (np.abs(e[:, k + 1 :]) @ w[1:]) / scale if d > k else np.zeros(e.shape[0])
+    radius = _rows_times(np.abs(e[:, k + 1 :]), w[1:, None])[:, 0] / scale if d > k else np.zeros(e.shape[0])
     return centre, radius
 
 
@@ -122,7 +122,16 @@ def _enclosure_from_centred(e: FloatArray, half_s: FloatArray, up_to: int) -> Ax
     weights, factor = _derivative_weights(d, up_to)
     scale = half_s[:, None] ** np.arange(up_to + 1)
     padded = e[:, : up_to + 1] if d >= up_to else np.pad(e, ((0, 0), (0, up_to - d)))
-    return AxisEnclosure(padded * factor / scale, (np.abs(e) @ weights) / scale)
+    return AxisEnclosure(padded * factor / scale, _rows_times(np.abs(e), weights) / scale)
+
+
+def _rows_times(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a @ b`` for many rows and a small inner size, as explicit sums: a BLAS call on such shapes spends
+    more time starting threads than computing (8x slower on this 2-core machine under load)."""
+    out = a[:, :1] * b[0]
+    for i in range(1, a.shape[1]):
+        out = out + a[:, i : i + 1] * b[i]
+    return out
 
 
 @cache

@@ -517,14 +517,14 @@ def _torque_and_rotors(
     # ω × h_r with h_r = s·I_r·Ω_r·e_z (body), Ω_r = Ω1 − Ω2 + Ω3 − Ω4 (1, 3 spin counter-clockwise
     # seen from above, along the up axis). Ω_r depends on the rotor speeds, which depend on the torque:
     # iterate; Ω_r moves only at second order with roll/pitch torque, so this contracts fast.
-    spin = np.array([1.0, -1.0, 1.0, -1.0])
     omega_x_ez = np.stack([omega[:, 1], -omega[:, 0], np.zeros_like(omega[:, 0])], axis=1)
     omega_r = np.zeros_like(thrust)
     torque = rigid
     for _ in range(_GYRO_MAX_ITER):
         torque = rigid + (s * vehicle.rotor_inertia_kgm2 * omega_r)[:, None] * omega_x_ez
         rotor_sq = mix(thrust, torque, vehicle, frame)
-        new = np.sqrt(np.maximum(rotor_sq, 0.0)) @ spin
+        speed = np.sqrt(np.maximum(rotor_sq, 0.0))
+        new = speed[:, 0] - speed[:, 1] + speed[:, 2] - speed[:, 3]  # = speed @ spin, without BLAS
         done = np.max(np.abs(new - omega_r), initial=0.0) <= _GYRO_RTOL * vehicle.rotor_speed_max_radps
         omega_r = new
         if done:
