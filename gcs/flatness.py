@@ -243,9 +243,9 @@ def _dynamics(
     h = np.stack([c, sn, zero], axis=1)  # b_n, heading
     h_perp = np.stack([-sn, c, zero], axis=1)  # d b_n / dψ
 
-    cross_a = np.cross(b_z, h)
+    cross_a = _cross(b_z, h)
     norm_a = np.linalg.norm(cross_a, axis=1)
-    cross_b = np.cross(h_perp, b_z)
+    cross_b = _cross(h_perp, b_z)
     norm_b = np.linalg.norm(cross_b, axis=1)
     if heading == "paper":
         alternate = np.zeros(flat.n, dtype=bool)
@@ -270,8 +270,8 @@ def _dynamics(
     b_y_paper = cross_a / safe_a  # eq. 24
     b_x_alt = cross_b / safe_b
     alt = alternate[:, None]
-    b_y = np.where(alt, np.cross(b_z, b_x_alt), b_y_paper)
-    b_x = np.where(alt, b_x_alt, np.cross(b_y_paper, b_z))
+    b_y = np.where(alt, _cross(b_z, b_x_alt), b_y_paper)
+    b_x = np.where(alt, b_x_alt, _cross(b_y_paper, b_z))
     rotation = np.stack([b_x, b_y, b_z], axis=2)  # eq. 25
 
     # Body rates p, q from ż_t = ω_w × z_t (world ω_w = R ω), ż_t = (ḟ − Ṫ z_t) / T.
@@ -284,7 +284,7 @@ def _dynamics(
     v = np.where(alt, h_perp, h)
     v_d = np.where(alt, -h, h_perp) * dpsi
     v_dd = np.where(alt, -h * ddpsi - h_perp * dpsi**2, h_perp * ddpsi - h * dpsi**2)
-    w = np.cross(b_k, v)
+    w = _cross(b_k, v)
     w_x, w_y, w_z = _dot(b_x, w), _dot(b_y, w), _dot(b_z, w)
     r = -(_dot(b_k, v_d) + p * w_x + q * w_y) / w_z
     omega = np.stack([p, q, r], axis=1)
@@ -295,8 +295,8 @@ def _dynamics(
     alpha_x = -s * _dot(b_y, fdd) / thrust - 2.0 * thrust_rate * p / thrust + r * q
     alpha_y = s * _dot(b_x, fdd) / thrust - 2.0 * thrust_rate * q / thrust - r * p
     omega_w = p[:, None] * b_x + q[:, None] * b_y + r[:, None] * b_z
-    b_k_d = np.cross(omega_w, b_k)
-    rest = _dot(omega_w, np.cross(b_k_d, v)) + 2.0 * _dot(omega_w, np.cross(b_k, v_d)) + _dot(b_k, v_dd)
+    b_k_d = _cross(omega_w, b_k)
+    rest = _dot(omega_w, _cross(b_k_d, v)) + 2.0 * _dot(omega_w, _cross(b_k, v_d)) + _dot(b_k, v_dd)
     alpha_z = -(rest + alpha_x * w_x + alpha_y * w_y) / w_z
     alpha = np.stack([alpha_x, alpha_y, alpha_z], axis=1)
 
@@ -509,7 +509,7 @@ def _torque_and_rotors(
 ) -> tuple[FloatArray, FloatArray]:
     """Body torque (N, 3) and rotor speeds squared (N, 4), with the gyroscopic term solved consistently."""
     inertia = np.asarray(vehicle.inertia_kgm2, dtype=float)
-    rigid = inertia * alpha + np.cross(omega, inertia * omega)  # Euler's equation, eq. 3
+    rigid = inertia * alpha + _cross(omega, inertia * omega)  # Euler's equation, eq. 3
     frame: Frame = "enu" if s > 0 else "ned"
     rotor_sq = mix(thrust, rigid, vehicle, frame)
     if not gyroscopic or vehicle.rotor_inertia_kgm2 == 0.0:
@@ -538,6 +538,14 @@ def _euler_zyx(R: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     pitch = np.arctan2(-R[:, 2, 0], np.hypot(R[:, 2, 1], R[:, 2, 2]))
     yaw = np.arctan2(R[:, 1, 0], R[:, 0, 0])
     return roll, pitch, yaw
+
+
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Row-wise a × b of (N, 3) arrays: ``np.cross``'s products and differences, without its axis handling
+    (a tenth of the cost at these sizes)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
 
 
 def _dot(a: FloatArray, b: FloatArray) -> FloatArray:
