@@ -126,12 +126,9 @@ def _enclosure_from_centred(e: FloatArray, half_s: FloatArray, up_to: int) -> Ax
 
 
 def _rows_times(a: FloatArray, b: FloatArray) -> FloatArray:
-    """``a @ b`` for many rows and a small inner size, as explicit sums: a BLAS call on such shapes spends
-    more time starting threads than computing (8x slower on this 2-core machine under load)."""
-    out = a[:, :1] * b[0]
-    for i in range(1, a.shape[1]):
-        out = out + a[:, i : i + 1] * b[i]
-    return out
+    """``a @ b`` for many rows and a small inner size, through einsum's own loops: a threaded BLAS call on
+    such shapes spends more CPU waiting for its threads than computing on this busy 2-core machine."""
+    return np.asarray(np.einsum("ri,ij->rj", a, b))
 
 
 @cache
@@ -168,16 +165,29 @@ def flat_inputs_regular(
     traj: Trajectory, breaks: FloatArray, per_piece: int, pieces: slice
 ) -> FlatInputs | None:
     """:func:`flat_inputs` about the centres of ``per_piece`` equal intervals of each of the pieces
-    ``pieces`` of ``breaks``, when every axis has exactly these breaks (else None)."""
-    if not all(np.array_equal(a.breaks, breaks) for a in traj.axes()):
+    ``pieces`` of ``breaks``, when every axis has exactly these breaks (else None): the four axes re-expanded
+    together, by one fixed change of basis per interval position."""
+    axes = traj.axes()
+    if not all(np.array_equal(a.breaks, breaks) for a in axes):
         return None
     dur = np.diff(breaks)[pieces]
-    axes = [axis_enclosures_regular(a.coeffs[pieces], dur, per_piece, 5) for a in (traj.x, traj.y, traj.z)]
-    pos = AxisEnclosure(np.stack([a.centre for a in axes], 1), np.stack([a.radius for a in axes], 1))
-    yaw = axis_enclosures_regular(traj.yaw.coeffs[pieces], dur, per_piece, 3)
-    frac = (np.arange(per_piece) + 0.5) / per_piece
+    d = max(a.degree for a in axes)
+    coeffs = np.stack([np.pad(a.coeffs[pieces], ((0, 0), (0, d - a.degree))) for a in axes])  # (4, P, d+1)
+    k = per_piece
+    shift = _regular_shifts(d, k).transpose(1, 0, 2).reshape(d + 1, k * (d + 1))  # (d+1, K·(d+1))
+    e = _rows_times(coeffs.reshape(-1, d + 1), shift).reshape(4, -1, d + 1)  # (4, P·K, d+1)
+    half = np.repeat(dur * (0.5 / k) * (1.0 + 1e-9), k)
+    up_to = 5
+    weights, factor = _derivative_weights(d, up_to)
+    scale = half[:, None] ** np.arange(up_to + 1)
+    centre = e[:, :, : up_to + 1] * factor / scale if d >= up_to else None
+    radius = _rows_times(np.abs(e).reshape(-1, d + 1), weights).reshape(4, -1, up_to + 1) / scale
+    if centre is None:
+        centre = np.pad(e, ((0, 0), (0, 0), (0, up_to - d))) * factor / scale
+    pos = AxisEnclosure(centre[:3].transpose(1, 0, 2), radius[:3].transpose(1, 0, 2))
+    yaw = AxisEnclosure(centre[3, :, :4], radius[3, :, :4])
+    frac = (np.arange(k) + 0.5) / k
     t_mid = (breaks[:-1][pieces][:, None] + dur[:, None] * frac[None, :]).reshape(-1)
-    half = np.repeat(dur * (0.5 / per_piece) * (1.0 + 1e-9), per_piece)
     return FlatInputs(t_mid, half, pos, yaw)
 
 
