@@ -370,11 +370,13 @@ def _sweep(
     br: FloatArray,
     chunk: int,
     rates: _SampleRates,
+    *,
+    turns: bool = True,
 ) -> tuple[_FlatExtremes, FloatArray, FloatArray]:
     """One pass over the samples ``t`` where ``live`` (a mask of ``t``), in chunks of ``chunk`` evaluated
     samples: the extremes over the live samples, and per piece of ``br`` the fastest turn and the largest
-    tilt among them. ``rates`` (for every sample of ``t``) holds certified rate bounds; a live sample
-    without them (NaN) is evaluated with ``_HALO`` neighbours each side, whose sampled rates bound its
+    tilt among them (zeros unless ``turns``). ``rates`` (for every sample of ``t``) holds certified rate
+    bounds; a live sample without them (NaN) is evaluated with ``_HALO`` neighbours each side, whose sampled rates bound its
     error instead."""
     n_pieces = br.size - 1
     top_rate, top_tilt = np.zeros(n_pieces), np.zeros(n_pieces)
@@ -397,10 +399,11 @@ def _sweep(
         if not inner.any():
             continue
         state = _state(traj, vehicle, tc, lo)
-        turn, tilt = _turn_and_tilt(state, traj, tc)
-        piece = np.clip(np.searchsorted(br, tc[inner], side="right") - 1, 0, n_pieces - 1)
-        np.maximum.at(top_rate, piece, turn[inner])
-        np.maximum.at(top_tilt, piece, tilt[inner])
+        if turns:
+            turn, tilt = _turn_and_tilt(state, traj, tc)
+            piece = np.clip(np.searchsorted(br, tc[inner], side="right") - 1, 0, n_pieces - 1)
+            np.maximum.at(top_rate, piece, turn[inner])
+            np.maximum.at(top_tilt, piece, tilt[inner])
         at = index[lo:hi]
         here_rates = _SampleRates(*(getattr(rates, f.name)[at] for f in fields(_SampleRates)))
         here = _chunk_extremes(state, tc, inner, vehicle, here_rates)
@@ -631,7 +634,8 @@ def _flatness_extremes(
         _, top_rate, top_tilt = _sweep(traj, vehicle, t, in_unproven, br, chunk, _no_rates(t))
         t_fine = _refined_times(t, br, np.where(unproven, top_rate, 0.0), np.where(unproven, top_tilt, 0.0))
         times = t if t_fine is None else t_fine
-    return _sweep(traj, vehicle, times, live_samples(times), br, chunk, _sample_rates(times, br, enc))[0]
+    rates = _sample_rates(times, br, enc)
+    return _sweep(traj, vehicle, times, live_samples(times), br, chunk, rates, turns=False)[0]
 
 
 def check_feasibility(
