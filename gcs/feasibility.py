@@ -376,8 +376,8 @@ def _sweep(
     """One pass over the samples ``t`` where ``live`` (a mask of ``t``), in chunks of ``chunk`` evaluated
     samples: the extremes over the live samples, and per piece of ``br`` the fastest turn and the largest
     tilt among them (zeros unless ``turns``). ``rates`` (for every sample of ``t``) holds certified rate
-    bounds; a live sample without them (NaN) is evaluated with ``_HALO`` neighbours each side, whose sampled rates bound its
-    error instead."""
+    bounds; a live sample without them (NaN) is evaluated with ``_HALO`` neighbours each side, whose
+    sampled rates bound its error instead."""
     n_pieces = br.size - 1
     top_rate, top_tilt = np.zeros(n_pieces), np.zeros(n_pieces)
     sampled = live & (
