@@ -250,7 +250,16 @@ def _line_col(text: str, offset: int) -> tuple[int, int]:
 
 
 def parse_mission(text: str, *, source: str = "<string>") -> Mission:
-    """Validate mission YAML ``text``; ``source`` names it in messages."""
+    """Validate mission YAML ``text``; ``source`` names it in messages.
+
+    A long list of one-line waypoints is read by :mod:`gcs.mission.fastload` when the whole mission is
+    valid (the same Mission); anything else, and every problem, by the node walk below.
+    """
+    from gcs.mission.fastload import fast_parse
+
+    mission = fast_parse(text, source)
+    if mission is not None:
+        return mission
     return parse_mission_node(compose_located(text, source), source=source)
 
 
@@ -1194,7 +1203,9 @@ def _yaml12_number(node: yaml.Node) -> float | None:
 
 def _construct(node: yaml.ScalarNode) -> Any:
     """The Python value of a resolved scalar (int, float, bool, null or str)."""
-    return yaml.SafeLoader("").construct_object(node)
+    # A bare constructor: building a whole SafeLoader per scalar (its reader, scanner, parser) was most of
+    # the time a long mission took to read.
+    return yaml.constructor.SafeConstructor().construct_object(node)
 
 
 def _kind(node: yaml.Node | None) -> str:
