@@ -5,11 +5,27 @@
 :func:`resolve_delay` delays start times until every pair keeps the fleet's separation.
 """
 
-from gcs.fleet.loader import is_fleet_file, is_fleet_text, load_fleet, parse_fleet
-from gcs.fleet.model import Fleet, FleetVehicle
-from gcs.fleet.planner import FleetPlan, PairReport, SeparationConflict, plan_fleet
-from gcs.fleet.resolve import DelayResolution, UnresolvedConflict, resolve_delay
-from gcs.fleet.separation import Separation, placed, separation
+from __future__ import annotations
+
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from gcs.fleet.loader import is_fleet_file, is_fleet_text, load_fleet, parse_fleet
+    from gcs.fleet.model import Fleet, FleetVehicle
+    from gcs.fleet.planner import FleetPlan, PairReport, SeparationConflict, plan_fleet
+    from gcs.fleet.resolve import DelayResolution, UnresolvedConflict, resolve_delay
+    from gcs.fleet.separation import Separation, placed, separation
+
+# name -> the module defining it: imported on first use, so that ``gcs plan`` asking whether a file is a
+# fleet (gcs.fleet.loader) does not import the planner, the separation check and with them scipy and osqp
+_API = {
+    **dict.fromkeys(("is_fleet_file", "is_fleet_text", "load_fleet", "parse_fleet"), "gcs.fleet.loader"),
+    **dict.fromkeys(("Fleet", "FleetVehicle"), "gcs.fleet.model"),
+    **dict.fromkeys(("FleetPlan", "PairReport", "SeparationConflict", "plan_fleet"), "gcs.fleet.planner"),
+    **dict.fromkeys(("DelayResolution", "UnresolvedConflict", "resolve_delay"), "gcs.fleet.resolve"),
+    **dict.fromkeys(("Separation", "placed", "separation"), "gcs.fleet.separation"),
+}
 
 __all__ = [
     "DelayResolution",
@@ -29,3 +45,16 @@ __all__ = [
     "resolve_delay",
     "separation",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'gcs.fleet' has no attribute {name!r}")
+    value = getattr(import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_API})

@@ -19,8 +19,6 @@ import yaml
 
 from gcs.errors import FleetError, MissionError
 from gcs.fleet.model import DEFAULT_SEPARATION_M, Fleet, FleetVehicle
-from gcs.link.errors import LinkError
-from gcs.link.transport import parse_connection
 from gcs.mission.files import load_mission
 from gcs.mission.loader import (
     MAX_COORD_M,
@@ -257,6 +255,9 @@ class _FleetReader(NodeReader):
         return int(value)
 
     def connection(self, node: yaml.Node, path: str) -> str | None:
+        from gcs.link.errors import LinkError  # the link package imports pymavlink: only for a fleet
+        from gcs.link.transport import parse_connection
+
         value = self.string(node, path)
         if value is None:
             return None

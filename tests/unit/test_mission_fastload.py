@@ -1,4 +1,4 @@
-"""The mission loader's fast path (gcs.mission.fastload) against the node walk it stands in for.
+"""The mission loader's fast path (gcs.mission.loader.fast_parse) against the node walk it stands in for.
 
 The fast path either returns the very Mission the node walk returns (field for field, every float to the
 bit, the sign of zero included) or gives up, and then ``parse_mission`` is the node walk: every problem is
@@ -21,8 +21,7 @@ import yaml
 
 from gcs.errors import MissionError
 from gcs.mission import loader
-from gcs.mission.fastload import fast_parse, plain_number
-from gcs.mission.loader import parse_mission
+from gcs.mission.loader import fast_parse, parse_mission, plain_number
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
