@@ -158,7 +158,6 @@ def plan(
     plans without limits (any method plans, ``report`` is None). A trajectory leaving the mission's fence is
     refused (``PlanningError``), as is a method whose velocity or acceleration jumps (with feasibility).
     """
-    from gcs.feasibility import PlanTimings, plan_feasible
     from gcs.planning import plan_mission
     from gcs.planning.fence import check_fence
     from gcs.vehicle import default_vehicle, load_vehicle
@@ -166,14 +165,15 @@ def plan(
     m = as_mission(mission)
     vehicle_file = Path(vehicle) if vehicle is not None else Path(m.vehicle_path) if m.vehicle_path else None
     v = load_vehicle(vehicle_file) if vehicle_file is not None else default_vehicle()
-    spent = PlanTimings()
     started = time.perf_counter()
     if not feasibility:
-        traj, report = plan_mission(m, method=method), None  # its fence check counts as the solve's
-        spent.solve_ms = (time.perf_counter() - started) * 1e3
-    else:
-        traj, report = plan_feasible(m, v, scale=scale, method=method, timings=spent)
-        started = time.perf_counter()
-        check_fence(traj, m.fence)  # the trajectory as finally timed (exit 3 when it leaves)
-        spent.feasibility_ms += (time.perf_counter() - started) * 1e3
+        traj = plan_mission(m, method=method)  # its fence check counts as the solve's
+        return Plan(m, traj, None, v, vehicle_file, (time.perf_counter() - started) * 1e3)
+    from gcs.feasibility import PlanTimings, plan_feasible  # the check's modules: only when it runs
+
+    spent = PlanTimings()
+    traj, report = plan_feasible(m, v, scale=scale, method=method, timings=spent)
+    started = time.perf_counter()
+    check_fence(traj, m.fence)  # the trajectory as finally timed (exit 3 when it leaves)
+    spent.feasibility_ms += (time.perf_counter() - started) * 1e3
     return Plan(m, traj, report, v, vehicle_file, spent.solve_ms, spent.feasibility_ms, spent.scaling_ms)

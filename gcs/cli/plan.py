@@ -54,7 +54,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def print_summary(info: dict[str, Any], out: TextIO, bad: Collection[str] = ()) -> None:
     """The summary for a person; ``bad``: the limits marked VIOLATED."""
-    from gcs.feasibility import LIMITS
     from gcs.planning.minderiv import ORDER_NAMES
 
     k = info["cost_derivative"]["position"]
@@ -88,6 +87,8 @@ def print_summary(info: dict[str, Any], out: TextIO, bad: Collection[str] = ()) 
                      f"{f['closest_face']} (t={f['closest_t_s']:.3f} s)")  # fmt: skip
     pk, bounds = info["peaks"], info["bounds"]
     if bounds:
+        from gcs.feasibility import LIMITS  # bounds come from a feasibility report: it is imported
+
         lines.append("limits    peak (at t) vs bound")
         for name, (unit, kind, _, label) in LIMITS.items():
             bound = bounds.get(name)
