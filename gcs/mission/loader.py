@@ -1038,6 +1038,9 @@ class _Reader:
 
     def boxes_hold_their_waypoints(self, mission: Mission, node: yaml.Node) -> bool:
         """Each box corridor must contain both waypoints of its segment (else no trajectory can exist)."""
+        planned = mission.planner.corridor
+        if (planned is None or planned.box is None) and all(w.corridor is None for w in mission.waypoints):
+            return True  # no segment has a box (20,000 segments took 13 ms to find none)
         items = node.value if isinstance(node, yaml.SequenceNode) else []
         for i in range(len(mission.waypoints) - 1):
             corridor = mission.segment_corridor(i)
@@ -1062,6 +1065,8 @@ class _Reader:
         instead = {"speed": "the times set the speeds",
                    "hold_s": "for a hold, give two waypoints at one place and heading, their times apart "
                              "by the hold"}  # fmt: skip
+        if all(wp.speed_mps is None and wp.hold_s is None for wp in wps):
+            return True
         for i, (wp, node) in enumerate(zip(wps, nodes, strict=True)):
             for key, value in (("speed", wp.speed_mps), ("hold_s", wp.hold_s)):
                 if value is not None:
@@ -1318,43 +1323,12 @@ class _FastReader(_Reader):
         return tuple(wps)
 
 
-def _waypoint(groups: tuple[str | None, ...], line: int, yaw_prev: float) -> tuple[Waypoint, float]:
-    """One waypoint from the regular expression's groups (indent, then key, value pairs)."""
-    keys = [k for k in groups[1::2] if k is not None]
-    fields = cast("dict[str, str]", dict(zip(keys, groups[2::2], strict=False)))
-    if len(fields) != len(keys):
-        raise _GiveUp  # a duplicate key
-    x, y, z = fields.get("x"), fields.get("y"), fields.get("z")
-    if x is None or y is None or z is None:
-        raise _GiveUp
-    yaw = fields.get("yaw_deg")
-    yaw_deg = _number(yaw, -MAX_YAW_DEG, MAX_YAW_DEG) if yaw is not None else yaw_prev
-    t = fields.get("t")
-    stop_text = fields.get("stop")
-    stop = False
-    if stop_text is not None:
-        if stop_text not in _BOOLS:
-            raise _GiveUp
-        stop = _BOOLS[stop_text]
-    speed = fields.get("speed")
-    hold = fields.get("hold_s")
-    hold_s = _positive(hold, 0.0, MAX_HOLD_S) if hold is not None else None
-    if hold_s is not None and stop_text is not None and not stop:
-        raise _GiveUp
-    wp = Waypoint(
-        x_m=_number(x, -MAX_COORD_M, MAX_COORD_M),
-        y_m=_number(y, -MAX_COORD_M, MAX_COORD_M),
-        z_m=_number(z, -MAX_COORD_M, MAX_COORD_M),
-        yaw_rad=math.radians(yaw_deg),
-        t_s=_number(t, 0.0, MAX_TIME_S) if t is not None else None,
-        stop=stop or hold_s is not None,
-        corridor=None,
-        guide=None,
-        line=line,
-        speed_mps=_positive(speed, MIN_SPEED_MPS, MAX_SPEED_MPS) if speed is not None else None,
-        hold_s=hold_s,
-    )
-    return wp, yaw_deg
+def _layout(keys: tuple[str, ...]) -> tuple[int, ...]:
+    """Where each of ``_KEYS`` has its value in a line's groups (0: absent; group 0 is the indentation)."""
+    given = [k for k in keys if k is not None]
+    if len(set(given)) != len(given) or not {"x", "y", "z"} <= set(given):
+        raise _GiveUp  # a duplicate key, a coordinate missing
+    return tuple(2 + 2 * keys.index(k) if k in given else 0 for k in _KEYS)
 
 
 def _split(text: str) -> tuple[str, list[Waypoint], int]:
@@ -1366,22 +1340,50 @@ def _split(text: str) -> tuple[str, list[Waypoint], int]:
     lines = text.split("\n")
     indent: str | None = None
     waypoints: list[Waypoint] = []
-    yaw_prev = 0.0
+    yaw_deg = 0.0  # until a waypoint gives one; then each carries the one before
     item, other = _ITEM.fullmatch, _OTHER.fullmatch
+    layouts: dict[tuple[str, ...], tuple[int, ...]] = {}
+    num, radians, lo, hi = _number, math.radians, -MAX_COORD_M, MAX_COORD_M
     for end in range(first + 1, len(lines)):
-        line = lines[end]
-        m = item(line)
+        m = item(lines[end])
         if m is None:
-            if other(line):
+            if other(lines[end]):
                 continue
             break
-        groups = m.groups()
+        g = cast("tuple[str, ...]", m.groups())  # None where a pair is absent: never read
         if indent is None:
-            indent = groups[0]
-        elif groups[0] != indent:
+            indent = g[0]
+        elif g[0] != indent:
             raise _GiveUp
-        wp, yaw_prev = _waypoint(groups, end + 1, yaw_prev)
-        waypoints.append(wp)
+        keys = g[1::2]
+        layout = layouts.get(keys)
+        if layout is None:
+            layout = layouts[keys] = _layout(keys)
+        xi, yi, zi, yaw_i, t_i, stop_i, speed_i, hold_i = layout
+        if yaw_i:
+            yaw_deg = num(g[yaw_i], -MAX_YAW_DEG, MAX_YAW_DEG)
+        stop = False
+        if stop_i:
+            stop_text = g[stop_i]
+            if stop_text not in _BOOLS:
+                raise _GiveUp
+            stop = _BOOLS[stop_text]
+        hold_s = _positive(g[hold_i], 0.0, MAX_HOLD_S) if hold_i else None
+        if hold_s is not None and stop_i and not stop:
+            raise _GiveUp
+        waypoints.append(
+            Waypoint(
+                x_m=num(g[xi], lo, hi),
+                y_m=num(g[yi], lo, hi),
+                z_m=num(g[zi], lo, hi),
+                yaw_rad=radians(yaw_deg),
+                t_s=num(g[t_i], 0.0, MAX_TIME_S) if t_i else None,
+                stop=stop or hold_s is not None,
+                line=end + 1,
+                speed_mps=_positive(g[speed_i], MIN_SPEED_MPS, MAX_SPEED_MPS) if speed_i else None,
+                hold_s=hold_s,
+            )
+        )
         lines[end] = ""
         if len(waypoints) > MAX_WAYPOINTS:
             raise _GiveUp
