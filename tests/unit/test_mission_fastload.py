@@ -229,8 +229,9 @@ def test_seeded_corruptions_read_the_same() -> None:
     alphabet = " -:{},.#&*!'\"\n\t01e+x_yzt"
     rng = random.Random(20261218)
     taken = 0
-    for k in range(400):
-        text = (VALID[0], mission_yaml(6))[k % 2]
+    bases = (VALID[0], mission_yaml(6), VALID[3], VALID[5])  # untimed; timed; comments among; indent 0
+    for k in range(800):
+        text = bases[k % len(bases)]
         for _ in range(rng.randint(1, 3)):
             i = rng.randrange(len(text))
             edit = rng.randrange(3)
@@ -242,4 +243,4 @@ def test_seeded_corruptions_read_the_same() -> None:
                 text = text[:i] + rng.choice(alphabet) + text[i + 1 :]
         assert_same(text)
         taken += fast_parse(text, "<string>") is not None
-    assert 20 < taken < 380  # both paths exercised
+    assert 40 < taken < 760  # both paths exercised
