@@ -1264,8 +1264,8 @@ def _short(value: object, limit: int = 40) -> str:
 # * Every check the reader makes on such a waypoint is made here with the same bounds; the timing rules
 #   and the mission-level checks (corridor boxes, the fence) are the reader's own methods.
 #
-# Line breaks other than ``\n`` (``\r``, NEL, LS, PS) turn the fast path off: line numbers would need
-# YAML's own counting.
+# ``\r\n`` is read as ``\n`` (YAML reads both as one line break); other line breaks (a lone ``\r``, NEL,
+# LS, PS) turn the fast path off: line numbers would need YAML's own counting.
 
 _NUM = r"[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"  # _YAML12_FLOAT
 _BOOLS = {  # PyYAML's (YAML 1.1) plain booleans
@@ -1277,7 +1277,7 @@ _PAIR = rf" *({'|'.join(_KEYS)}): +({_NUM}|{'|'.join(_BOOLS)}) *"
 _ITEM = re.compile(rf"( *)- \{{{_PAIR}" + rf"(?:,{_PAIR})?" * (len(_KEYS) - 1) + r"\} *")
 _OTHER = re.compile(r" *(?:#.*)?")  # a blank or comment line among the waypoints: left in the header
 _START = re.compile(r"^waypoints: *$", re.MULTILINE)
-_OTHER_BREAKS = ("\r", "\x85", "\u2028", "\u2029")
+_OTHER_BREAKS = ("\r", "\x85", "\u2028", "\u2029")  # YAML's line breaks besides \n (and \r\n, one break)
 
 
 class _GiveUp(Exception):
@@ -1414,6 +1414,10 @@ def _waypoints_key_is_empty(root: yaml.Node | None, line: int) -> bool:
 def fast_parse(text: str, source: str) -> Mission | None:
     """The mission :func:`parse_mission` reads from ``text``, or None: not the common
     shape, or anything wrong (the loader then reads ``text`` itself)."""
+    if "\r\n" in text:
+        # One line break to YAML, wherever it is (in a scalar it reads as \n): the same lines, columns
+        # and values as with \n.
+        text = text.replace("\r\n", "\n")
     if any(c in text for c in _OTHER_BREAKS):
         return None
     try:

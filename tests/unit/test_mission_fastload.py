@@ -136,6 +136,20 @@ def test_valid_variants_read_the_same(text: str) -> None:
     assert_same(text, fast=True)
 
 
+CRLF_HEAD = 'name: "a \\\r\n  b"\r\nplanner:\r\n  method: min_snap\r\n  limits: {velocity: 5.0}\r\n'
+
+
+@pytest.mark.parametrize(
+    "text",
+    [*VALID, mission_yaml(50), CRLF_HEAD + "waypoints:\n  - {x: 0, y: 0, z: 1}\n  - {x: 1, y: 0, z: 1}\n"],
+)
+def test_crlf_line_ends_read_the_same(text: str) -> None:
+    """Windows line ends (and an escaped line break in a quoted name): the same Mission, lines included."""
+    crlf = text.replace("\r\n", "\n").replace("\n", "\r\n")
+    assert_same(crlf, fast=True)
+    assert bits(parse_mission(crlf)) == bits(parse_mission(text.replace("\r\n", "\n")))
+
+
 INVALID_OR_UNUSUAL = [
     untimed(["x: 0, y: 0, z: 1", "x: 1, y: 0, z: 1, x: 2"]),  # a duplicate key
     untimed(["x: 0, y: 0, z: 1", "x: 1, y: 0o7, z: 1"]),  # YAML 1.2 octal: valid, but not the fast path's
@@ -164,7 +178,9 @@ INVALID_OR_UNUSUAL = [
     HEAD + "waypoints:\n  - {x: 0, y: 0, z: 1}\n  - {x: 1, y: 0, z: 1}\n  bad\n",
     HEAD + "waypoints:\n  - {x: 0, y: 0, z: 1}\n  - {x: 1, y: 0, z: 1}\n\t\n",  # a tab
     HEAD + "waypoints:\n  - {x: 0, y: 0, z: 1}\n  # \x00\n  - {x: 1, y: 0, z: 1}\n",  # NUL in a comment
-    HEAD + "waypoints:\r\n  - {x: 0, y: 0, z: 1}\r\n  - {x: 1, y: 0, z: 1}\r\n",  # CRLF: the node walk
+    HEAD + "waypoints:\r  - {x: 0, y: 0, z: 1}\r  - {x: 1, y: 0, z: 1}\r",  # CR: the node walk
+    HEAD + "waypoints:\r\n  - {x: 0, y: 0, z: 1}\r  - {x: 1, y: 0, z: 1}\r\n",
+    HEAD + "waypoints:\r\n  - {x: 0, y: 0, z: 1}\r\n  - {x: 1, y: 0, z: 1e7}\r\n",  # CRLF, invalid
     HEAD + "waypoints:\n  - {x: 0, y: 0, z: 1}\u2028  - {x: 1, y: 0, z: 1}\n",
     HEAD + "waypoints:\n  - {x: 0, y: 0, z: 1}\n  - {x: 1, y: 0, z: 1}\nwaypoints:\n  - {x: 0, y: 0, z: 1}\n",
     HEAD + "waypoints:\n  - {x: 0, y: 0, z: 1}\n  - {x: 1, y: 0, z: 1}\n---\nname: n\n",
