@@ -13,7 +13,7 @@ import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import yaml
 
@@ -250,7 +250,14 @@ def _line_col(text: str, offset: int) -> tuple[int, int]:
 
 
 def parse_mission(text: str, *, source: str = "<string>") -> Mission:
-    """Validate mission YAML ``text``; ``source`` names it in messages."""
+    """Validate mission YAML ``text``; ``source`` names it in messages.
+
+    A long list of one-line waypoints is read by :func:`fast_parse` when the whole mission is
+    valid (the same Mission); anything else, and every problem, by the node walk below.
+    """
+    mission = fast_parse(text, source)
+    if mission is not None:
+        return mission
     return parse_mission_node(compose_located(text, source), source=source)
 
 
@@ -1031,6 +1038,9 @@ class _Reader:
 
     def boxes_hold_their_waypoints(self, mission: Mission, node: yaml.Node) -> bool:
         """Each box corridor must contain both waypoints of its segment (else no trajectory can exist)."""
+        planned = mission.planner.corridor
+        if (planned is None or planned.box is None) and all(w.corridor is None for w in mission.waypoints):
+            return True  # no segment has a box (20,000 segments took 13 ms to find none)
         items = node.value if isinstance(node, yaml.SequenceNode) else []
         for i in range(len(mission.waypoints) - 1):
             corridor = mission.segment_corridor(i)
@@ -1055,6 +1065,8 @@ class _Reader:
         instead = {"speed": "the times set the speeds",
                    "hold_s": "for a hold, give two waypoints at one place and heading, their times apart "
                              "by the hold"}  # fmt: skip
+        if all(wp.speed_mps is None and wp.hold_s is None for wp in wps):
+            return True
         for i, (wp, node) in enumerate(zip(wps, nodes, strict=True)):
             for key, value in (("speed", wp.speed_mps), ("hold_s", wp.hold_s)):
                 if value is not None:
@@ -1194,7 +1206,9 @@ def _yaml12_number(node: yaml.Node) -> float | None:
 
 def _construct(node: yaml.ScalarNode) -> Any:
     """The Python value of a resolved scalar (int, float, bool, null or str)."""
-    return yaml.SafeLoader("").construct_object(node)
+    # A bare constructor: building a whole SafeLoader per scalar (its reader, scanner, parser) was most of
+    # the time a long mission took to read.
+    return yaml.constructor.SafeConstructor().construct_object(node)
 
 
 def _kind(node: yaml.Node | None) -> str:
@@ -1223,6 +1237,201 @@ def _short(value: object, limit: int = 40) -> str:
     if len(text) > limit:
         return f"{text[: limit - 12]}… ({len(str(value))} characters)"
     return text
+
+
+# ----- the fast path ----------------------------------------------------------------------------------------
+# A fast path for the common shape of a long mission: a block list of one-line flow mappings of numbers.
+#
+# ``waypoints:`` at column 0 followed by lines such as ``  - {x: 1.5, y: 0, z: 2, yaw_deg: 90, t: 3.25}``
+# (keys among x, y, z, yaw_deg, t, stop, speed, hold_s; plain numbers, or a plain boolean for ``stop``) is
+# read by one regular expression per line instead of a YAML node per scalar. The rest of the document (the
+# *header*: every other line, the waypoint lines left empty so that every line keeps its number) goes through
+# the loader's own composer and reader, unchanged.
+#
+# The fast path only ever *accepts*: it returns the :class:`~gcs.mission.model.Mission` the loader would
+# return, or ``None`` the moment anything is not the common shape or not valid — then the loader reads the
+# whole text as it always has, and words and locates every problem itself. Why the two agree:
+#
+# * YAML is parsed left to right. The header and the full text are the same up to the end of the
+#   ``waypoints:`` line; if the header's top level is a block mapping whose ``waypoints`` key sits on that
+#   line at column 0 with an empty value, the parser stands after that key in both. There the waypoint lines
+#   (same indentation, ``- {`` then ``key: value`` pairs of the characters above only) are a block sequence
+#   of flow mappings of plain scalars, nothing else; after them the parser stands where the header's blank
+#   lines leave it. Blank and comment lines among them are left in the header (and so checked there).
+# * A plain scalar matching ``_NUM`` is read by :meth:`_Reader.number` as ``float`` of its
+#   text, whichever way YAML 1.1 resolves it (int, octal, float, or a string YAML 1.2 reads as a number),
+#   except ``-0``: an integer zero, so ``+0.0`` (:func:`plain_number`; tested against the reader).
+# * Every check the reader makes on such a waypoint is made here with the same bounds; the timing rules
+#   and the mission-level checks (corridor boxes, the fence) are the reader's own methods.
+#
+# ``\r\n`` is read as ``\n`` (YAML reads both as one line break); other line breaks (a lone ``\r``, NEL,
+# LS, PS) turn the fast path off: line numbers would need YAML's own counting.
+
+_NUM = r"[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"  # _YAML12_FLOAT
+_BOOLS = {  # PyYAML's (YAML 1.1) plain booleans
+    **dict.fromkeys(("yes", "Yes", "YES", "true", "True", "TRUE", "on", "On", "ON"), True),
+    **dict.fromkeys(("no", "No", "NO", "false", "False", "FALSE", "off", "Off", "OFF"), False),
+}
+_KEYS = ("x", "y", "z", "yaw_deg", "t", "stop", "speed", "hold_s")
+_PAIR = rf" *({'|'.join(_KEYS)}): +({_NUM}|{'|'.join(_BOOLS)}) *"
+_ITEM = re.compile(rf"( *)- \{{{_PAIR}" + rf"(?:,{_PAIR})?" * (len(_KEYS) - 1) + r"\} *")
+_OTHER = re.compile(r" *(?:#.*)?")  # a blank or comment line among the waypoints: left in the header
+_START = re.compile(r"^waypoints: *$", re.MULTILINE)
+_OTHER_BREAKS = ("\r", "\x85", "\u2028", "\u2029")  # YAML's line breaks besides \n (and \r\n, one break)
+
+
+class _GiveUp(Exception):
+    """Not the common shape, or not valid: the loader reads the text its own way."""
+
+
+def plain_number(text: str) -> float:
+    """What the loader reads from a plain scalar ``text`` that matches ``_NUM`` (any finite-or-not value)."""
+    return 0.0 if text == "-0" else float(text)
+
+
+def _number(text: str, lo: float, hi: float) -> float:
+    """A number in [lo, hi] from a value the line's regular expression matched (``_NUM`` or a boolean)."""
+    if text in _BOOLS:
+        raise _GiveUp
+    value = 0.0 if text == "-0" else float(text)  # plain_number
+    if not lo <= value <= hi:  # also every non-finite value
+        raise _GiveUp
+    return value
+
+
+def _positive(text: str, least: float, hi: float) -> float:
+    value = _number(text, least, hi)
+    if not value > 0.0:
+        raise _GiveUp
+    return value
+
+
+class _FastReader(_Reader):
+    """The loader's reader with the waypoints already read, giving up on the first problem."""
+
+    def __init__(self, source: str, waypoints: list[Waypoint]) -> None:
+        super().__init__(source)
+        self._waypoints = waypoints
+
+    def fail(self, node: yaml.Node | None, field: str, message: str) -> None:
+        raise _GiveUp
+
+    def waypoints(self, node: yaml.Node, geo: Any = None) -> tuple[Waypoint, ...] | None:
+        wps = self._waypoints
+        if not self.timing(wps, cast("list[yaml.Node]", [None] * len(wps))):
+            raise _GiveUp
+        return tuple(wps)
+
+
+def _layout(keys: tuple[str, ...]) -> tuple[int, ...]:
+    """Where each of ``_KEYS`` has its value in a line's groups (0: absent; group 0 is the indentation)."""
+    given = [k for k in keys if k is not None]
+    if len(set(given)) != len(given) or not {"x", "y", "z"} <= set(given):
+        raise _GiveUp  # a duplicate key, a coordinate missing
+    return tuple(2 + 2 * keys.index(k) if k in given else 0 for k in _KEYS)
+
+
+def _split(text: str) -> tuple[str, list[Waypoint], int]:
+    """(the header, the waypoints, the 0-based line of ``waypoints:``)."""
+    start = _START.search(text)
+    if start is None:
+        raise _GiveUp
+    first = text.count("\n", 0, start.start())  # the line of `waypoints:`
+    lines = text.split("\n")
+    indent: str | None = None
+    waypoints: list[Waypoint] = []
+    yaw_deg = 0.0  # until a waypoint gives one; then each carries the one before
+    item, other = _ITEM.fullmatch, _OTHER.fullmatch
+    layouts: dict[tuple[str, ...], tuple[int, ...]] = {}
+    num, radians, lo, hi = _number, math.radians, -MAX_COORD_M, MAX_COORD_M
+    for end in range(first + 1, len(lines)):
+        m = item(lines[end])
+        if m is None:
+            if other(lines[end]):
+                continue
+            break
+        g = cast("tuple[str, ...]", m.groups())  # None where a pair is absent: never read
+        if indent is None:
+            indent = g[0]
+        elif g[0] != indent:
+            raise _GiveUp
+        keys = g[1::2]
+        layout = layouts.get(keys)
+        if layout is None:
+            layout = layouts[keys] = _layout(keys)
+        xi, yi, zi, yaw_i, t_i, stop_i, speed_i, hold_i = layout
+        if yaw_i:
+            yaw_deg = num(g[yaw_i], -MAX_YAW_DEG, MAX_YAW_DEG)
+        stop = False
+        if stop_i:
+            stop_text = g[stop_i]
+            if stop_text not in _BOOLS:
+                raise _GiveUp
+            stop = _BOOLS[stop_text]
+        hold_s = _positive(g[hold_i], 0.0, MAX_HOLD_S) if hold_i else None
+        if hold_s is not None and stop_i and not stop:
+            raise _GiveUp
+        waypoints.append(
+            Waypoint(
+                x_m=num(g[xi], lo, hi),
+                y_m=num(g[yi], lo, hi),
+                z_m=num(g[zi], lo, hi),
+                yaw_rad=radians(yaw_deg),
+                t_s=num(g[t_i], 0.0, MAX_TIME_S) if t_i else None,
+                stop=stop or hold_s is not None,
+                line=end + 1,
+                speed_mps=_positive(g[speed_i], MIN_SPEED_MPS, MAX_SPEED_MPS) if speed_i else None,
+                hold_s=hold_s,
+            )
+        )
+        lines[end] = ""
+        if len(waypoints) > MAX_WAYPOINTS:
+            raise _GiveUp
+    if len(waypoints) < 2:
+        raise _GiveUp
+    return "\n".join(lines), waypoints, first
+
+
+def _waypoints_key_is_empty(root: yaml.Node | None, line: int) -> bool:
+    """The header's top level is a block mapping whose ``waypoints`` key is on ``line``, column 0, and
+    empty (the waypoint lines were blanked)."""
+    if not isinstance(root, yaml.MappingNode) or root.flow_style:
+        return False
+    for key, value in root.value:
+        if isinstance(key, yaml.ScalarNode) and key.tag == _STR_TAG and key.value == "waypoints":
+            return (
+                key.style is None
+                and key.start_mark.line == line
+                and key.start_mark.column == 0
+                and isinstance(value, yaml.ScalarNode)
+                and value.tag == _NULL_TAG
+                and value.value == ""
+                and value.style is None
+            )
+    return False
+
+
+def fast_parse(text: str, source: str) -> Mission | None:
+    """The mission :func:`parse_mission` reads from ``text``, or None: not the common
+    shape, or anything wrong (the loader then reads ``text`` itself)."""
+    if "\r\n" in text:
+        # One line break to YAML, wherever it is (in a scalar it reads as \n): the same lines, columns
+        # and values as with \n.
+        text = text.replace("\r\n", "\n")
+    if any(c in text for c in _OTHER_BREAKS):
+        return None
+    try:
+        header, waypoints, line = _split(text)
+        root = compose_located(header, source)
+        if not _waypoints_key_is_empty(root, line):
+            return None
+        reader = _FastReader(source, waypoints)
+        mission = reader.mission(root)
+    except (_GiveUp, MissionError):
+        return None
+    if reader.issues or mission is None:
+        return None
+    return mission
 
 
 # The node walker, for files that embed missions or share their conventions (gcs.fleet.loader): its generic
