@@ -64,7 +64,24 @@ class Plan:
         from gcs.planning.fence import FenceCheck, check_fence
 
         mission, traj, report = self.mission, self.trajectory, self.report
-        pk = peaks(traj)
+        if report is not None:  # the check found these exactly already: no second search
+            found, at = report.peaks(), report.peak_times()
+            motion = {
+                "speed_mps": found["speed_mps"],
+                "speed_t_s": at["speed_mps"],
+                "accel_mps2": found["accel_mps2"],
+                "accel_t_s": at["accel_mps2"],
+                "yaw_rate_dps": found["yaw_rate_dps"],
+            }
+        else:
+            pk = peaks(traj)
+            motion = {
+                "speed_mps": pk.speed_mps,
+                "speed_t_s": pk.speed_t_s,
+                "accel_mps2": pk.accel_mps2,
+                "accel_t_s": pk.accel_t_s,
+                "yaw_rate_dps": float(np.degrees(pk.yaw_rate_radps)),
+            }
         corridor = traj.metadata.get("corridor")
         guide = mission.planner.guide
         info: dict[str, Any] = {
@@ -91,13 +108,7 @@ class Plan:
             "corridor_max_violation_m": corridor["max_violation_m"] if isinstance(corridor, dict) else None,
             "corridor": corridor if isinstance(corridor, dict) else None,
             "guide_weight": guide.weight if guide is not None else 0.0,
-            "peaks": {
-                "speed_mps": pk.speed_mps,
-                "speed_t_s": pk.speed_t_s,
-                "accel_mps2": pk.accel_mps2,
-                "accel_t_s": pk.accel_t_s,
-                "yaw_rate_dps": float(np.degrees(pk.yaw_rate_radps)),
-            },
+            "peaks": motion,
             "bounds": {},
             "violations": [],
             "fence": None,

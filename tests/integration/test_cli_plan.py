@@ -193,13 +193,13 @@ def test_time_scaling_meets_every_limit(tmp_path: Path) -> None:
     assert info["feasible"] is True
     assert info["time_scale"] > 1.0
     assert info["total_time_s"] == pytest.approx(12.0 * info["time_scale"])
-    for name, bound in info["bounds"].items():
+    for name, bound in info["bounds"].items():  # to the check's own rounding allowance, 1e-9 of the bound
         if bound is None:
             continue
         if name.endswith("_min") or name == "rotor_speed_min_radps":
-            assert info["peaks"][name] >= bound
+            assert info["peaks"][name] >= bound * (1 - 1e-9)
         else:
-            assert info["peaks"][name] <= bound
+            assert info["peaks"][name] <= bound * (1 + 1e-9)
     # The shortest: 0.2 % faster breaks a limit (the scale is found to 0.1 %).
     assert max(info["peaks"][n] / b for n, b in info["bounds"].items() if b and n in
                ("speed_mps", "tilt_deg", "body_rate_dps")) > 0.99  # fmt: skip
