@@ -38,7 +38,7 @@ MIN_SAMPLE_TURN_RAD = 0.005  # ... and the finest spacing asked for, near horizo
 MAX_FLATNESS_SAMPLES = 20_000
 SCALE_TOLERANCE = 1e-3
 MAX_FLIGHT_S = MAX_TIME_S  # the longest a scaled plan may last: as long as a mission's times may run
-_MAX_GROWTH_STEPS = 40
+_MAX_SEARCH_STEPS = 80  # checks the time-scaling search makes at most before its bisection
 
 # name: (unit, kind, exponent of the time scale it follows, description)
 LIMITS: dict[str, tuple[str, str, int, str]] = {
@@ -384,6 +384,57 @@ def check_feasibility(
     return FeasibilityReport(tuple(checks))
 
 
+_EXACT_LAWS = frozenset({"speed_mps", "accel_mps2", "jerk_mps3", "yaw_rate_dps"})  # peak ∝ k^-exponent
+_LAW_SLACK = 1e-9  # relative: how exactly a retimed plan's peaks follow their law (rounding of its times)
+
+
+def _ratio(c: LimitCheck) -> float | None:
+    """How far ``c`` is from its bound, as (peak + error) / bound (bound / (peak − error) for a minimum):
+    > 1 violated; None when unbounded."""
+    if c.bound is None or c.bound <= 0:
+        return None
+    if c.kind == "max":
+        return (c.peak + c.error_bound) / c.bound if c.peak > 0 else 0.0
+    low = c.peak - c.error_bound
+    return c.bound / low if low > 0 else 2.0
+
+
+def _law_estimates(
+    k: float, rep: FeasibilityReport, seen: dict[float, FeasibilityReport]
+) -> tuple[float, float, str | None, bool]:
+    """From the check at stretch ``k``: the stretch factor that puts the most binding limit on its bound by
+    the fixed laws (:data:`LIMITS` exponents); the same with each nonlinear limit's exponent measured
+    between this check and the nearest other one (a secant in log k, log ratio; the law's where it cannot be
+    measured); the limit that binds by the latter; and whether that limit stalls (its measured exponent
+    under a quarter of its law's: a bound it approaches only slowly, or never, as the stretch grows)."""
+    others = [kk for kk in seen if kk != k]
+    near = min(others, key=lambda kk: abs(math.log(kk / k))) if others else None
+    fixed, secant, binding, stalled = 0.0, 0.0, None, False
+    for c, c_near in zip(rep.checks, seen[near].checks if near is not None else rep.checks, strict=True):
+        r = _ratio(c)
+        if r is None or r <= 0:
+            continue
+        expo = float(LIMITS[c.name][2])
+        measured, stall = expo, False
+        r_near = _ratio(c_near)
+        if (
+            near is not None
+            and c.name not in _EXACT_LAWS
+            and r_near is not None
+            and r_near > 0
+            and abs(math.log(k / near)) > 1e-4
+        ):
+            slope = -math.log(r / r_near) / math.log(k / near)
+            if math.isfinite(slope) and 0.05 * expo <= slope <= 20.0 * expo:
+                measured = slope
+            stall = not slope >= 0.25 * expo
+        fixed = max(fixed, r ** (1.0 / expo))
+        f_secant = r ** (1.0 / measured)
+        if f_secant > secant:
+            secant, binding, stalled = f_secant, c.name, stall
+    return (fixed or 1.0), (secant or 1.0), binding, stalled
+
+
 def scale_to_limits(
     plan: Callable[[FloatArray], Trajectory],
     durations: FloatArray,
@@ -393,21 +444,40 @@ def scale_to_limits(
     min_stretch: float = 0.0,
     tolerance: float = SCALE_TOLERANCE,
     first: tuple[Trajectory, FeasibilityReport] | None = None,
+    exact_laws: bool = False,
+    counts: dict[str, int] | None = None,
 ) -> tuple[Trajectory, FeasibilityReport]:
     """The shortest uniform stretch ``k · durations`` whose plan passes ``check``.
 
     ``plan(durations)`` builds the trajectory; with ``allow_speedup`` False, ``k >= 1``, else
     ``k >= min_stretch`` (the speed-up that keeps every segment at its floor, ``min_segment_time``).
     ``first``: ``plan(durations)`` and its check, when the caller has them (k = 1 is not planned again).
+    ``exact_laws``: ``plan`` re-times one solution (:func:`gcs.planning.planner.retimed`), so speed,
+    acceleration, jerk and yaw rate follow k^-1, k^-2, k^-3, k^-1 exactly: a stretch below the one those
+    laws give is infeasible without a check. ``counts`` gets "plans" and "checks" added.
     Raises :class:`InfeasibleTrajectory` when no stretch helps (a limit that even hovering breaks).
+
+    The search: from each check, the stretch that puts the binding limit on its bound — by the laws, with
+    each nonlinear limit's exponent measured between two checks (a secant in log k, log ratio), aimed a
+    quarter tolerance past it — until a feasible stretch is within the tolerance of an infeasible one
+    (checked, or certified by an exact law), or is feasible with its binding limit within half the
+    tolerance by both the fixed law and the secant; bisection on the full check otherwise. The returned
+    plan is the one checked.
     """
+    tally = counts if counts is not None else {}
     cache: dict[float, tuple[Trajectory, FeasibilityReport]] = {} if first is None else {1.0: first}
 
     def attempt(k: float) -> tuple[Trajectory, FeasibilityReport]:
         if k not in cache:
             tr = plan(durations * k)
-            cache[k] = (tr, check(tr))
+            tally["plans"] = tally.get("plans", 0) + 1
+            rep = check(tr)
+            tally["checks"] = tally.get("checks", 0) + 1
+            cache[k] = (tr, rep)
         return cache[k]
+
+    def reports() -> dict[float, FeasibilityReport]:
+        return {kk: v[1] for kk, v in cache.items()}
 
     def feasible(k: float) -> bool:
         return attempt(k)[1].feasible
@@ -416,62 +486,67 @@ def scale_to_limits(
         tr, rep = attempt(k)
         return tr, FeasibilityReport(rep.checks, k)
 
-    def binding_factor(rep: FeasibilityReport) -> float:
-        """The stretch that puts the most binding limit on its bound, by its scaling law."""
-        factors = []
+    def exact_floor(k: float, rep: FeasibilityReport) -> float:
+        """Below this stretch an exact-law limit is broken (0 when none certifies anything)."""
+        if not exact_laws:
+            return 0.0
+        out = 0.0
         for c in rep.checks:
-            if c.bound is None or c.bound <= 0:
-                continue
-            expo = LIMITS[c.name][2]
-            if c.kind == "max":
-                ratio = (c.peak + c.error_bound) / c.bound if c.peak > 0 else 0.0
-            else:
-                low = c.peak - c.error_bound
-                ratio = c.bound / low if low > 0 else 2.0
-            if ratio > 0:
-                factors.append(ratio ** (1.0 / expo))
-        return max(factors) if factors else 1.0
+            r = _ratio(c)
+            if c.name in _EXACT_LAWS and r is not None and r > 1.0:
+                out = max(out, k * r ** (1.0 / LIMITS[c.name][2]) * (1.0 - _LAW_SLACK))
+        return out
 
-    # Fixed point on the scaling laws: exact for speed, acceleration and jerk, close for the others, so it
-    # usually lands within the tolerance in two or three plans. Bisection finishes the job otherwise.
     floor = 1.0 if not allow_speedup else min(max(min_stretch, 0.0), 1.0)
+    total = float(np.sum(durations))
     k = 1.0
-    feasible_k = math.inf
-    infeasible_k = floor
-    for _ in range(8):
+    feasible_k = math.inf  # the shortest stretch checked feasible
+    infeasible_k = floor if allow_speedup else 0.0  # the longest known infeasible (checked or certified)
+    widths: list[float] = []  # log width of the bracket after each step that had one
+    for _ in range(_MAX_SEARCH_STEPS):
         rep = attempt(k)[1]
         if rep.feasible:
             feasible_k = min(feasible_k, k)
         else:
             infeasible_k = max(infeasible_k, k)
-        k_next = max(k * binding_factor(rep), floor)
-        total_s = k_next * float(np.sum(durations))
-        if not rep.feasible and total_s > MAX_FLIGHT_S:  # refuse now, before the stretch overflows
-            raise InfeasibleTrajectory(
-                f"meeting the limits needs {total_s:.3g} s ({k_next:.3g}x the times), more than the "
-                f"{MAX_FLIGHT_S:.0f} s a mission may last; give the waypoints more time or relax the limits: "
-                + "; ".join(v.describe() for v in rep.violations())
-            )
-        if rep.feasible and (abs(k_next / k - 1.0) < tolerance / 2 or k_next == k):
-            return done(k)
-        if not math.isfinite(k_next) or k_next <= 0:
+        infeasible_k = max(infeasible_k, exact_floor(k, rep))
+        f_fixed, f_secant, binding, stalled = _law_estimates(k, rep, reports())
+        if math.isfinite(feasible_k):
+            if feasible_k <= floor or feasible_k <= infeasible_k * (1.0 + tolerance):
+                return done(feasible_k)
+            if rep.feasible and k == feasible_k and min(f_fixed, f_secant) > 1.0 - tolerance / 2:
+                return done(k)
+        k_next = max(k * f_secant * (1.0 + tolerance / 4), floor)
+        if not math.isfinite(feasible_k):
+            if not math.isfinite(k_next) or stalled or k_next <= k:
+                k_next = 2.0 * max(k, infeasible_k)  # the laws see no way up, or a slow one: grow
+                if k_next * total > MAX_FLIGHT_S:
+                    break
+            elif k_next * total > MAX_FLIGHT_S:  # refuse now, before the stretch overflows
+                raise InfeasibleTrajectory(
+                    f"meeting the limits needs {k_next * total:.3g} s ({k_next:.3g}x the times), more than "
+                    f"the {MAX_FLIGHT_S:.0f} s a mission may last; give the waypoints more time or relax the "
+                    "limits: " + "; ".join(v.describe() for v in rep.violations())
+                )
+            elif k_next <= infeasible_k:
+                k_next = infeasible_k * (1.0 + tolerance / 4)  # just past what an exact law rules out
+        else:
+            # Safeguarded: inside the bracket, and halving its (log) width at least every second step; a
+            # binding minimum whose margin is undefined (a negative rotor speed) gives no estimate.
+            low = infeasible_k if infeasible_k > 0 else feasible_k / 2.0
+            width = math.log(feasible_k / low)
+            widths.append(width)
+            slow = len(widths) >= 3 and width > 0.5 * widths[-3]
+            undefined = binding is not None and LIMITS[binding][1] == "min" and _ratio_undefined(rep, binding)
+            margin = 1.0 + tolerance / 4
+            if slow or undefined or not low * margin < k_next < feasible_k / margin:
+                k_next = math.sqrt(low * feasible_k)
+        if k_next in cache:
             break
         k = k_next
     if not math.isfinite(feasible_k):
-        hi = max(k, infeasible_k, 1e-6)
-        found = False
-        for _ in range(_MAX_GROWTH_STEPS):
-            if feasible(hi):
-                found = True
-                break
-            infeasible_k = max(infeasible_k, hi)
-            hi *= 1.25
-            if hi * float(np.sum(durations)) > MAX_FLIGHT_S:
-                break
-        if not found:
-            what = "; ".join(v.describe() for v in attempt(hi)[1].violations())
-            raise InfeasibleTrajectory(f"no time scaling meets the limits (even {hi:.3g}x the times): {what}")
-        feasible_k = hi
+        what = "; ".join(v.describe() for v in attempt(k)[1].violations())
+        raise InfeasibleTrajectory(f"no time scaling meets the limits (even {k:.3g}x the times): {what}")
     lo, hi = infeasible_k, feasible_k
     if lo <= 0:
         lo = hi / 2.0
@@ -488,18 +563,28 @@ def scale_to_limits(
     return done(hi)
 
 
+def _ratio_undefined(rep: FeasibilityReport, name: str) -> bool:
+    """Whether the minimum ``name`` is at or below zero (less its error bound): :func:`_ratio` is then a
+    stand-in, no margin."""
+    c = next(c for c in rep.checks if c.name == name)
+    return c.peak - c.error_bound <= 0
+
+
 @dataclass
 class PlanTimings:
     """Where the planning time went, ms of wall clock (``gcs plan --json``: ``solve_ms`` ...).
 
     ``solve_ms``: planning the mission at its own (or allocated) times; ``feasibility_ms``: every check
     against the limits (of the first plan and of each time-scaling candidate), the jump check and the
-    fence check; ``scaling_ms``: the time-scaling search less its checks (its re-solves, mostly).
+    fence check; ``scaling_ms``: the time-scaling search less its checks (its re-solves, if any).
     """
 
     solve_ms: float = 0.0
     feasibility_ms: float = 0.0
     scaling_ms: float = 0.0
+    scaling_plans: int = 0  # trajectories the scaling made (re-timed or solved again)
+    scaling_solves: int = 0  # ... of them solved again (the method is not invariant under a stretch)
+    scaling_checks: int = 0  # full checks the scaling ran (the first plan's not counted)
 
 
 def _ms_since(started: float) -> float:
@@ -513,6 +598,7 @@ def plan_feasible(
     scale: bool = True,
     method: str | None = None,
     timings: PlanTimings | None = None,
+    retime: bool = True,
 ) -> tuple[Trajectory, FeasibilityReport]:
     """Plan ``mission`` and make it feasible for ``vehicle`` by time scaling (unless ``scale`` is False).
 
@@ -520,8 +606,19 @@ def plan_feasible(
     their top speed (with ``limits.velocity``), and may be sped up as well as slowed down to the shortest
     time within the limits; timed ones are only slowed down. Holds keep their length: scaling stretches
     the moving segments only. ``timings``, when given, gets the time of each part added to it.
+
+    Where the method is invariant under the stretch (:func:`gcs.planning.planner.stretch_invariant`), each
+    stretch is the first plan re-timed (:func:`gcs.planning.planner.retimed`), not solved again; ``retime``
+    False solves every stretch again (as before re-timing; for comparison).
     """
-    from gcs.planning.planner import Waypoints, mission_waypoints, plan_waypoints, segment_specs
+    from gcs.planning.planner import (
+        Waypoints,
+        mission_waypoints,
+        plan_waypoints,
+        retimed,
+        segment_specs,
+        stretch_invariant,
+    )
 
     spent = timings if timings is not None else PlanTimings()
     started = time.perf_counter()
@@ -537,11 +634,13 @@ def plan_feasible(
     durations = np.diff(wp.times)
     holds = wp.hold_segments()
 
-    def plan(d: FloatArray) -> Trajectory:
+    def times_for(d: FloatArray) -> FloatArray:
         d = np.where(holds, durations, d)  # a hold lasts what the mission says, whatever the scaling
-        times = np.concatenate([[wp.times[0]], wp.times[0] + np.cumsum(d)])
+        return np.concatenate([[wp.times[0]], wp.times[0] + np.cumsum(d)])
+
+    def solve(d: FloatArray) -> Trajectory:
         return plan_waypoints(
-            Waypoints(times=times, pos=wp.pos, yaw=wp.yaw, stops=wp.stops, origin=wp.origin),
+            Waypoints(times=times_for(d), pos=wp.pos, yaw=wp.yaw, stops=wp.stops, origin=wp.origin),
             method=chosen,
             yaw_method=cfg.yaw_method,
             frame=mission.frame,
@@ -550,6 +649,21 @@ def plan_feasible(
             metadata={"mission": mission.name, "source": mission.source},
         )
 
+    first = solve(durations)
+    spent.solve_ms += _ms_since(started)
+    invariant = retime and stretch_invariant(chosen, cfg.yaw_method, segments=specs, holds=holds,
+                                             accel_limit_mps2=limits.acceleration_mps2)  # fmt: skip
+
+    def plan(d: FloatArray) -> Trajectory:
+        spent.scaling_plans += 1
+        if invariant:
+            stretch = np.where(holds, 1.0, d / durations)
+            tr = retimed(first, times_for(d), stretch)
+            if tr is not None:
+                return tr
+        spent.scaling_solves += 1
+        return solve(d)
+
     def check(tr: Trajectory) -> FeasibilityReport:
         check_started = time.perf_counter()
         try:
@@ -557,19 +671,24 @@ def plan_feasible(
         finally:
             spent.feasibility_ms += _ms_since(check_started)
 
-    first = plan(durations)
-    spent.solve_ms += _ms_since(started)
     started = time.perf_counter()
     _refuse_jumps(first)
     spent.feasibility_ms += _ms_since(started)
     first_report = check(first)
     if not scale:
         return first, first_report
+    started = time.perf_counter()
+    if invariant and not first_report.feasible:
+        _refuse_hover_breach(first, vehicle, limits)
+    spent.feasibility_ms += _ms_since(started)
     # Sped up (untimed), no segment may get shorter than the floor its allocation respected.
     min_stretch = cfg.min_segment_time_s / float(np.min(durations[~holds]))
     started, checks_before = time.perf_counter(), spent.feasibility_ms
+    counts: dict[str, int] = {}
     traj, report = scale_to_limits(plan, durations, check, allow_speedup=not mission.timed,
-                                   min_stretch=min_stretch, first=(first, first_report))  # fmt: skip
+                                   min_stretch=min_stretch, first=(first, first_report),
+                                   exact_laws=invariant, counts=counts)  # fmt: skip
+    spent.scaling_checks += counts.get("checks", 0)
     spent.scaling_ms += max(0.0, _ms_since(started) - (spent.feasibility_ms - checks_before))
     if traj.duration > MAX_FLIGHT_S:
         # A plan this long is no flight (and sampling it for --csv would never end): scaling that far only
@@ -579,6 +698,35 @@ def plan_feasible(
             f"{MAX_FLIGHT_S:.0f} s a mission may last; give the waypoints more time or relax the limits"
         )
     return traj, report
+
+
+def _refuse_hover_breach(traj: Trajectory, vehicle: Vehicle, limits: Limits) -> None:
+    """Refuse at once a thrust limit that the plan breaks at rest, where no stretch changes it.
+
+    At an end of the trajectory where velocity and acceleration are exactly zero, the thrust is the
+    weight (f = m (a + g) + k v, gcs/flatness.py) — for every stretch of a re-timed plan too, whose
+    derivatives there are those zeros divided by powers of k. A thrust bound that excludes the weight is
+    then broken by every stretch: the search would otherwise check one stretch after another up to
+    ``MAX_FLIGHT_S`` before refusing (seconds on a tight-corridor mission).
+    """
+    bounds = bounds_for(limits, vehicle)
+    hover = vehicle.weight_n / vehicle.max_thrust_n if vehicle.max_thrust_n > 0 else math.nan
+    top, bottom = bounds["thrust_frac"], bounds["thrust_frac_min"]
+    broken = (top is not None and hover > top * (1 + 1e-9)) or (
+        bottom is not None and hover < bottom * (1 - 1e-9)
+    )
+    if not broken:
+        return
+    for t in (traj.start_time, traj.end_time):
+        v, a = traj.position(np.array([t]), 1), traj.position(np.array([t]), 2)
+        if not (np.all(v == 0.0) and np.all(a == 0.0)):
+            continue
+        bound = top if top is not None and hover > top * (1 + 1e-9) else bottom
+        rel = "above" if bound is top else "below"
+        raise InfeasibleTrajectory(
+            f"no time scaling meets the limits (at rest, t={t:.3f} s, the thrust is the weight at any "
+            f"stretch): thrust {hover:.4g} of max thrust is {rel} its limit {bound:.4g} of max thrust"
+        )
 
 
 JUMP_REL_TOL = 1e-7  # of the derivative's largest value on the axis

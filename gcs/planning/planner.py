@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import numpy as np
 
@@ -131,6 +131,90 @@ def plan_waypoints(
         metadata=meta,
     )
     return traj
+
+
+# Retiming: a plan made again at stretched times, without solving again.
+RETIME_ROUNDING_TOL = 1e-11  # largest relative error the stored break times may put on a piece's stretch
+
+
+def stretch_invariant(
+    method: str,
+    yaw_method: str,
+    *,
+    segments: list[SegmentSpec] | None = None,
+    holds: np.ndarray | None = None,
+    accel_limit_mps2: float | None = None,
+) -> bool:
+    """Whether the plan at the segment times stretched by any k > 0 — every segment but the holds, which
+    keep their length — is the plan at the given times with each piece's duration stretched by k and the
+    same coefficients (normalised local time), so that :func:`retimed` may stand in for a new solve.
+
+    Per method (``tests/unit/test_planner.py`` compares the two to 1e-9 for each):
+
+    - min_accel / min_jerk / min_snap: the cost is ``Σ T_i^(1-2r) e_iᵀ H e_i`` in the normalised Hermite data
+      ``e_i`` (``T_i^j p^(j)`` at both ends of segment i); with the knot derivatives written as
+      ``p^(j) = q^(j) / k^j`` a uniform stretch leaves every ``e_i`` a function of q alone and multiplies the
+      cost by ``k^(1-2r)``: the same minimiser, the same coefficients. A hold lies between two stop knots,
+      where every Hermite variable is fixed, so the problem splits there into independent parts each
+      stretched uniformly (and the hold is the constant at its waypoint, whatever its length).
+    - cubic / quintic / septic (rest to rest), linear: each segment's coefficients are its end values only.
+    - lspb: blends of a third of the segment, unless ``accel_limit_mps2`` lengthens them: that limit is an
+      absolute acceleration and does not stretch (not invariant then).
+    - global_poly: one polynomial in ``2 (t − t0) / (t_n − t0) − 1``, the same nodes for a uniform stretch;
+      not with holds (their length is fixed: the stretch is not uniform).
+    - corridors and guides (:func:`gcs.planning.corridor.plan_corridor`): the guide term carries
+      ``T^(-2r) ∫ dt``, the same power ``T^(1-2r)`` as the derivative cost, and the corridor rows bound
+      positions at fixed normalised times: the QP in normalised units is the same (it is solved in units of
+      the geometric mean segment time), and so are its continuous-time verification rounds, which read the
+      coefficients only. With holds, guides on min_accel keep the acceleration free at rest knots (the
+      problem does not split at the hold): not invariant.
+    """
+    any_hold = holds is not None and bool(np.any(holds))
+    for m, is_position in ((method, True), (yaw_method, False)):
+        if m == "lspb" and is_position and accel_limit_mps2 is not None:
+            return False
+        if m == "global_poly" and any_hold:
+            return False
+        if m not in OPTIMAL_ORDER and m not in REST_ORDER and m not in ("linear", "lspb", "global_poly"):
+            return False
+    guiding = segments is not None and any(s.guide_weight > 0 for s in segments)
+    return not (guiding and any_hold and OPTIMAL_ORDER.get(method, 3) < 3)
+
+
+def retimed(traj: Trajectory, times: FloatArray, stretch: FloatArray) -> Trajectory | None:
+    """``traj`` with its waypoint times replaced by ``times``, segment i meant to be ``stretch[i]`` times as
+    long as before: every piece keeps its coefficients and its place in its segment (the fraction of the
+    segment where it starts). :func:`stretch_invariant` says when that is the plan at ``times``.
+
+    None when the stored times cannot carry it exactly enough: a piece's new duration is a difference of
+    rounded times, and its relative error against ``stretch`` times the old one (an ulp of t over the
+    piece's length) becomes a jump of that relative size in the derivatives at its ends, where a new solve
+    is consistent with the rounded times. Retimed only when that error is at most ``RETIME_ROUNDING_TOL``
+    on every piece.
+    """
+    old = traj.waypoint_times
+    new = np.ascontiguousarray(times, dtype=float)
+    factor = np.asarray(stretch, dtype=float)
+    if new.shape != old.shape or factor.shape != (old.size - 1,) or not np.all(np.diff(new) > 0):
+        return None
+    axes = []
+    for axis in traj.axes():
+        b = axis.breaks
+        seg = np.clip(np.searchsorted(old, b, side="right") - 1, 0, old.size - 2)
+        frac = (b - old[seg]) / (old[seg + 1] - old[seg])
+        nb = new[seg] + (new[seg + 1] - new[seg]) * frac
+        at_knot = b == old[seg]
+        nb[at_knot] = new[seg[at_knot]]
+        nb[-1] = new[-1]
+        dur = np.diff(nb)
+        if not np.all(dur > 0):
+            return None
+        err = np.abs(dur / (axis.durations * factor[seg[:-1]]) - 1.0)
+        if not np.all(err <= RETIME_ROUNDING_TOL):
+            return None
+        axes.append(PiecewisePolynomial(nb, axis.coeffs))
+    return replace(traj, x=axes[0], y=axes[1], z=axes[2], yaw=axes[3], waypoint_times=new,
+                   metadata=dict(traj.metadata))  # fmt: skip
 
 
 def segment_specs(mission: Mission) -> list[SegmentSpec]:
