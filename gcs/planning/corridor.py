@@ -31,6 +31,7 @@ import os
 import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
+from typing import TypeAlias
 
 import numpy as np
 import osqp
@@ -276,7 +277,7 @@ def _plan_normalised(
         return x.reshape(n_knots, h, 3)
 
     corridor_segments = [i for i, s in enumerate(specs) if s.corridor is not None]
-    lu = scipy.sparse.linalg.splu(p_scaled)
+    lu = _factorise(p_scaled)
     y_free = lu.solve(-0.5 * (q_axes * d[:, None]))  # the unconstrained optimum, exact
     if not corridor_segments:
         knots = knots_from(y_free * d[:, None])
@@ -422,6 +423,40 @@ def _lost_accuracy(times: FloatArray) -> str:
     )
 
 
+class _BandedCholesky:
+    """A banded Cholesky factorisation with SuperLU's ``solve`` and ``shape``: P is banded (each piece
+    couples the variables of two knots), and LAPACK's banded solves are one sequential sweep each, where
+    SuperLU's supernodal solves call threaded BLAS on tiny blocks — seconds lost to thread start-up and
+    contention over the hundreds of solves of an active-set run on a busy 2-core machine."""
+
+    def __init__(self, factor: FloatArray, n: int) -> None:
+        self.factor = factor
+        self.shape = (n, n)
+
+    def solve(self, rhs: FloatArray) -> FloatArray:
+        return np.asarray(scipy.linalg.cho_solve_banded((self.factor, True), rhs, check_finite=False))
+
+
+_Factor: TypeAlias = _BandedCholesky | scipy.sparse.linalg.SuperLU
+
+
+def _factorise(p: scipy.sparse.csc_matrix) -> _Factor:
+    """P (symmetric positive definite, banded) factorised: banded Cholesky, SuperLU where that fails."""
+    coo = p.tocoo()
+    lower = coo.row >= coo.col
+    rows, cols, vals = coo.row[lower], coo.col[lower], coo.data[lower]
+    band = int(np.max(rows - cols)) if rows.size else 0
+    n = p.shape[0]
+    if band < 64:
+        ab = np.zeros((band + 1, n))
+        np.add.at(ab, (rows - cols, cols), vals)
+        try:
+            return _BandedCholesky(scipy.linalg.cholesky_banded(ab, lower=True, check_finite=False), n)
+        except np.linalg.LinAlgError:
+            pass
+    return scipy.sparse.linalg.splu(p)
+
+
 class _Breakdown(Exception):
     """The active-set method lost accuracy (ill-conditioned KKT system)."""
 
@@ -436,7 +471,7 @@ class _KKT:
 
     def __init__(
         self,
-        block_lu: scipy.sparse.linalg.SuperLU,
+        block_lu: _Factor,
         a_mat: scipy.sparse.csr_matrix,
         block: scipy.sparse.csc_matrix | None = None,
     ) -> None:
@@ -455,15 +490,14 @@ class _KKT:
         tests built on them — accurate to what the conditioning allows.
         """
         mat = v.reshape(3, self.m, -1)
-        out = []
-        for a in range(3):
-            rhs = np.ascontiguousarray(mat[a])
-            x = self.lu.solve(rhs)
-            if self.block is not None:
-                for _ in range(REFINE_STEPS):
-                    x = x + self.lu.solve(np.ascontiguousarray(rhs - self.block @ x))
-            out.append(x)
-        return (0.5 * np.stack(out)).reshape(v.shape)
+        k = mat.shape[2]
+        # The three axes share the block: one solve with their right-hand sides side by side.
+        rhs = np.ascontiguousarray(mat.transpose(1, 0, 2).reshape(self.m, 3 * k))
+        x = self.lu.solve(rhs)
+        if self.block is not None:
+            for _ in range(REFINE_STEPS):
+                x = x + self.lu.solve(np.ascontiguousarray(rhs - self.block @ x))
+        return (0.5 * x.reshape(self.m, 3, k).transpose(1, 0, 2)).reshape(v.shape)
 
     def columns(self, rows: np.ndarray) -> FloatArray:
         missing = [int(r) for r in rows if int(r) not in self.cache]
@@ -494,7 +528,7 @@ def _active_set(
     hi: FloatArray,
     upper: np.ndarray,
     lower: np.ndarray,
-    block_lu: scipy.sparse.linalg.SuperLU,
+    block_lu: _Factor,
     max_iter: int = 20000,
 ) -> tuple[FloatArray, int, tuple[np.ndarray, np.ndarray]]:
     """Exact solution of ``min ½xᵀ(2P)x + qᵀx, lo ≤ Ax ≤ hi`` by the dual active-set method.
@@ -536,7 +570,7 @@ def _active_set(
         wrong = rows[mult < 0]
         upper[wrong] = lower[wrong] = False
 
-    lam_of: dict[int, float] = {int(r): float(m) for r, m in zip(rows, mult, strict=True)}
+    ws = _WorkingSet(kkt, a_mat, rows, np.where(upper[rows], 1.0, -1.0), mult)
     for _ in range(max_iter):
         ax = a_mat @ x
         v_hi = np.where(upper | lower, -np.inf, ax - hi)
@@ -549,8 +583,13 @@ def _active_set(
             row, sign = i_hi, 1.0
         else:
             row, sign = i_lo, -1.0
-        n_row = sign * a_mat[row].toarray().ravel()
+        lo_i, hi_i = a_mat.indptr[row], a_mat.indptr[row + 1]
+        n_idx = a_mat.indices[lo_i:hi_i]
+        n_val = sign * a_mat.data[lo_i:hi_i]  # the oriented row n, sparse: one piece's variables
         b_row = hi[row] if sign > 0 else -lo[row]
+        hn = sign * kkt.columns(np.array([row]))[:, 0]  # H^-1 n, cached: it is the row's column once added
+        n_hn = float(n_val @ hn[n_idx])
+        abs_n_hn = float(np.abs(n_val) @ np.abs(hn[n_idx]))
         lam_p = 0.0
         while True:
             steps += 1
@@ -558,52 +597,106 @@ def _active_set(
                 raise PlanningError(
                     f"corridor QP: the dual active-set method did not finish in {max_iter} steps"
                 )
-            rows = np.flatnonzero(upper | lower)
-            orient = np.where(upper[rows], 1.0, -1.0)
-            # Primal direction z and dual step r for adding n_row: z = H^-1 (n - N^T r), r = S^-1 N H^-1 n.
-            hn = kkt.p_inv(n_row)
-            if rows.size:
-                y = kkt.columns(rows) * orient[None, :]
-                n_w = a_mat[rows].multiply(orient[:, None]).tocsr()
-                schur = np.asarray(n_w @ y)
+            # Primal direction z and dual step r for adding n: z = H^-1 (n - N^T r), r = S^-1 N H^-1 n, with
+            # N H^-1 n = Y^T n (Y = H^-1 N^T, H symmetric) read at n's few variables.
+            size = ws.size
+            y = ws.y[:, :size]
+            nw_hn = y[n_idx].T @ n_val if size else np.zeros(0)
+            if size:
                 try:
-                    r = _spd_solve(schur, n_w @ hn)
+                    r = _spd_solve(ws.schur[:size, :size], nw_hn)
                 except np.linalg.LinAlgError:
                     raise _Breakdown("singular working set") from None  # rows are admitted independent
                 z = hn - y @ r
             else:
                 r = np.zeros(0)
                 z = hn
-            mult = np.array([lam_of[int(i)] for i in rows])
+            mult = ws.lam[:size]
             pos = r > 1e-14 * max(1.0, float(np.max(np.abs(r)))) if r.size else np.zeros(0, dtype=bool)
             t1, j_drop = math.inf, -1
             if pos.any():
                 ratios = np.where(pos, mult / np.where(pos, r, 1.0), np.inf)
-                j = int(np.argmin(ratios))
-                t1, j_drop = float(ratios[j]), int(rows[j])
-            nz = float(n_row @ z)
-            slack = float(n_row @ x) - b_row  # > 0: still violated
-            t2 = slack / nz if nz > 1e-14 * (1.0 + float(np.abs(n_row) @ np.abs(hn))) else math.inf
+                j_drop = int(np.argmin(ratios))
+                t1 = float(ratios[j_drop])
+            nz = float(n_val @ z[n_idx])
+            slack = float(n_val @ x[n_idx]) - b_row  # > 0: still violated
+            t2 = slack / nz if nz > 1e-14 * (1.0 + abs_n_hn) else math.inf
             if not math.isfinite(t1) and not math.isfinite(t2):
                 # The sampled rows always admit the straight path at rest at every knot (boxes hold their
                 # waypoints, tubes their segment, cuts are inset at most half the width), so this
                 # "infeasibility" is the solve losing accuracy, not the corridor.
                 raise _Breakdown("the active-set method found no step")
             t = min(t1, t2)
-            x = x - t * z  # z is zero when n_row depends on the working set: a pure dual step
-            for k, i in enumerate(rows):
-                lam_of[int(i)] = lam_of[int(i)] - t * float(r[k])
+            x = x - t * z  # z is zero when n depends on the working set: a pure dual step
+            ws.lam[:size] -= t * r
             lam_p += t
             if t2 <= t1:
                 if sign > 0:
                     upper[row] = True
                 else:
                     lower[row] = True
-                lam_of[row] = lam_p
+                ws.add(row, hn, nw_hn, n_hn, lam_p)
                 break
-            upper[j_drop] = lower[j_drop] = False
-            lam_of.pop(j_drop, None)
+            dropped = ws.drop(j_drop)
+            upper[dropped] = lower[dropped] = False
     raise PlanningError(f"corridor QP: the dual active-set method did not finish in {max_iter} steps")
+
+
+class _WorkingSet:
+    """The working rows of :func:`_active_set` with what each step reuses: the columns ``Y = H^-1 N^T`` of
+    the oriented rows ``N`` and the Schur complement ``S = N Y``, grown by one row and column when a row
+    is added and shrunk (the last slot moved into the freed one) when one is dropped, instead of stacked
+    and multiplied again at every step; ``lam`` the rows' multipliers."""
+
+    def __init__(
+        self, kkt: _KKT, a_mat: scipy.sparse.csr_matrix, rows: np.ndarray, orient: FloatArray, lam: FloatArray
+    ) -> None:
+        cap = max(16, 2 * rows.size)
+        self.rows = np.zeros(cap, dtype=np.int64)
+        self.y = np.zeros((kkt.n, cap))
+        self.schur = np.zeros((cap, cap))
+        self.lam = np.zeros(cap)
+        self.size = int(rows.size)
+        if rows.size:
+            y = kkt.columns(rows) * orient[None, :]
+            n_w = a_mat[rows].multiply(orient[:, None]).tocsr()
+            self.rows[: rows.size] = rows
+            self.y[:, : rows.size] = y
+            self.schur[: rows.size, : rows.size] = np.asarray(n_w @ y)
+            self.lam[: rows.size] = lam
+
+    def add(self, row: int, hn: FloatArray, s_col: FloatArray, s_diag: float, lam: float) -> None:
+        """Add ``row`` with its oriented column ``hn``, its Schur row ``s_col`` and diagonal, multiplier."""
+        k = self.size
+        if k == self.rows.size:
+            cap = 2 * k
+            self.rows = np.concatenate([self.rows, np.zeros(k, dtype=np.int64)])
+            self.y = np.concatenate([self.y, np.zeros((self.y.shape[0], k))], axis=1)
+            schur = np.zeros((cap, cap))
+            schur[:k, :k] = self.schur
+            self.schur = schur
+            self.lam = np.concatenate([self.lam, np.zeros(k)])
+        self.rows[k] = row
+        self.y[:, k] = hn
+        self.schur[k, :k] = s_col
+        self.schur[:k, k] = s_col
+        self.schur[k, k] = s_diag
+        self.lam[k] = lam
+        self.size = k + 1
+
+    def drop(self, slot: int) -> int:
+        """Remove the row in ``slot``; returns the row."""
+        row = int(self.rows[slot])
+        last = self.size - 1
+        if slot != last:
+            self.rows[slot] = self.rows[last]
+            self.y[:, slot] = self.y[:, last]
+            self.schur[slot, :last] = self.schur[last, :last]
+            self.schur[:last, slot] = self.schur[:last, last]
+            self.schur[slot, slot] = self.schur[last, last]
+            self.lam[slot] = self.lam[last]
+        self.size = last
+        return row
 
 
 def _admit(
