@@ -239,7 +239,7 @@ def test_retimed_scaling_finds_the_shortest_stretch_without_solving_again(limits
     assert report.feasible
     assert report.scale > 1.0
     assert spent.scaling_solves == 0
-    assert spent.scaling_checks <= 6  # 5 with sampled error bounds: certified ones follow the laws less closely
+    assert spent.scaling_checks <= 6  # 5 with sampled error bounds: certified ones track the laws less
     # The final trajectory is the one checked, and it is the plan at the scaled times.
     assert check_feasibility(traj, VEHICLE, mission.planner.limits).feasible  # type: ignore[attr-defined]
     _old, old_report = plan_feasible(mission, VEHICLE, retime=False)  # type: ignore[arg-type]
