@@ -276,83 +276,133 @@ def _state(traj: Trajectory, vehicle: Vehicle, t: FloatArray, first_index: int) 
 
 @dataclass(frozen=True)
 class _SampleRates:
-    """Per evaluated sample: certified bounds on the rates of the limits' quantities around it (the largest
-    over the coarse intervals of it and its two neighbours; NaN where no bound holds: the sampled rates are
-    used there), and the larger spacing to its neighbours in the full grid."""
+    """Per evaluated sample, certified bounds around it (the largest over the coarse intervals of it and its
+    two neighbours; NaN where no bound holds: the sampled rates alone are used there) on how fast the rates
+    of tilt, thrust and body rate change, and on the rate of Ω²; the ranges of those intervals (a cap on
+    any error bound: ±inf where none); and how far the sample's value reaches: the larger spacing to its
+    neighbours in the full grid, twice the gap for the last sample before a break (a quantity the next
+    piece's derivatives make jump is not sampled at the end of this one)."""
 
     tilt: FloatArray
     thrust: FloatArray
     body_rate: FloatArray
     rotor_sq: FloatArray
     spacing_s: FloatArray
+    tilt_cap: FloatArray
+    thrust_cap_hi: FloatArray
+    thrust_cap_lo: FloatArray
+    body_rate_cap: FloatArray
+    rotor_sq_cap_hi: FloatArray
+    rotor_sq_cap_lo: FloatArray
 
 
-def _extreme(values: FloatArray, times: FloatArray, errors: FloatArray, kind: str) -> _Extreme:
-    """The extreme of ``values`` (first on ties) and the reach of ``values ± errors``."""
-    if kind == "max":
-        i = int(np.argmax(values))
-        return _Extreme(float(values[i]), float(times[i]), float(np.max(values + errors)))
-    i = int(np.argmin(values))
-    return _Extreme(float(values[i]), float(times[i]), float(np.min(values - errors)))
+def _pair_reach(
+    values: FloatArray,
+    rate: FloatArray,
+    rate_change: FloatArray,
+    cap: FloatArray,
+    sampled_rate: FloatArray,
+    t: FloatArray,
+    pairs: np.ndarray,
+    to_break: np.ndarray,
+    kind: str,
+) -> float:
+    """How far the quantity can go on the sample intervals ``pairs`` (left ends, local indices: each pair
+    is samples j and j + 1, neighbours in the full grid), the larger (smaller, for a minimum) of their
+    values included.
+
+    Certified where both ends have bounds: with r the exact rate at each end and A a bound on how fast it
+    changes (zero where ``rate`` is itself a bound over the interval), the quantity moves at most
+    s/2·max(r) + A·s²/8 from the nearer end (the rate at distance d from an end is at most r + A·d). An
+    interval that ends at a break is measured from its left end alone, over the whole gap: the next
+    piece's derivatives may make the quantity jump there. Never beyond the intervals' certified range
+    ``cap``. Elsewhere (NaN bounds) the sampled rates give it, as with dense sampling alone
+    (:func:`_interval_error`)."""
+    if pairs.size == 0:
+        return -math.inf if kind == "max" else math.inf
+    j, k = pairs, pairs + 1
+    gap = t[k] - t[j]
+    sign = 1.0 if kind == "max" else -1.0
+    v_j, v_k = sign * values[j], sign * values[k]
+    r_j, r_k = np.abs(rate[j]), np.abs(rate[k])
+    both = np.maximum(r_j, r_k) * gap / 2.0 + np.maximum(rate_change[j], rate_change[k]) * gap**2 / 8.0
+    left = r_j * gap + rate_change[j] * gap**2 / 2.0
+    top = np.maximum(v_j, v_k)
+    certified = np.where(to_break, np.maximum(v_j + left, v_k), top + both)
+    ceiling = np.maximum(sign * cap[j], sign * cap[k])
+    certified = np.maximum(np.minimum(certified, ceiling), top)
+    s_j, s_k = np.abs(sampled_rate[j]), np.abs(sampled_rate[k])
+    heuristic = top + (np.maximum(s_j, s_k) + np.abs(s_k - s_j)) * gap / 2.0
+    bounded = ~(np.isnan(rate_change[j]) | np.isnan(rate_change[k]) | np.isnan(rate[j]) | np.isnan(rate[k]))
+    return float(sign * np.max(np.where(bounded, certified, heuristic)))
 
 
 def _chunk_extremes(
-    state: LimitState, t: FloatArray, inner: np.ndarray, vehicle: Vehicle, rates: _SampleRates
+    state: LimitState,
+    t: FloatArray,
+    inner: np.ndarray,
+    pairs: np.ndarray,
+    to_break: np.ndarray,
+    rates: _SampleRates,
 ) -> _FlatExtremes | None:
-    """The extremes over the samples ``inner`` (a mask) of ``t``; ``t`` also holds their ``_HALO``
-    neighbours where the sampled rates are needed. None when no sample is inner.
+    """The extremes over the samples ``inner`` (a mask) of ``t``, and their reach over the sample intervals
+    ``pairs`` (:func:`_pair_reach`); ``t`` holds the neighbours those read. None when no sample is inner.
 
-    A sample's error bound comes from certified bounds (``rates``): within half the spacing s of a sample
-    whose rate is r (tilt: |(p, q)|, thrust: |Ṫ|, body rate: ‖ω̇‖, all exact at the sample) the rate is at
-    most r + 1.5·A·s (A bounds how fast it changes; the neighbour is s away), so the quantity moves at most
-    s/2·(r + 1.5·A·s); Ω² moves at most s/2 times its rate bound. Where no certified bound holds, the rates
-    at the samples give it (:func:`_interval_error`), as with dense sampling alone.
+    The rates at the samples are exact (tilt: |(p, q)|, thrust: |Ṫ|, body rate: ‖ω̇‖); ``rates`` bounds how
+    fast they change, and the rate of Ω² directly.
     """
     if not inner.any():
         return None
-    spacing = rates.spacing_s
-
-    def err(rate: FloatArray, rate_change: FloatArray, sampled: FloatArray) -> FloatArray:
-        rigorous = (spacing / 2.0 * (np.abs(rate) + 1.5 * rate_change * spacing))[inner]
-        return np.where(np.isnan(rigorous), sampled[inner], rigorous)
-
     ti = t[inner]
     omega = np.linalg.norm(state.body_rate_radps, axis=1)
     pq = np.linalg.norm(state.body_rate_radps[:, :2], axis=1)
     omega_dot = np.linalg.norm(state.body_accel_radps2, axis=1)
-    tilt = state.tilt_rad[inner]
-    tilt_err = err(pq, rates.tilt, _interval_error(pq, t))
-    thrust = state.thrust_n[inner]
-    thrust_err = err(state.thrust_rate_nps, rates.thrust, _interval_error(state.thrust_rate_nps, t))
-    rate_err = err(omega_dot, rates.body_rate, _interval_error(omega_dot, t))
-    # Rotor speeds: bound Ω² (smooth: linear in thrust and torque) between samples, then take roots.
-    sq_rate = (
-        np.gradient(state.rotor_speed_sq, t, axis=0) if t.size > 1 else np.zeros_like(state.rotor_speed_sq)
-    )
-    sq_sampled = np.stack([_interval_error(sq_rate[:, m], t) for m in range(4)], axis=1)
-    sq_err = np.where(
-        np.isnan(rates.rotor_sq)[inner, None],
-        sq_sampled[inner],
-        (rates.rotor_sq * rates.spacing_s / 2.0)[inner, None],
-    )
-    speed_sq = state.rotor_speed_sq[inner]
-    top = np.argmax(speed_sq, axis=1)
-    bottom = np.argmin(speed_sq, axis=1)
+    sq = state.rotor_speed_sq
+    sq_rate = np.gradient(sq, t, axis=0) if t.size > 1 else np.zeros_like(sq)
+
+    def extreme(values: FloatArray, kind: str, reach: float) -> _Extreme:
+        v = values[inner]
+        i = int(np.argmax(v)) if kind == "max" else int(np.argmin(v))
+        return _Extreme(float(v[i]), float(ti[i]), reach)
+
+    def reach(values: FloatArray, rate: FloatArray, change: FloatArray, cap: FloatArray, sampled: FloatArray,
+              kind: str) -> float:  # fmt: skip
+        found = _pair_reach(values, rate, change, cap, sampled, t, pairs, to_break, kind)
+        v = values[inner]
+        return max(found, float(np.max(v))) if kind == "max" else min(found, float(np.min(v)))
+
+    t_rate = state.thrust_rate_nps
+    zero = np.where(np.isnan(rates.rotor_sq), np.nan, 0.0)  # Ω²'s rate bound holds over the interval
+    rotor_hi = max(reach(sq[:, m], rates.rotor_sq, zero, rates.rotor_sq_cap_hi, sq_rate[:, m], "max")
+                   for m in range(4))  # fmt: skip
+    rotor_lo = min(reach(sq[:, m], rates.rotor_sq, zero, rates.rotor_sq_cap_lo, sq_rate[:, m], "min")
+                   for m in range(4))  # fmt: skip
+    speed_sq = sq[inner]
     rows = np.arange(speed_sq.shape[0])
     return _FlatExtremes(
-        _extreme(tilt, ti, tilt_err, "max"),
-        _extreme(thrust, ti, thrust_err, "max"),
-        _extreme(thrust, ti, thrust_err, "min"),
-        _extreme(omega[inner], ti, rate_err, "max"),
+        extreme(state.tilt_rad, "max", reach(state.tilt_rad, pq, rates.tilt, rates.tilt_cap, pq, "max")),
+        extreme(
+            state.thrust_n,
+            "max",
+            reach(state.thrust_n, t_rate, rates.thrust, rates.thrust_cap_hi, t_rate, "max"),
+        ),
+        extreme(
+            state.thrust_n,
+            "min",
+            reach(state.thrust_n, t_rate, rates.thrust, rates.thrust_cap_lo, t_rate, "min"),
+        ),
+        extreme(
+            omega, "max", reach(omega, omega_dot, rates.body_rate, rates.body_rate_cap, omega_dot, "max")
+        ),
         _Extreme(
             float(np.max(speed_sq)),
-            float(ti[int(np.argmax(speed_sq[rows, top]))]),
-            float(np.max(speed_sq + sq_err)),
+            float(ti[int(np.argmax(speed_sq[rows, np.argmax(speed_sq, axis=1)]))]),
+            rotor_hi,
         ),
         _Extreme(
             float(np.min(speed_sq)),
-            float(ti[int(np.argmin(speed_sq[rows, bottom]))]),
-            float(np.min(speed_sq - sq_err)),
+            float(ti[int(np.argmin(speed_sq[rows, np.argmin(speed_sq, axis=1)]))]),
+            rotor_lo,
         ),
     )
 
@@ -372,10 +422,12 @@ def _sweep(
     rates: _SampleRates,
     *,
     turns: bool = True,
+    rough: FloatArray | None = None,
 ) -> tuple[_FlatExtremes, FloatArray, FloatArray]:
     """One pass over the samples ``t`` where ``live`` (a mask of ``t``), in chunks of ``chunk`` evaluated
     samples: the extremes over the live samples, and per piece of ``br`` the fastest turn and the largest
-    tilt among them (zeros unless ``turns``). ``rates`` (for every sample of ``t``) holds certified rate
+    tilt among them (zeros unless ``turns``). ``rough``: the breaks where a limit's quantity may jump (default
+    every break). ``rates`` (for every sample of ``t``) holds certified rate
     bounds; a live sample without them (NaN) is evaluated with ``_HALO`` neighbours each side, whose
     sampled rates bound its error instead."""
     n_pieces = br.size - 1
@@ -383,12 +435,17 @@ def _sweep(
     sampled = live & (
         np.isnan(rates.tilt) | np.isnan(rates.thrust) | np.isnan(rates.body_rate) | np.isnan(rates.rotor_sq)
     )
-    keep = live.copy()  # the live samples and the neighbours those without certified rates read
+    keep = live.copy()  # the live samples, their neighbours, and two each side where rates are sampled
+    keep[:-1] |= live[1:]
+    keep[1:] |= live[:-1]
     for k in range(1, _HALO + 1):
         keep[:-k] |= sampled[k:]
         keep[k:] |= sampled[:-k]
     index = np.flatnonzero(keep)
     te, inner_all = t[index], live[index]
+    # The sample intervals to bound: between neighbours in t, at least one end live.
+    counted = (np.diff(index) == 1) & (inner_all[:-1] | inner_all[1:])
+    ends_at_break = np.isin(te[1:], br if rough is None else rough)
     found: _FlatExtremes | None = None
     for a in range(0, te.size, chunk):
         b = min(a + chunk, te.size)
@@ -406,7 +463,9 @@ def _sweep(
             np.maximum.at(top_tilt, piece, tilt[inner])
         at = index[lo:hi]
         here_rates = _SampleRates(*(getattr(rates, f.name)[at] for f in fields(_SampleRates)))
-        here = _chunk_extremes(state, tc, inner, vehicle, here_rates)
+        left = np.arange(a, min(b, te.size - 1))  # each interval once: in the chunk holding its left end
+        left = left[counted[left]]
+        here = _chunk_extremes(state, tc, inner, left - lo, ends_at_break[left], here_rates)
         if here is not None:
             found = here if found is None else found.merged(here)
     if found is None:  # only the pass over the unproven pieces can find nothing live: its extremes are unused
@@ -553,9 +612,26 @@ def _interval_of(t: FloatArray, br: FloatArray) -> np.ndarray:
     return np.asarray(piece * k + sub)
 
 
+def _rough_breaks(traj: Trajectory) -> FloatArray:
+    """The breaks where a flatness limit's quantity may jump: where position's derivatives up to snap or
+    yaw's up to its acceleration do (by more than 1e-9 of their size), from each piece's own coefficients.
+    Elsewhere the quantities are continuous and an interval ending at the break is bounded from both ends."""
+    rough: list[FloatArray] = []
+    for axis, top in ((traj.x, 4), (traj.y, 4), (traj.z, 4), (traj.yaw, 2)):
+        if axis.coeffs.shape[0] < 2:
+            continue
+        jumps = np.zeros(axis.coeffs.shape[0] - 1, dtype=bool)
+        for k in range(top + 1):
+            start, end = axis.boundary_values(k)
+            size = max(float(np.max(np.abs(start))), float(np.max(np.abs(end))), 1e-300)
+            jumps |= np.abs(end[:-1] - start[1:]) > 1e-9 * size
+        rough.append(axis.breaks[1:-1][jumps])
+    return np.unique(np.concatenate(rough)) if rough else np.zeros(0)
+
+
 def _no_rates(t: FloatArray) -> _SampleRates:
-    nan = np.full(t.size, np.nan)
-    return _SampleRates(nan, nan, nan, nan, _spacing(t))
+    nan, inf = np.full(t.size, np.nan), np.full(t.size, np.inf)
+    return _SampleRates(nan, nan, nan, nan, _spacing(t), inf, inf, -inf, inf, inf, -inf)
 
 
 def _spacing(t: FloatArray) -> FloatArray:
@@ -572,19 +648,30 @@ def _sample_rates(t: FloatArray, br: FloatArray, enc: FlatEnclosure) -> _SampleR
     """:class:`_SampleRates` of the times ``t`` from the coarse intervals' certified rate bounds."""
     at = _interval_of(t, br)
 
-    def around(per_interval: FloatArray) -> FloatArray:
+    def around(per_interval: FloatArray, pick: np.ufunc = np.maximum) -> FloatArray:
         v = per_interval[at]  # NaN stays NaN: a neighbour without a bound leaves the sample without one
         out = v.copy()
-        out[1:] = np.maximum(out[1:], v[:-1])
-        out[:-1] = np.maximum(out[:-1], v[1:])
-        return out
+        out[1:] = pick(out[1:], v[:-1])
+        out[:-1] = pick(out[:-1], v[1:])
+        return np.asarray(out)
 
+    spacing = _spacing(t)
+    if t.size > 1:
+        before_break = np.zeros(t.size, dtype=bool)
+        before_break[:-1] = np.isin(t[1:], br)
+        spacing = np.where(before_break, np.maximum(spacing, 2.0 * np.append(np.diff(t), 0.0)), spacing)
     return _SampleRates(
         around(enc.pq_rate_hi_radps2),
         around(enc.thrust_accel_hi_nps2),
         around(enc.body_jerk_hi_radps3),
         around(enc.rotor_sq_rate_hi),
-        _spacing(t),
+        spacing,
+        around(enc.tilt_hi_rad),
+        around(enc.thrust_hi_n),
+        around(enc.thrust_lo_n, np.minimum),
+        around(enc.body_rate_hi_radps),
+        around(enc.rotor_sq_hi),
+        around(enc.rotor_sq_lo, np.minimum),
     )
 
 
@@ -635,7 +722,8 @@ def _flatness_extremes(
         t_fine = _refined_times(t, br, np.where(unproven, top_rate, 0.0), np.where(unproven, top_tilt, 0.0))
         times = t if t_fine is None else t_fine
     rates = _sample_rates(times, br, enc)
-    return _sweep(traj, vehicle, times, live_samples(times), br, chunk, rates, turns=False)[0]
+    rough = _rough_breaks(traj)
+    return _sweep(traj, vehicle, times, live_samples(times), br, chunk, rates, turns=False, rough=rough)[0]
 
 
 def check_feasibility(
