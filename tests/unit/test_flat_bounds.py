@@ -164,3 +164,15 @@ def test_pruned_check_finds_the_extremes_of_every_sample(traj: Trajectory) -> No
         p, e = pruned[name], every[name]
         assert (p.peak, p.t_s) == (e.peak, e.t_s), name  # the same extreme sample
         assert 0.0 <= p.error_bound <= e.error_bound + 1e-12, name  # its samples are a subset of every one
+
+
+@pytest.mark.parametrize("seed", [53, 83, 201, 401])
+def test_long_pieces_and_jumping_derivatives_keep_the_certified_bounds_usable(seed: int) -> None:
+    """Robustness cases the sampled check planned and a first certified one refused: 10,000 s pieces
+    (per-sample errors that grew with the square of a 150 s spacing: tilt ±1e6°) and min_accel plans whose
+    jerk jumps at every waypoint. Planned now, and every independent check of the robustness rig passes."""
+    from rig.planner_robustness import generate_case, run_case
+
+    result = run_case(generate_case(seed), hang_s=300.0)
+    assert result.outcome == "ok", f"seed {seed}: {result.outcome}: {result.detail}"
+    assert not result.failed
