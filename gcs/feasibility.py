@@ -1,16 +1,20 @@
 """Dynamic feasibility: every limit checked on the whole trajectory, and time scaling to meet them.
 
 Limits on derivatives of position and yaw are polynomial: their peaks are found piece by piece and refined
-to the true extremum. Limits that need differential flatness (tilt, thrust, body rate, rotor speeds) are
-evaluated on a dense grid, and each peak carries an error bound for what lies between samples, from the
-quantity's own time derivative where flatness gives it (tilt changes no faster than the body rate; thrust
-rate and angular acceleration are outputs of flatness) and from the sample-to-sample change for rotor
-speeds. A limit holds when peak + error bound is within it.
+to the true extremum (pieces whose Bernstein bound cannot reach the best end value are skipped). Limits that
+need differential flatness (tilt, thrust, body rate, rotor speeds) are the extremes of a dense grid of
+samples, each peak with an error bound for what lies between samples. Certified interval bounds
+(:mod:`gcs.flat_bounds`) decide which samples can matter — only those are evaluated — and bound what lies
+between them; where those bounds prove nothing (steep tilt, thrust near zero), the samples are refined
+where the attitude turns fast and the error bounds come from the rates at the samples. A limit holds when
+peak + error bound is within it.
 
-Scaling: stretching every segment time by ``k`` divides velocity by k, acceleration by k², jerk by k³; tilt,
-thrust and rotor speeds follow the acceleration. The scale is first estimated from those laws, then found by
-bisection on the full check to 0.1 %: the shortest uniformly scaled trajectory that meets every limit.
-Timed missions are only ever slowed down (their times are the user's); untimed ones may also be sped up.
+Scaling: stretching every segment time by ``k`` divides velocity by k, acceleration by k², jerk by k³;
+tilt, thrust and rotor speeds follow the acceleration. Where the method's plan is the same path re-timed
+(:func:`gcs.planning.planner.stretch_invariant`), candidates are re-timed, not solved again; the stretch
+comes from those laws, a secant on the nonlinear limits and a safeguarded bracket, to 0.1 %: the shortest
+uniformly scaled trajectory that meets every limit, fully checked. Timed missions are only ever slowed
+down (their times are the user's); untimed ones may also be sped up.
 """
 
 from __future__ import annotations
