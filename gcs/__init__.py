@@ -7,8 +7,9 @@ light.
 
 from __future__ import annotations
 
-from importlib import import_module
 from typing import TYPE_CHECKING, Any
+
+from gcs.lazy import LazyExports
 
 __version__ = "0.1.0"
 
@@ -67,14 +68,12 @@ __all__ = [
 ]
 
 
+_LAZY = LazyExports("gcs", _API, globals())
+
+
 def __getattr__(name: str) -> Any:
-    module = _API.get(name)
-    if module is None:
-        raise AttributeError(f"module 'gcs' has no attribute {name!r}")
-    value = getattr(import_module(module), name)
-    globals()[name] = value
-    return value
+    return _LAZY.attribute(name)
 
 
 def __dir__() -> list[str]:
-    return sorted({*globals(), *_API})
+    return _LAZY.names()

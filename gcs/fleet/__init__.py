@@ -7,8 +7,9 @@
 
 from __future__ import annotations
 
-from importlib import import_module
 from typing import TYPE_CHECKING, Any
+
+from gcs.lazy import LazyExports
 
 if TYPE_CHECKING:
     from gcs.fleet.loader import is_fleet_file, is_fleet_text, load_fleet, parse_fleet
@@ -47,14 +48,12 @@ __all__ = [
 ]
 
 
+_LAZY = LazyExports("gcs.fleet", _API, globals())
+
+
 def __getattr__(name: str) -> Any:
-    module = _API.get(name)
-    if module is None:
-        raise AttributeError(f"module 'gcs.fleet' has no attribute {name!r}")
-    value = getattr(import_module(module), name)
-    globals()[name] = value
-    return value
+    return _LAZY.attribute(name)
 
 
 def __dir__() -> list[str]:
-    return sorted({*globals(), *_API})
+    return _LAZY.names()

@@ -6,8 +6,9 @@ needs) does not import the loader and numpy.
 
 from __future__ import annotations
 
-from importlib import import_module
 from typing import TYPE_CHECKING, Any
+
+from gcs.lazy import LazyExports
 
 if TYPE_CHECKING:
     from gcs.mission.files import load_mission
@@ -48,14 +49,12 @@ __all__ = [
 ]
 
 
+_LAZY = LazyExports("gcs.mission", _API, globals())
+
+
 def __getattr__(name: str) -> Any:
-    module = _API.get(name)
-    if module is None:
-        raise AttributeError(f"module 'gcs.mission' has no attribute {name!r}")
-    value = getattr(import_module(module), name)
-    globals()[name] = value
-    return value
+    return _LAZY.attribute(name)
 
 
 def __dir__() -> list[str]:
-    return sorted({*globals(), *_API})
+    return _LAZY.names()

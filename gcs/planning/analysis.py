@@ -93,25 +93,9 @@ def peak_norm(traj: Trajectory, derivative: int, t: FloatArray | None = None) ->
     ``Σ_axis (q_axis^(k)(s))²`` is maximised on [0, 1] (:func:`max_on_unit_interval`). Otherwise the
     samples ``t`` (default: a dense grid) are refined by a bounded 1-D search around the best one.
     """
-    axes = (traj.x, traj.y, traj.z)
-    if all(np.array_equal(a.breaks, traj.x.breaks) for a in axes[1:]):
+    sq = norm_sq_rows(traj, derivative)
+    if sq is not None:
         dur = traj.x.durations
-        sq = None
-        for a in axes:
-            d = a.degree
-            if derivative > d:
-                continue
-            dc = a.coeffs[:, derivative:] * falling_factorials(d, derivative) / dur[:, None] ** derivative
-            term = product_rows(dc, dc)
-            if sq is None:
-                sq = term
-            else:
-                width = max(sq.shape[1], term.shape[1])
-                sq = np.pad(sq, ((0, 0), (0, width - sq.shape[1]))) + np.pad(
-                    term, ((0, 0), (0, width - term.shape[1]))
-                )
-        if sq is None:
-            return 0.0, traj.start_time
         vmax, s_at = max_on_unit_interval(sq, overall=True)  # only the largest is needed exactly
         i = int(np.argmax(vmax))
         return float(np.sqrt(max(vmax[i], 0.0))), float(traj.x.breaks[i] + s_at[i] * dur[i])
