@@ -282,16 +282,13 @@ def _state(traj: Trajectory, vehicle: Vehicle, t: FloatArray, first_index: int) 
 class _SampleRates:
     """Per evaluated sample, certified bounds around it (the largest over the coarse intervals of it and its
     two neighbours; NaN where no bound holds: the sampled rates alone are used there) on how fast the rates
-    of tilt, thrust and body rate change, and on the rate of Ω²; the ranges of those intervals (a cap on
-    any error bound: ±inf where none); and how far the sample's value reaches: the larger spacing to its
-    neighbours in the full grid, twice the gap for the last sample before a break (a quantity the next
-    piece's derivatives make jump is not sampled at the end of this one)."""
+    of tilt, thrust and body rate change, and on the rate of Ω²; and the ranges of those intervals (a cap
+    on any error bound: ±inf where none)."""
 
     tilt: FloatArray
     thrust: FloatArray
     body_rate: FloatArray
     rotor_sq: FloatArray
-    spacing_s: FloatArray
     tilt_cap: FloatArray
     thrust_cap_hi: FloatArray
     thrust_cap_lo: FloatArray
@@ -635,17 +632,7 @@ def _rough_breaks(traj: Trajectory) -> FloatArray:
 
 def _no_rates(t: FloatArray) -> _SampleRates:
     nan, inf = np.full(t.size, np.nan), np.full(t.size, np.inf)
-    return _SampleRates(nan, nan, nan, nan, _spacing(t), inf, inf, -inf, inf, inf, -inf)
-
-
-def _spacing(t: FloatArray) -> FloatArray:
-    """The larger distance from each time of ``t`` to its neighbours."""
-    gaps = np.diff(t)
-    out = np.zeros(t.size)
-    if t.size > 1:
-        out[:-1] = gaps
-        out[1:] = np.maximum(out[1:], gaps)
-    return out
+    return _SampleRates(nan, nan, nan, nan, inf, inf, -inf, inf, inf, -inf)
 
 
 def _sample_rates(t: FloatArray, br: FloatArray, enc: FlatEnclosure) -> _SampleRates:
@@ -659,17 +646,11 @@ def _sample_rates(t: FloatArray, br: FloatArray, enc: FlatEnclosure) -> _SampleR
         out[:-1] = pick(out[:-1], v[1:])
         return np.asarray(out)
 
-    spacing = _spacing(t)
-    if t.size > 1:
-        before_break = np.zeros(t.size, dtype=bool)
-        before_break[:-1] = np.isin(t[1:], br)
-        spacing = np.where(before_break, np.maximum(spacing, 2.0 * np.append(np.diff(t), 0.0)), spacing)
     return _SampleRates(
         around(enc.pq_rate_hi_radps2),
         around(enc.thrust_accel_hi_nps2),
         around(enc.body_jerk_hi_radps3),
         around(enc.rotor_sq_rate_hi),
-        spacing,
         around(enc.tilt_hi_rad),
         around(enc.thrust_hi_n),
         around(enc.thrust_lo_n, np.minimum),
@@ -692,7 +673,7 @@ def _flatness_extremes(
     A coarse pass (:func:`_coarse_pass`) bounds every quantity and its rate on each eighth of a piece with
     certified ranges (:mod:`gcs.flat_bounds`). Only the samples of intervals whose ranges reach what the
     coarse centres attained are evaluated (``prune`` False evaluates every one: the same extremes), and
-    their error bounds come from the certified rates: half the spacing times the rate bound.
+    what lies between them is bounded from the certified rates (:func:`_pair_reach`).
 
     Where the bounds prove nothing (tilt beyond 60°, thrust near zero, degrees the bounds do not take), the
     samples are as before: refined where the attitude turns fast (:func:`_refined_times`) and error bounds
