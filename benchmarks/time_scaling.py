@@ -41,32 +41,10 @@ from gcs.mission import Mission, parse_mission
 from gcs.planning.polynomial import FloatArray
 from gcs.planning.trajectory import Trajectory
 from gcs.vehicle import default_vehicle
+from rig.survey import survey
 
 _MAX_GROWTH_STEPS = 40
 
-SURVEY = """
-name: survey14
-frame: enu
-planner:
-  method: min_snap
-  yaw_method: min_jerk
-  limits: LIMITS
-waypoints:
-  - {x: 0, y: 0, z: 2, yaw_deg: 0, t: 0}
-  - {x: 5, y: 0, z: 3, yaw_deg: 0, t: 2}
-  - {x: 10, y: 1, z: 3, yaw_deg: 30, t: 4}
-  - {x: 15, y: 0, z: 4, yaw_deg: 60, t: 6}
-  - {x: 15, y: 5, z: 4, yaw_deg: 90, t: 8, stop: true}
-  - {x: 10, y: 6, z: 3, yaw_deg: 180, t: 10}
-  - {x: 5, y: 5, z: 3, yaw_deg: 180, t: 12}
-  - {x: 0, y: 5, z: 2, yaw_deg: 200, t: 14}
-  - {x: 0, y: 10, z: 2, yaw_deg: 270, t: 16}
-  - {x: 5, y: 11, z: 3, yaw_deg: 360, t: 18}
-  - {x: 10, y: 10, z: 4, yaw_deg: 360, t: 20}
-  - {x: 15, y: 10, z: 4, yaw_deg: 390, t: 22, stop: true}
-  - {x: 15, y: 15, z: 3, yaw_deg: 450, t: 24}
-  - {x: 8, y: 15, z: 2, yaw_deg: 540, t: 26}
-"""
 SURVEY_LIMITS = {
     "survey14, speed binds": "{velocity: 3.0, acceleration: 2.5, jerk: 8.0, tilt_deg: 20, body_rate_dps: 90, "
     "yaw_rate_dps: 60}",
@@ -200,8 +178,7 @@ def walk_mission(n: int, seed: int) -> Mission:
 def cases(quick: bool) -> list[tuple[str, Mission]]:
     from rig.planner_robustness import generate_case
 
-    out = [(name, parse_mission(SURVEY.replace("LIMITS", lim), source="survey14.yaml"))
-           for name, lim in SURVEY_LIMITS.items()]  # fmt: skip
+    out = [(name, survey(lim)) for name, lim in SURVEY_LIMITS.items()]
     out += [(f"walk {n} waypoints", walk_mission(n, 20261218 + n)) for n in ((50,) if quick else (50, 200))]
     for seed in (5536, 1240) if quick else (5536, 1240, 7786):
         out.append(

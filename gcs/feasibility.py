@@ -982,10 +982,10 @@ def plan_feasible(
     """
     from gcs.planning.planner import (
         Waypoints,
+        constraining_specs,
         mission_waypoints,
         plan_waypoints,
         retimed,
-        segment_specs,
         stretch_invariant,
     )
 
@@ -994,7 +994,7 @@ def plan_feasible(
     cfg = mission.planner
     chosen = method or cfg.method
     wp = mission_waypoints(mission, chosen)  # untimed: allocated, optimised with time_allocation: optimize
-    specs = segment_specs(mission)
+    specs = constraining_specs(mission)
     limits = cfg.limits
     if not mission.timed:
         fastest = max(mission.segment_speeds_mps())

@@ -55,20 +55,6 @@ def centred_rows(coeffs: FloatArray, centre: FloatArray, half: FloatArray) -> Fl
     return e * half[:, None] ** np.arange(d + 1)
 
 
-def derivative_centre_and_radius(e: FloatArray, half_s: FloatArray, k: int) -> tuple[FloatArray, FloatArray]:
-    """The k-th time derivative at the interval's centre and a bound on its change over the interval, from
-    the centred coefficients ``e`` (R, d+1) in σ ∈ [−1, 1] and the half-width ``half_s`` (R,) in seconds."""
-    d = e.shape[1] - 1
-    if k > d:
-        z = np.zeros(e.shape[0])
-        return z, z.copy()
-    w = falling_factorials(d, k)  # i!/(i−k)! for i = k..d
-    scale = half_s**k
-    centre = e[:, k] * w[0] / scale
-    radius = _rows_times(np.abs(e[:, k + 1 :]), w[1:, None])[:, 0] / scale if d > k else np.zeros(e.shape[0])
-    return centre, radius
-
-
 @dataclass(frozen=True)
 class AxisEnclosure:
     """Per interval: each time derivative's centre value (R, K) and its largest change over the interval."""
@@ -87,18 +73,6 @@ def axis_enclosures(
     centre_s = (t_mid - breaks[idx]) / dur
     half = np.broadcast_to(np.asarray(half_s, dtype=float), t_mid.shape)
     return _enclosure_from_centred(centred_rows(coeffs[idx], centre_s, half / dur), half, up_to)
-
-
-def axis_enclosures_regular(
-    coeffs: FloatArray, durations: FloatArray, per_piece: int, up_to: int
-) -> AxisEnclosure:
-    """:func:`axis_enclosures` about the centres of ``per_piece`` equal intervals of each piece (piece-major),
-    each a hair wider than its share (1e-9): one fixed change of basis per interval position."""
-    d = coeffs.shape[1] - 1
-    shifts = _regular_shifts(d, per_piece)  # (K, d+1, d+1)
-    e = np.einsum("pi,kij->pkj", coeffs, shifts).reshape(-1, d + 1)
-    half = np.repeat(durations * (0.5 / per_piece) * (1.0 + 1e-9), per_piece)
-    return _enclosure_from_centred(e, half, up_to)
 
 
 @cache

@@ -149,19 +149,14 @@ def max_on_unit_interval(
     n = coeffs.shape[0]
     if n == 0:
         return np.zeros(0), np.zeros(0)
-    if overall and n > 1 and coeffs.shape[1] - 1 <= MAX_BERNSTEIN_DEGREE:
+    if overall:
         # Rows whose Bernstein bound stays below a value some row attains at an end cannot hold the largest:
         # they keep their larger end value (a lower bound, as ``overall`` allows) and skip the search.
-        ends = np.maximum(coeffs[:, 0], np.sum(coeffs, axis=1))
-        best_end = float(np.max(ends))
-        upper = bernstein_upper(coeffs)
-        maybe = upper >= best_end - 1e-12 * abs(best_end)
-        if not maybe.all():
-            rows = np.flatnonzero(maybe)
-            at_start = ends == coeffs[:, 0]
-            vmax, s = ends.copy(), np.where(at_start, 0.0, 1.0)
-            sub_v, sub_s = max_on_unit_interval(coeffs[rows], only_above=only_above, overall=True)
-            vmax[rows], s[rows] = sub_v, sub_s
+        rows = rows_that_may_hold_the_max(coeffs)
+        if rows.size < n:
+            vmax = np.maximum(coeffs[:, 0], np.sum(coeffs, axis=1))
+            s = np.where(vmax == coeffs[:, 0], 0.0, 1.0)
+            vmax[rows], s[rows] = max_on_unit_interval(coeffs[rows], only_above=only_above, overall=True)
             return vmax, s
     grid = unit_grid()
     values = polyval_rows(coeffs, np.broadcast_to(grid, (n, grid.size)))
@@ -206,10 +201,7 @@ def max_of_groups(groups: list[FloatArray]) -> list[tuple[float, int, float]]:
     for gi, g in enumerate(groups):
         if g.shape[0] == 0:
             continue
-        rows = np.arange(g.shape[0])
-        if g.shape[0] > 1 and g.shape[1] - 1 <= MAX_BERNSTEIN_DEGREE:
-            best_end = float(np.max(np.maximum(g[:, 0], np.sum(g, axis=1))))
-            rows = np.flatnonzero(bernstein_upper(g) >= best_end - 1e-12 * abs(best_end))
+        rows = rows_that_may_hold_the_max(g)
         kept.append(np.pad(g[rows], ((0, 0), (0, width - g.shape[1]))))
         origin.append((gi, rows))
     out: list[tuple[float, int, float]] = [(-np.inf, 0, 0.0)] * len(groups)
@@ -226,6 +218,17 @@ def max_of_groups(groups: list[FloatArray]) -> list[tuple[float, int, float]]:
 
 
 MAX_BERNSTEIN_DEGREE = 24  # beyond this the change of basis loses too much to be a bound
+
+
+def rows_that_may_hold_the_max(coeffs: FloatArray) -> np.ndarray:
+    """Indices of the rows (polynomials on [0, 1]) whose Bernstein bound reaches the largest value any row
+    attains at an end: only those can hold the largest value of all (every row beyond the degree the
+    bound is trusted at, or when there is one row)."""
+    n = coeffs.shape[0]
+    if n <= 1 or coeffs.shape[1] - 1 > MAX_BERNSTEIN_DEGREE:
+        return np.arange(n)
+    best_end = float(np.max(np.maximum(coeffs[:, 0], np.sum(coeffs, axis=1))))
+    return np.flatnonzero(bernstein_upper(coeffs) >= best_end - 1e-12 * abs(best_end))
 
 
 def bernstein_upper(coeffs: FloatArray) -> FloatArray:

@@ -242,12 +242,13 @@ def segment_specs(mission: Mission) -> list[SegmentSpec]:
     return specs
 
 
-def _may_be_constrained(mission: Mission) -> bool:
-    """Whether any segment of :func:`segment_specs` can have a corridor or a guide: without one the specs
-    change nothing in :func:`plan_waypoints` (20,000 of them took 60 ms to build for nothing)."""
-    if mission.planner.corridor is not None or mission.planner.guide is not None:
-        return True
-    return any(w.corridor is not None or w.guide is not None for w in mission.waypoints)
+def constraining_specs(mission: Mission) -> list[SegmentSpec] | None:
+    """:func:`segment_specs` when some segment can have a corridor or a guide, else None: without one the
+    specs change nothing in :func:`plan_waypoints` (20,000 of them took 60 ms to build for nothing)."""
+    constrained = mission.planner.corridor is not None or mission.planner.guide is not None
+    if constrained or any(w.corridor is not None or w.guide is not None for w in mission.waypoints):
+        return segment_specs(mission)
+    return None
 
 
 def plan_mission(mission: Mission, *, method: str | None = None) -> Trajectory:
@@ -260,7 +261,7 @@ def plan_mission(mission: Mission, *, method: str | None = None) -> Trajectory:
         yaw_method=mission.planner.yaw_method,
         frame=mission.frame,
         accel_limit_mps2=mission.planner.limits.acceleration_mps2,
-        segments=segment_specs(mission) if _may_be_constrained(mission) else None,
+        segments=constraining_specs(mission),
         metadata={"mission": mission.name, "source": mission.source},
     )
     check_fence(traj, mission.fence)  # the mission's geofence, in continuous time
